@@ -32,17 +32,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from cheetah_jax.robot import brax_half_cheetah_xml, mjcf_geometry
+
 LEG_NAMES = ("back", "front")  # Brax/MJCF order of the legs (actions and qpos[3:9])
 LEG_BODIES = {"back": ("bthigh", "bshin", "bfoot"), "front": ("fthigh", "fshin", "ffoot")}
 TORSO_BODY = "torso"
 N_ROOT = 3  # rootx, rootz, rooty lead qpos
-
-
-def half_cheetah_xml() -> Path:
-    """Path of the MJCF that Brax's halfcheetah environment loads."""
-    import brax
-
-    return Path(brax.__file__).parent / "envs" / "assets" / "half_cheetah.xml"
 
 
 def rotate(phi, v, xp=np):
@@ -90,10 +85,9 @@ class CheetahModel:
 
 @functools.cache
 def load_model(xml_path: str | None = None) -> CheetahModel:
-    """Read the leg chains, limits, springs, gears and the composite CoM from the MJCF."""
-    m = mujoco.MjModel.from_xml_path(str(xml_path or half_cheetah_xml()))
-    d = mujoco.MjData(m)
-    mujoco.mj_forward(m, d)
+    """Read the leg chains, limits, springs and gears from the MJCF (CoM and mass: `cheetah_jax.robot`)."""
+    m = mujoco.MjModel.from_xml_path(str(xml_path or brax_half_cheetah_xml()))
+    geometry = mjcf_geometry(xml_path)
 
     def body(name):
         return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -131,8 +125,8 @@ def load_model(xml_path: str | None = None) -> CheetahModel:
         legs=tuple(legs),
         torso_height=float(m.body_pos[torso][2]),
         foot_radius=radius,
-        com_offset=xz(d.subtree_com[torso] - d.xpos[torso]),
-        total_mass=float(m.body_subtreemass[torso]),
+        com_offset=np.asarray(geometry.com_offset),
+        total_mass=geometry.mass,
         gear=m.actuator_gear[:, 0].copy(),
         stiffness=m.jnt_stiffness[act_joints].copy(),
         damping=m.dof_damping[m.jnt_dofadr[act_joints]].copy(),

@@ -1,0 +1,187 @@
+"""The constraints of the planning problem, once, as named groups of residuals (aligator style).
+
+Each :class:`ConstraintGroup` is a residual function plus a set: ``EQUALITY`` means r = 0, ``INEQUALITY``
+means r <= 0. A residual has shape (L, F, C): L locations (knots, intervals indexed by their first knot,
+phases, or one row for the task), F = 2 feet (front, hind) or 1, C rows. Rows are scaled to O(1): big-M rows
+are divided by their M and friction rows by m g, so one tolerance fits every group.
+
+Every group documents what it approximates. Contacts c enter linearly; they are binary in the exact program
+and relaxed to [0, 1] by the relaxed planner; the verifier checks binary values separately.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from typing import Callable, Literal
+
+from cheetah_jax.program.dynamics import body_rates
+from cheetah_jax.program.problem import Problem
+from cheetah_jax.program.variables import Variables, contact_per_knot, interval_steps
+
+
+class Kind(enum.Enum):
+    EQUALITY = "equality"  # r == 0
+    INEQUALITY = "inequality"  # r <= 0
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstraintGroup:
+    name: str
+    kind: Kind
+    per: Literal["knot", "phase", "task"]
+    residual: Callable[[Problem, Variables, object], object]
+
+    @property
+    def doc(self) -> str:
+        return (self.residual.__doc__ or "").strip()
+
+
+def body_dynamics(problem: Problem, v: Variables, xp):
+    """Transcribed body dynamics on every interval k (N, 1, 6).
+
+    Euler (the seed's scheme): s_{k+1} - s_k - h_k s'_k = 0. Trapezoidal: s_{k+1} - s_k - h_k (s'_k + s'_{k+1}) / 2
+    = 0, rotation included (the seed left its trapezoidal rotation dynamics out; the torque is evaluated at both
+    knots like every other rate). Approximates the continuous dynamics with O(h) and O(h^2) local error.
+    """
+    rates = body_rates(problem, v, xp)
+    h = interval_steps(problem, v.durations)[:, None]
+    if problem.scheme == "euler":
+        step = h * rates[:-1]
+    else:
+        step = 0.5 * h * (rates[:-1] + rates[1:])
+    return (v.body[1:] - v.body[:-1] - step)[:, None, :]
+
+
+def foot_dynamics(problem: Problem, v: Variables, xp):
+    """Feet move with their velocity, Euler in both schemes: P_{k+1} - P_k - h_k Pdot_k = 0 (N, 2, 2).
+
+    The seed keeps the feet Euler because trapezoidal quadrature cannot follow the discontinuous foot velocity at
+    a contact switch.
+    """
+    h = interval_steps(problem, v.durations)[:, None, None]
+    return v.foot_pos[1:] - v.foot_pos[:-1] - h * v.foot_vel[:-1]
+
+
+def contact(problem: Problem, v: Variables, xp):
+    """Big-M complementarity per knot and foot (N+1, 2, 9), the seed's section 1.3.2, scaled by each M.
+
+    In stance (c = 1) the foot is on the terrain and does not move; in swing (c = 0) it carries no force:
+    (P_y - h(P_x)) / M_h <= 1 - c;  +-Pdot_x / M_v <= 1 - c;  +-Pdot_y / M_v <= 1 - c;  +-F_x / M_f <= c;
+    +-F_y / M_f <= c. M_f, M_v, M_h are the physical bounds of :class:`Problem`, so no plan within them is cut.
+    """
+    c = contact_per_knot(problem, v.contact)
+    px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
+    vx, vy = v.foot_vel[..., 0] / problem.big_m_velocity, v.foot_vel[..., 1] / problem.big_m_velocity
+    fx, fy = v.force[..., 0] / problem.big_m_force, v.force[..., 1] / problem.big_m_force
+    swing = 1.0 - c
+    gap = (py - problem.terrain.height(px, xp)) / problem.big_m_height
+    return xp.stack([gap - swing, vx - swing, -vx - swing, vy - swing, -vy - swing,
+                     fx - c, -fx - c, fy - c, -fy - c], axis=-1)
+
+
+def terrain(problem: Problem, v: Variables, xp):
+    """Feet never below the ground: h(P_x) - P_y <= 0 (N+1, 2, 1)."""
+    px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
+    return (problem.terrain.height(px, xp) - py)[..., None]
+
+
+def kinematics(problem: Problem, v: Variables, xp):
+    """Kinematic box (N+1, 2, 4): -b/2 <= R(theta)^T (P - r) - P_center <= b/2 (the seed's section 1.3.3).
+
+    A box in the body frame inner-approximates the leg's reachable workspace; it is sized inside the reach of the
+    MJCF legs (:mod:`cheetah_jax.robot`).
+    """
+    x, y, theta = v.body[:, 0:1], v.body[:, 1:2], v.body[:, 2:3]
+    cos, sin = xp.cos(theta), xp.sin(theta)
+    dx, dy = v.foot_pos[..., 0] - x, v.foot_pos[..., 1] - y
+    local_x = cos * dx + sin * dy - problem.foot_center[:, 0]
+    local_y = -sin * dx + cos * dy - problem.foot_center[:, 1]
+    half_w, half_h = problem.box_half[0], problem.box_half[1]
+    return xp.stack([local_x - half_w, -local_x - half_w, local_y - half_h, -local_y - half_h], axis=-1)
+
+
+def friction(problem: Problem, v: Variables, xp):
+    """Coulomb friction cone about the terrain normal n(P_x) (N+1, 2, 3), scaled by m g (the seed's 1.3.4).
+
+    f_n = F . n >= 0 and |F . t| <= mu f_n with t = (n_y, -n_x); exact in the plane (the 2-D cone is polyhedral).
+    """
+    nx, ny = problem.terrain.normal(v.foot_pos[..., 0], xp)
+    fx, fy = v.force[..., 0] / problem.body_weight, v.force[..., 1] / problem.body_weight
+    normal = fx * nx + fy * ny
+    tangent = fx * ny - fy * nx
+    return xp.stack([-normal, tangent - problem.friction * normal, -tangent - problem.friction * normal], axis=-1)
+
+
+def boundary(problem: Problem, v: Variables, xp):
+    """Initial and terminal conditions and the horizon T_end = T (1, 1, C) (the seed's section 1.3.5).
+
+    ``stand`` and ``translate``: the body starts at rest at x = 0 and ends at rest at x = distance (0 for stand),
+    level with the terrain at the nominal height. ``periodic``: x_0 = 0 and the terminal body state, feet, foot
+    velocities and forces equal the initial ones shifted forward by speed x duration (and up the terrain), so the
+    cycle repeats.
+    """
+    body, terrain_ = v.body, problem.terrain
+    horizon = v.durations.sum() - problem.duration
+    if problem.task_kind == "periodic":
+        shift_x = problem.travel
+        rise_body = terrain_.height(body[0, 0:1] + shift_x, xp) - terrain_.height(body[0, 0:1], xp)
+        foot_x = v.foot_pos[0, :, 0]
+        rise_feet = terrain_.height(foot_x + shift_x, xp) - terrain_.height(foot_x, xp)
+        rows = [
+            body[0, 0:1],
+            body[-1, 0:1] - body[0, 0:1] - shift_x,
+            body[-1, 1:2] - body[0, 1:2] - rise_body,
+            body[-1, 2:] - body[0, 2:],
+            v.foot_pos[-1, :, 0] - foot_x - shift_x,
+            v.foot_pos[-1, :, 1] - v.foot_pos[0, :, 1] - rise_feet,
+            (v.foot_vel[-1] - v.foot_vel[0]).reshape(-1),
+            ((v.force[-1] - v.force[0]) / problem.body_weight).reshape(-1),
+            xp.stack([horizon]),
+        ]
+    else:
+        rows = [body[0] - rest_state(problem, 0.0 * problem.travel, xp),
+                body[-1] - rest_state(problem, problem.travel, xp),
+                xp.stack([horizon])]
+    return xp.concatenate(rows)[None, None, :]
+
+
+def rest_state(problem: Problem, x, xp):
+    """Body at rest at horizontal position x: nominal height above the terrain, level with it."""
+    zero = 0.0 * x
+    return xp.stack([x, problem.terrain.height(x, xp) + problem.nominal_height, zero + problem.terrain.angle,
+                     zero, zero, zero])
+
+
+def timing(problem: Problem, v: Variables, xp):
+    """Switching times 0 <= Ts_1 <= ... <= T_end, as phase durations within [d_min, d_max] (P, 1, 2).
+
+    With d_min >= 0 the ordering of the switching times Ts_i = d_1 + ... + d_i follows.
+    """
+    d = v.durations
+    return xp.stack([problem.min_phase_duration - d, d - problem.max_phase_duration], axis=-1)[:, None, :]
+
+
+CONSTRAINT_GROUPS: tuple[ConstraintGroup, ...] = (
+    ConstraintGroup("body_dynamics", Kind.EQUALITY, "knot", body_dynamics),
+    ConstraintGroup("foot_dynamics", Kind.EQUALITY, "knot", foot_dynamics),
+    ConstraintGroup("contact", Kind.INEQUALITY, "knot", contact),
+    ConstraintGroup("terrain", Kind.INEQUALITY, "knot", terrain),
+    ConstraintGroup("kinematics", Kind.INEQUALITY, "knot", kinematics),
+    ConstraintGroup("friction", Kind.INEQUALITY, "knot", friction),
+    ConstraintGroup("boundary", Kind.EQUALITY, "task", boundary),
+    ConstraintGroup("timing", Kind.INEQUALITY, "phase", timing),
+)
+GROUPS_BY_NAME = {group.name: group for group in CONSTRAINT_GROUPS}
+
+
+def equality_residuals(problem: Problem, v: Variables, xp):
+    """All equality rows, flattened and concatenated in group order."""
+    return xp.concatenate([g.residual(problem, v, xp).reshape(-1) for g in CONSTRAINT_GROUPS
+                           if g.kind is Kind.EQUALITY])
+
+
+def inequality_residuals(problem: Problem, v: Variables, xp):
+    """All inequality rows (<= 0), flattened and concatenated in group order."""
+    return xp.concatenate([g.residual(problem, v, xp).reshape(-1) for g in CONSTRAINT_GROUPS
+                           if g.kind is Kind.INEQUALITY])

@@ -1,0 +1,225 @@
+"""Behaviour cloning of SB3 policies on planned demonstrations (the warm start).
+
+Demonstrations are real Brax transitions ``(s_t, a_t, r_t, s_{t+1}, done_t)`` stored as ``.npz``
+(``obs`` (T, 17), ``actions`` (T, 6), ``rewards`` (T), ``next_obs`` (T, 17), ``dones`` (T)).
+
+Normalisation. The policy sees ``VecNormalize``-normalised inputs ``z = clip((s - mu) / sqrt(var + eps))``.
+Before cloning, ``mu`` and ``var`` are set from the demonstration observations (``var`` floored so that
+dimensions the gait hardly moves do not blow up off the demonstration), and the return statistics
+from the demonstrations' reward stream (``R <- gamma R + r``, as ``VecNormalize`` does), so the clone
+is trained on exactly the inputs and reward scale that RL fine-tuning then starts from.
+
+Actor (PPO). Maximise the likelihood ``log N(a_t; mu_theta(z_t), sigma^2)`` through
+``policy.evaluate_actions`` with ``log sigma`` held at a chosen value (a free ``log sigma`` would shrink
+to the residual and leave PPO no exploration); after cloning ``log sigma`` is set to that value.
+
+Critic (PPO). Regress ``V(z_t)`` on the demonstrations' discounted normalised returns
+``G_t = r~_t + gamma G_{t+1}``, with the tail after a segment's last step bootstrapped by
+``G_T = mean(r~) / (1 - gamma)`` (the demonstrations are periodic gaits that would continue).
+
+Actor (SAC). The same likelihood under SAC's tanh-squashed Gaussian with ``log sigma`` fixed, plus a
+squared error pulling the state-dependent ``log sigma`` head to the chosen value; the replay buffer is
+prefilled with the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.vec_env import VecNormalize
+
+
+class Demos(NamedTuple):
+    obs: np.ndarray  # (T, obs_dim)
+    actions: np.ndarray  # (T, act_dim)
+    rewards: np.ndarray  # (T,)
+    next_obs: np.ndarray  # (T, obs_dim)
+    ends: np.ndarray  # (T,) bool: last step of a recorded segment (file end or recorded done)
+
+
+@dataclasses.dataclass(frozen=True)
+class BCConfig:
+    epochs: int = 50  # passes over the demonstration steps
+    batch_size: int = 256  # demonstration steps per gradient step
+    learning_rate: float = 1e-3  # Adam step size for the clone
+    log_std: float = -1.0  # log sigma held during cloning and kept for fine-tuning
+    critic: bool = True  # PPO: regress the value function on demonstration returns
+    var_floor: float = 1e-2  # lower bound on the normalisation variance per observation dimension
+    holdout: float = 0.2  # fraction of steps (the last of each file) kept out of training for validation
+    seed: int = 0  # shuffling seed
+
+
+def load_demos(paths: list[str | Path]) -> Demos:
+    """Concatenate demonstration files; each file end also ends a segment."""
+    if not paths:
+        raise ValueError("no demonstration files given")
+    parts = []
+    for path in paths:
+        with np.load(path) as data:
+            missing = {"obs", "actions", "rewards", "next_obs", "dones"} - set(data.files)
+            if missing:
+                raise ValueError(f"{path}: demonstration file lacks {sorted(missing)}")
+            ends = data["dones"].astype(bool).copy()
+            ends[-1] = True
+            parts.append(
+                Demos(
+                    data["obs"].astype(np.float32),
+                    np.clip(data["actions"], -1.0, 1.0).astype(np.float32),
+                    data["rewards"].astype(np.float32),
+                    data["next_obs"].astype(np.float32),
+                    ends,
+                )
+            )
+    return Demos(*(np.concatenate(field) for field in zip(*parts)))
+
+
+def split_holdout(demos: Demos, fraction: float) -> tuple[Demos, Demos]:
+    """Train/validation split keeping the last ``fraction`` of every segment for validation."""
+    starts = np.concatenate([[0], np.flatnonzero(demos.ends)[:-1] + 1])
+    stops = np.flatnonzero(demos.ends) + 1
+    is_val = np.zeros(len(demos.rewards), dtype=bool)
+    for start, stop in zip(starts, stops):
+        is_val[stop - int(round(fraction * (stop - start))) : stop] = True
+    train = Demos(*(field[~is_val] for field in demos))
+    val = Demos(*(field[is_val] for field in demos))
+    # a cut segment ends where it was cut
+    for part, mask in ((train, ~is_val), (val, is_val)):
+        index = np.flatnonzero(mask)
+        part.ends[np.flatnonzero(np.diff(index) > 1)] = True
+        if len(index):
+            part.ends[-1] = True
+    return train, val
+
+
+def discounted_returns(rewards: np.ndarray, ends: np.ndarray, gamma: float) -> np.ndarray:
+    """``G_t = r_t + gamma G_{t+1}`` within segments, tail ``G_T = mean(r_segment) / (1 - gamma)``."""
+    returns = np.empty_like(rewards, dtype=np.float64)
+    tail = 0.0
+    segment_stop = len(rewards)
+    for t in range(len(rewards) - 1, -1, -1):
+        if ends[t]:
+            segment_stop = t + 1
+            segment_start = t
+            while segment_start > 0 and not ends[segment_start - 1]:
+                segment_start -= 1
+            tail = float(np.mean(rewards[segment_start:segment_stop])) / (1.0 - gamma)
+        tail = rewards[t] + gamma * tail
+        returns[t] = tail
+    return returns.astype(np.float32)
+
+
+def init_normalization(vec_normalize: VecNormalize, demos: Demos, var_floor: float) -> None:
+    """Set ``VecNormalize``'s observation and return statistics from the demonstrations."""
+    obs = np.concatenate([demos.obs, demos.next_obs])
+    vec_normalize.obs_rms.mean = obs.mean(axis=0).astype(np.float64)
+    vec_normalize.obs_rms.var = np.maximum(obs.var(axis=0), var_floor).astype(np.float64)
+    vec_normalize.obs_rms.count = float(len(obs))
+    running = np.zeros(len(demos.rewards))
+    ret = 0.0
+    for t, r in enumerate(demos.rewards):
+        ret = ret * vec_normalize.gamma + r
+        running[t] = ret
+        if demos.ends[t]:
+            ret = 0.0
+    vec_normalize.ret_rms.mean = float(running.mean())
+    vec_normalize.ret_rms.var = float(running.var())
+    vec_normalize.ret_rms.count = float(len(running))
+
+
+def _batches(n: int, batch_size: int, rng: np.random.Generator):
+    order = rng.permutation(n)
+    for start in range(0, n, batch_size):
+        yield order[start : start + batch_size]
+
+
+def action_error(model: PPO | SAC, vec_normalize: VecNormalize, demos: Demos) -> float:
+    """Mean squared error between the deterministic policy action and the demonstration action."""
+    actions, _ = model.predict(vec_normalize.normalize_obs(demos.obs), deterministic=True)
+    return float(np.mean((np.clip(actions, -1.0, 1.0) - demos.actions) ** 2))
+
+
+def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
+    """Behaviour-clone a PPO policy (actor by likelihood, critic on returns); returns a history dict."""
+    policy = model.policy
+    obs = th.as_tensor(vec_normalize.normalize_obs(demos.obs), dtype=th.float32)
+    actions = th.as_tensor(demos.actions)
+    rewards = vec_normalize.normalize_reward(demos.rewards.astype(np.float64)).astype(np.float32)
+    returns = th.as_tensor(discounted_returns(rewards, demos.ends, model.gamma))
+    with th.no_grad():
+        policy.log_std.fill_(cfg.log_std)
+    policy.log_std.requires_grad_(False)
+    params = [p for p in policy.parameters() if p.requires_grad]
+    if not cfg.critic:
+        value_params = {id(p) for p in [*policy.value_net.parameters(), *policy.mlp_extractor.value_net.parameters()]}
+        params = [p for p in params if id(p) not in value_params]
+    optimizer = th.optim.Adam(params, lr=cfg.learning_rate)
+    rng = np.random.default_rng(cfg.seed)
+    history = {"actor_nll": [], "critic_mse": []}
+    policy.set_training_mode(True)
+    for _ in range(cfg.epochs):
+        nll_sum, mse_sum = 0.0, 0.0
+        for idx in _batches(len(obs), cfg.batch_size, rng):
+            values, log_prob, _ = policy.evaluate_actions(obs[idx], actions[idx])
+            actor_loss = -log_prob.mean()
+            critic_loss = th.mean((values.flatten() - returns[idx]) ** 2)
+            loss = actor_loss + (critic_loss if cfg.critic else 0.0)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            nll_sum += float(actor_loss) * len(idx)
+            mse_sum += float(critic_loss) * len(idx)
+        history["actor_nll"].append(nll_sum / len(obs))
+        history["critic_mse"].append(mse_sum / len(obs))
+    policy.log_std.requires_grad_(True)
+    policy.set_training_mode(False)
+    return history
+
+
+def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
+    """Behaviour-clone SAC's actor (squashed-Gaussian likelihood at fixed log sigma); returns a history dict."""
+    actor = model.actor
+    obs = th.as_tensor(vec_normalize.normalize_obs(demos.obs), dtype=th.float32)
+    actions = th.as_tensor(demos.actions)
+    optimizer = th.optim.Adam(actor.parameters(), lr=cfg.learning_rate)
+    rng = np.random.default_rng(cfg.seed)
+    history = {"actor_nll": []}
+    actor.set_training_mode(True)
+    for _ in range(cfg.epochs):
+        nll_sum = 0.0
+        for idx in _batches(len(obs), cfg.batch_size, rng):
+            mean, log_std, _ = actor.get_action_dist_params(obs[idx])
+            fixed_log_std = th.full_like(mean, cfg.log_std)
+            log_prob = actor.action_dist.proba_distribution(mean, fixed_log_std).log_prob(actions[idx])
+            actor_loss = -log_prob.mean()
+            loss = actor_loss + th.mean((log_std - cfg.log_std) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            nll_sum += float(actor_loss) * len(idx)
+        history["actor_nll"].append(nll_sum / len(obs))
+    actor.set_training_mode(False)
+    return history
+
+
+def prefill_replay_buffer(model: SAC, demos: Demos) -> int:
+    """Add the raw demonstration transitions to SAC's replay buffer (segment ends are truncations, not terminals)."""
+    buffer = model.replay_buffer
+    n_envs = buffer.n_envs
+    count = (len(demos.rewards) // n_envs) * n_envs
+    not_done = np.zeros(n_envs, dtype=bool)
+    for start in range(0, count, n_envs):
+        stop = start + n_envs
+        buffer.add(
+            demos.obs[start:stop],
+            demos.next_obs[start:stop],
+            demos.actions[start:stop],
+            demos.rewards[start:stop],
+            not_done,
+            [{} for _ in range(n_envs)],
+        )
+    return count

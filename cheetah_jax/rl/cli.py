@@ -1,0 +1,59 @@
+"""``cheetah-jax train CONFIG`` and ``cheetah-jax evaluate POLICY`` (see train.py and evaluate.py)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from cheetah_jax.config import ConfigError
+
+
+def add_arguments_train(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", help="training config (TOML), e.g. configs/train_ppo.toml")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override a config value, e.g. --set run.seed=1 --set warmstart.enabled=true")
+
+
+def main_train(args: argparse.Namespace) -> int:
+    from cheetah_jax.rl.train import load_train_config, train
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    cfg = load_train_config(args.config, args.overrides)
+    progress = train(cfg)
+    last = progress["evaluations"][-1]
+    print(f"{cfg.run_dir}: {last['timesteps']} steps, eval return {last['mean_return']:.1f} "
+          f"+- {last['std_return']:.1f}, forward speed {last['mean_forward_speed']:.2f} m/s")
+    return 0
+
+
+def add_arguments_evaluate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("policy", help="SB3 policy .zip (its VecNormalize statistics: the same path with .pkl)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes (run in parallel)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the initial states")
+    parser.add_argument("--simulator", choices=("brax", "mujoco", "both"), default="both",
+                        help="Brax half-cheetah, Gymnasium MuJoCo HalfCheetah-v5, or both")
+    parser.add_argument("--render", metavar="OUT.html|OUT.gif", help="also render one Brax episode to this file")
+    parser.add_argument("--json", metavar="OUT.json", help="write the results to this JSON file")
+
+
+def main_evaluate(args: argparse.Namespace) -> int:
+    from cheetah_jax.io import provenance, write_json
+    from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, render_rollout, run_episodes
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes {args.episodes} is impossible: it must be >= 1")
+    model, stats = load_policy(args.policy)
+    simulators = SIMULATORS if args.simulator == "both" else (args.simulator,)
+    results = {}
+    for simulator in simulators:
+        result = run_episodes(model, make_env(simulator, args.episodes), stats, args.seed)
+        results[simulator] = result
+        print(f"{simulator}: return {result['mean_return']:.1f} +- {result['std_return']:.1f} over "
+              f"{args.episodes} episodes, forward speed {result['mean_forward_speed']:.2f} m/s")
+    if args.render:
+        rendered = render_rollout(model, stats, args.render, args.seed)
+        print(f"rendered one Brax episode (return {rendered['mean_return']:.1f}) to {args.render}")
+    if args.json:
+        write_json(args.json, {"policy": args.policy, "episodes": args.episodes, "seed": args.seed,
+                               "results": results, "provenance": provenance()})
+    return 0

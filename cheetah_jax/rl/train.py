@@ -1,0 +1,292 @@
+"""Train a PPO or SAC policy on the Brax half-cheetah, from scratch or warm-started from demonstrations.
+
+Read top to bottom: the typed config, then :func:`train`, which
+  1. builds the vectorised Brax env (``BraxVecEnv`` -> ``VecMonitor`` -> ``VecNormalize``),
+  2. resumes from the run directory's checkpoint if there is one, else creates the model and, for a
+     warm start, behaviour-clones it on the demonstrations (``cheetah_jax.rl.bc``),
+  3. learns, evaluating the deterministic policy every ``eval_every`` steps and checkpointing every
+     ``checkpoint_every`` steps (``policy.zip`` + ``policy.pkl`` (VecNormalize) + ``progress.json``,
+     each written atomically; SAC also ``replay_buffer.pkl``), with TensorBoard logs under
+     ``tensorboard/``.
+Warm and scratch runs share every hyperparameter; only ``warmstart.enabled`` differs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import glob
+import io
+import json
+import logging
+import pickle
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch as th
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+from tqdm import tqdm
+
+from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, load_toml
+from cheetah_jax.io import atomic_write_bytes, provenance, write_json
+from cheetah_jax.rl import bc
+from cheetah_jax.rl.evaluate import evaluate_model
+from cheetah_jax.rl.vecenv import BraxVecEnv
+
+log = logging.getLogger(__name__)
+
+ALGORITHMS = {"ppo": PPO, "sac": SAC}
+POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
+
+
+# ------------------------------------------------------------------------------------------------ config
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    name: str = "ppo"  # run directory is out_dir/<name>_<scratch|warm>_s<seed>
+    algo: Literal["ppo", "sac"] = "ppo"  # RL algorithm
+    seed: int = 0  # seeds torch, numpy, the env's JAX key and the cloning shuffles
+    total_timesteps: int = 200_000  # environment steps (all envs together)
+    num_envs: int = 16  # vmapped Brax envs
+    max_episode_steps: int = 1000  # truncation length
+    out_dir: str = "results/warmstart/runs"  # parent of the run directory
+    eval_every: int = 20_000  # env steps between evaluations
+    eval_episodes: int = 4  # evaluation episodes (run in parallel, deterministic policy)
+    eval_seed: int = 12345  # evaluation env seed, the same for every run so curves are comparable
+    checkpoint_every: int = 50_000  # env steps between checkpoints
+    torch_threads: int = 1  # torch intra-op threads (the machine is shared)
+    net_arch: tuple[int, ...] = (256, 256)  # hidden layers of actor and critic
+
+    def validate(self) -> None:
+        for name in ("total_timesteps", "num_envs", "max_episode_steps", "eval_every", "eval_episodes",
+                     "checkpoint_every", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"run.{name} = {getattr(self, name)} is impossible: it must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class NormalizeConfig:
+    obs: bool = True  # normalise observations with running statistics
+    reward: bool = True  # scale rewards by the running std of the discounted return
+    clip_obs: float = 10.0  # clip normalised observations to +-clip_obs
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    learning_rate: float = 3e-4  # Adam step size
+    n_steps: int = 128  # rollout steps per env between updates
+    batch_size: int = 256  # minibatch size
+    n_epochs: int = 10  # passes over each rollout
+    gamma: float = 0.99  # discount
+    gae_lambda: float = 0.95  # GAE lambda
+    clip_range: float = 0.2  # PPO ratio clip
+    ent_coef: float = 0.0  # entropy bonus
+    vf_coef: float = 0.5  # value loss weight
+    max_grad_norm: float = 0.5  # gradient clipping
+    log_std_init: float = 0.0  # initial log sigma of a scratch policy
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    learning_rate: float = 3e-4  # Adam step size
+    buffer_size: int = 300_000  # replay capacity (transitions)
+    learning_starts: int = 5_000  # random-action steps before learning (scratch); warm starts skip it
+    batch_size: int = 256  # minibatch size
+    tau: float = 0.005  # target smoothing
+    gamma: float = 0.99  # discount
+    train_freq: int = 1  # vector steps between updates
+    gradient_steps: int = 4  # gradient steps per update
+
+
+@dataclasses.dataclass(frozen=True)
+class WarmStartConfig:
+    enabled: bool = False  # behaviour-clone on the demonstrations before RL
+    demos: tuple[str, ...] = ("results/demos/*.npz",)  # glob patterns of demonstration files
+    bc: bc.BCConfig = bc.BCConfig()  # cloning settings
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    run: RunConfig = RunConfig()
+    normalize: NormalizeConfig = NormalizeConfig()
+    ppo: PPOConfig = PPOConfig()
+    sac: SACConfig = SACConfig()
+    warmstart: WarmStartConfig = WarmStartConfig()
+
+    @property
+    def condition(self) -> str:
+        return "warm" if self.warmstart.enabled else "scratch"
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.run.out_dir) / f"{self.run.name}_{self.condition}_s{self.run.seed}"
+
+
+def load_train_config(path: str | Path, overrides=()) -> TrainConfig:
+    return load_section(TrainConfig, apply_overrides(load_toml(path), overrides), "config")
+
+
+def demo_paths(cfg: WarmStartConfig) -> list[str]:
+    paths = sorted({p for pattern in cfg.demos for p in glob.glob(pattern)})
+    if not paths:
+        raise ConfigError(f"warmstart.demos = {list(cfg.demos)} matches no file: make demos first (cheetah-jax demos)")
+    return paths
+
+
+# ------------------------------------------------------------------------------------------------ model
+def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PPO | SAC:
+    common = dict(seed=cfg.run.seed, verbose=0, tensorboard_log=str(tensorboard_dir), device="cpu")
+    if cfg.run.algo == "ppo":
+        hyper = dataclasses.asdict(cfg.ppo)
+        log_std_init = hyper.pop("log_std_init")
+        policy_kwargs = dict(net_arch=dict(pi=list(cfg.run.net_arch), vf=list(cfg.run.net_arch)),
+                             log_std_init=log_std_init)
+        return PPO("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+    policy_kwargs = dict(net_arch=list(cfg.run.net_arch))
+    hyper = dataclasses.asdict(cfg.sac)
+    if cfg.warmstart.enabled:
+        hyper["learning_starts"] = 0
+    return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+
+
+def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize) -> dict:
+    """Behaviour-clone ``model`` on the demonstrations; returns what to record about it."""
+    paths = demo_paths(cfg.warmstart)
+    demos = bc.load_demos(paths)
+    train_part, held_out = bc.split_holdout(demos, cfg.warmstart.bc.holdout)
+    bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
+    error_before = bc.action_error(model, env, held_out)
+    clone = bc.clone_ppo if cfg.run.algo == "ppo" else bc.clone_sac
+    history = clone(model, env, train_part, cfg.warmstart.bc)
+    info = {
+        "demos": paths,
+        "train_steps": len(train_part.rewards),
+        "held_out_steps": len(held_out.rewards),
+        "held_out_action_mse_before": error_before,
+        "held_out_action_mse_after": bc.action_error(model, env, held_out),
+        "history": history,
+    }
+    if cfg.run.algo == "sac":
+        info["replay_prefill"] = bc.prefill_replay_buffer(model, demos)
+    return info
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+def save_checkpoint(run_dir: Path, model: PPO | SAC, env: VecNormalize, progress: dict) -> None:
+    buffer = io.BytesIO()
+    model.save(buffer)
+    atomic_write_bytes(run_dir / POLICY_FILE, buffer.getvalue())
+    atomic_write_bytes(run_dir / STATS_FILE, pickle.dumps(env))
+    if isinstance(model, SAC):
+        buffer = io.BytesIO()
+        pickle.dump(model.replay_buffer, buffer)
+        atomic_write_bytes(run_dir / BUFFER_FILE, buffer.getvalue())
+    write_json(run_dir / PROGRESS_FILE, {**progress, "timesteps": int(model.num_timesteps)})
+
+
+def load_checkpoint(cfg: TrainConfig, venv: VecMonitor, tensorboard_dir: Path):
+    run_dir = cfg.run_dir
+    env = VecNormalize.load(str(run_dir / STATS_FILE), venv)
+    model = ALGORITHMS[cfg.run.algo].load(run_dir / POLICY_FILE, env=env, device="cpu",
+                                         tensorboard_log=str(tensorboard_dir))
+    if isinstance(model, SAC):
+        model.load_replay_buffer(run_dir / BUFFER_FILE)
+    progress = json.loads((run_dir / PROGRESS_FILE).read_text())
+    return model, env, progress
+
+
+class EvalAndCheckpoint(BaseCallback):
+    """Every ``eval_every`` steps: evaluate and log; every ``checkpoint_every`` steps: checkpoint; tqdm bar."""
+
+    def __init__(self, cfg: TrainConfig, env: VecNormalize, progress: dict):
+        super().__init__()
+        self.cfg, self.env, self.progress = cfg, env, progress
+        self.eval_env = BraxVecEnv(cfg.run.eval_episodes, seed=cfg.run.eval_seed,
+                                   max_episode_steps=cfg.run.max_episode_steps)
+        self.bar = None
+
+    def evaluate(self) -> None:
+        result = evaluate_model(self.model, self.eval_env, self.env, self.cfg.run.eval_seed)
+        row = {"timesteps": int(self.model.num_timesteps), "wall_s": self.progress["wall_s"] + self.elapsed(),
+               **{k: result[k] for k in ("mean_return", "std_return", "mean_forward_speed")}}
+        self.progress["evaluations"].append(row)
+        self.logger.record("eval/mean_return", row["mean_return"])
+        self.logger.record("eval/mean_forward_speed", row["mean_forward_speed"])
+        log.info("%s step %d: eval return %.1f +- %.1f, speed %.2f m/s", self.cfg.run_dir.name, row["timesteps"],
+                 row["mean_return"], row["std_return"], row["mean_forward_speed"])
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.started
+
+    def checkpoint(self) -> None:
+        self.progress["wall_s"] += self.elapsed()
+        self.started = time.perf_counter()
+        save_checkpoint(self.cfg.run_dir, self.model, self.env, self.progress)
+
+    def _on_training_start(self) -> None:
+        self.started = time.perf_counter()
+        self.bar = tqdm(total=self.cfg.run.total_timesteps, initial=self.model.num_timesteps, unit="step",
+                        desc=self.cfg.run_dir.name, mininterval=10)
+        if not self.progress["evaluations"]:
+            self.evaluate()
+
+    def _on_step(self) -> bool:
+        steps, n = self.model.num_timesteps, self.training_env.num_envs
+        self.bar.update(n)
+        if steps // self.cfg.run.eval_every != (steps - n) // self.cfg.run.eval_every:
+            self.evaluate()
+        if steps // self.cfg.run.checkpoint_every != (steps - n) // self.cfg.run.checkpoint_every:
+            self.checkpoint()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.progress["evaluations"][-1]["timesteps"] != self.model.num_timesteps:
+            self.evaluate()
+        self.checkpoint()
+        self.bar.close()
+
+
+# ------------------------------------------------------------------------------------------------ train
+def _without_budget(config: dict) -> dict:
+    """A config minus run.total_timesteps: a run may be resumed with a larger budget."""
+    return {**config, "run": {k: v for k, v in config["run"].items() if k != "total_timesteps"}}
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
+    run_dir = cfg.run_dir
+    run_dir.mkdir(parents=True, exist_ok=True)
+    th.set_num_threads(cfg.run.torch_threads)
+    set_random_seed(cfg.run.seed)
+    gamma = cfg.ppo.gamma if cfg.run.algo == "ppo" else cfg.sac.gamma
+    venv = VecMonitor(BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps))
+    tensorboard_dir = run_dir / "tensorboard"
+
+    if (run_dir / PROGRESS_FILE).is_file():
+        model, env, progress = load_checkpoint(cfg, venv, tensorboard_dir)
+        if _without_budget(progress["config"]) != _without_budget(config_to_dict(cfg)):
+            raise ConfigError(f"{run_dir} holds a run with another config: use another run.name or delete it")
+        log.info("resuming %s at step %d", run_dir, model.num_timesteps)
+    else:
+        env = VecNormalize(venv, norm_obs=cfg.normalize.obs, norm_reward=cfg.normalize.reward,
+                           clip_obs=cfg.normalize.clip_obs, gamma=gamma)
+        model = make_model(cfg, env, tensorboard_dir)
+        progress = {"config": config_to_dict(cfg), "provenance": provenance(), "condition": cfg.condition,
+                    "evaluations": [], "wall_s": 0.0}
+        if cfg.warmstart.enabled:
+            started = time.perf_counter()
+            progress["warm_start"] = warm_start(cfg, model, env)
+            progress["warm_start"]["wall_s"] = time.perf_counter() - started
+            log.info("behaviour cloning: held-out action MSE %.4f -> %.4f",
+                     progress["warm_start"]["held_out_action_mse_before"],
+                     progress["warm_start"]["held_out_action_mse_after"])
+
+    remaining = cfg.run.total_timesteps - model.num_timesteps
+    if remaining > 0:
+        model.learn(remaining, callback=EvalAndCheckpoint(cfg, env, progress), reset_num_timesteps=False,
+                    tb_log_name="run")
+    env.close()
+    return progress

@@ -1,0 +1,144 @@
+"""The single-rigid-body robot, with every default derived from the Brax half-cheetah MJCF.
+
+The planner models the cheetah as one rigid body (mass m, pitch inertia I about the centre of mass r) with two
+massless point feet. So that plans fit the robot the RL part runs, the numbers come from the model itself,
+compiled with ``mujoco`` at q = 0:
+
+* m = total mass; I = composite pitch inertia of all bodies about the composite CoM (parallel-axis theorem);
+* r is the composite CoM; ``com_offset`` is its position from the torso origin in the torso frame;
+* hips are the thigh joint anchors; a foot's contact point is the lower tip of its foot capsule, one radius
+  below the tip centre; the leg reach is the hip-to-contact distance with the leg straight (q = 0);
+* the kinematic box of each foot is centred ``stance_depth`` of the way from hip to straight-leg contact point
+  and measures ``box_fraction`` x the shorter leg's reach, so every point in it is reachable by the leg.
+
+Positions are planar (x forward, y up); body-frame values are relative to r.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+
+from cheetah_jax.config import ConfigError, RobotConfig
+
+_FEET = {"front": ("fthigh", "ffoot"), "hind": ("bthigh", "bfoot")}
+
+
+def brax_half_cheetah_xml() -> Path:
+    """Brax's half-cheetah MJCF, located without importing brax (whose import is slow and noisy)."""
+    spec = importlib.util.find_spec("brax")
+    if spec is None or not spec.submodule_search_locations:
+        raise ConfigError("brax is not installed: install the project (pip install -e .) or set robot.mjcf")
+    return Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets" / "half_cheetah.xml"
+
+
+@dataclasses.dataclass(frozen=True)
+class MjcfGeometry:
+    """Values read off the compiled model at q = 0 (planar: (x, z) becomes (x, y))."""
+
+    mass: float
+    pitch_inertia: float
+    gravity: float
+    friction: float
+    com_offset: tuple[float, float]
+    hip: dict[str, tuple[float, float]]  # torso frame, from the torso origin
+    contact_point: dict[str, tuple[float, float]]  # torso frame, from the torso origin, q = 0
+
+
+@functools.lru_cache(maxsize=4)
+def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
+    import mujoco
+
+    xml = Path(path) if path else brax_half_cheetah_xml()
+    with _quiet_stderr():  # the MJCF's deprecated `settotalmass` makes MuJoCo print a warning at compile time
+        model = mujoco.MjModel.from_xml_path(str(xml))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    torso = model.body("torso").id
+    origin = data.xpos[torso][[0, 2]]
+    bodies = range(1, model.nbody)
+    mass = float(sum(model.body_mass[b] for b in bodies))
+    com = sum(model.body_mass[b] * data.xipos[b] for b in bodies) / mass
+    inertia = 0.0
+    for b in bodies:
+        rot = data.ximat[b].reshape(3, 3)
+        inertia_world = rot @ np.diag(model.body_inertia[b]) @ rot.T
+        arm = data.xipos[b] - com
+        inertia += inertia_world[1, 1] + model.body_mass[b] * (arm[0] ** 2 + arm[2] ** 2)
+    hips, contacts = {}, {}
+    for foot, (thigh, foot_geom) in _FEET.items():
+        hips[foot] = tuple(float(v) for v in data.xanchor[model.joint(thigh).id][[0, 2]] - origin)
+        gid = model.geom(foot_geom).id
+        radius, half_length = model.geom_size[gid][:2]
+        axis = data.geom_xmat[gid].reshape(3, 3)[:, 2]
+        ends = [data.geom_xpos[gid] + s * half_length * axis for s in (1.0, -1.0)]
+        tip = min(ends, key=lambda p: p[2]) - np.array([0.0, 0.0, radius])
+        contacts[foot] = tuple(float(v) for v in tip[[0, 2]] - origin)
+    floor = model.geom("floor").id
+    return MjcfGeometry(
+        mass=mass,
+        pitch_inertia=float(inertia),
+        gravity=float(-model.opt.gravity[2]),
+        friction=float(model.geom_friction[floor][0]),
+        com_offset=tuple(float(v) for v in com[[0, 2]] - origin),
+        hip=hips,
+        contact_point=contacts,
+    )
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def resolve_robot(cfg: RobotConfig) -> RobotConfig:
+    """Return ``cfg`` with every ``None`` replaced by the value derived from the MJCF."""
+    geo = mjcf_geometry(cfg.mjcf)
+    com = np.array(cfg.com_offset if cfg.com_offset is not None else geo.com_offset)
+    values: dict[str, object] = {
+        "mass": geo.mass, "pitch_inertia": geo.pitch_inertia, "gravity": geo.gravity,
+        "friction": geo.friction, "com_offset": tuple(com),
+    }
+    for foot in ("front", "hind"):
+        hip = np.array(getattr(cfg, f"hip_{foot}") or np.subtract(geo.hip[foot], com))
+        straight = np.subtract(geo.contact_point[foot], com)
+        reach = getattr(cfg, f"leg_reach_{foot}") or float(np.linalg.norm(straight - hip))
+        direction = (straight - hip) / np.linalg.norm(straight - hip)
+        center = getattr(cfg, f"foot_center_{foot}")
+        if center is None:
+            center = hip + cfg.stance_depth * reach * direction
+        values |= {f"hip_{foot}": tuple(hip), f"leg_reach_{foot}": reach, f"foot_center_{foot}": tuple(center)}
+    shorter_reach = min(values["leg_reach_front"], values["leg_reach_hind"])
+    values["box_size"] = cfg.box_size or tuple(shorter_reach * np.asarray(cfg.box_fraction))
+    filled = {k: (v if getattr(cfg, k) is None else getattr(cfg, k)) for k, v in values.items()}
+    filled = {k: tuple(float(x) for x in v) if isinstance(v, tuple) else float(v) for k, v in filled.items()}
+    return dataclasses.replace(cfg, **filled)
+
+
+def check_box_reachable(robot: RobotConfig) -> None:
+    """Every point of each foot's kinematic box must be within the leg's reach of its hip."""
+    half = np.asarray(robot.box_size) / 2
+    corners = np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)]) * half
+    for foot in ("front", "hind"):
+        hip = np.asarray(getattr(robot, f"hip_{foot}"))
+        center = np.asarray(getattr(robot, f"foot_center_{foot}"))
+        reach = getattr(robot, f"leg_reach_{foot}")
+        farthest = float(np.max(np.linalg.norm(center + corners - hip, axis=1)))
+        if farthest > reach + 1e-9:
+            raise ConfigError(
+                f"robot.box_size = {list(robot.box_size)} cannot hold the {foot} foot: a box corner lies "
+                f"{farthest:.3f} m from the hip, beyond the leg reach {reach:.3f} m; shrink robot.box_size "
+                f"or raise the box (robot.stance_depth / robot.foot_center_{foot})")

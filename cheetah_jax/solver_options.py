@@ -1,0 +1,75 @@
+"""Per-solver options, the ``[solver.<name>]`` tables of a plan config.
+
+Each solver's owner keeps its own class here; every field has a default and a comment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+
+@dataclasses.dataclass(frozen=True)
+class ScipOptions:
+    pass
+
+
+@dataclasses.dataclass(frozen=True)
+class BonminOptions:
+    pass
+
+
+@dataclasses.dataclass(frozen=True)
+class EnumerateOptions:
+    pass
+
+
+@dataclasses.dataclass(frozen=True)
+class RelaxedOptions:
+    """The relaxed planner (:mod:`cheetah_jax.relaxed`); the schedule fields also drive the Ipopt peer."""
+
+    inner: Literal["lbfgs", "adam"] = "lbfgs"  # inner gradient method of the augmented Lagrangian
+    starts: int = 8  # multi-start initial guesses solved as one batch; the best certified plan wins
+    start_noise: float = 0.1  # size of the seeded perturbation of each extra start (fraction of each bound range)
+    penalty_start: float = 0.01  # homotopy weight on sum c (1 - c) at the first stage
+    penalty_end: float = 10.0  # weight at the last stage (geometric schedule in between)
+    penalty_stages: int = 5  # number of homotopy stages
+    complementarity: float = 0.0  # extra weight on force x foot height and force x foot speed products
+    outer_per_stage: int = 4  # augmented-Lagrangian outer iterations per homotopy stage
+    inner_iters: int = 200  # inner iterations per outer iteration
+    polish_outer: int = 20  # outer iterations of the fixed-contact polish
+    polish_inner_iters: int = 400  # inner iterations per polish outer iteration
+    tolerance: float = 1e-7  # polish constraint tolerance (scaled residuals; the verifier checks 1e-5)
+    newton_steps: int = 6  # Gauss-Newton feasibility-projection steps after the polish (0 = none)
+    lbfgs_memory: int = 10  # stored pairs of L-BFGS
+    adam_learning_rate: float = 0.01  # step size of Adam
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",
+                     "polish_inner_iters", "lbfgs_memory"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 1")
+        for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be > 0")
+        if self.penalty_end < self.penalty_start:
+            raise ConfigError("solver.relaxed.penalty_end must be >= solver.relaxed.penalty_start (the weight rises)")
+        if self.start_noise < 0 or self.complementarity < 0 or self.newton_steps < 0:
+            raise ConfigError("solver.relaxed.start_noise, complementarity and newton_steps must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class IpoptOptions:
+    """The Ipopt peer: the relaxed program with the homotopy of ``[solver.relaxed]``, solved by Ipopt (CasADi)."""
+
+    tol: float = 1e-8  # Ipopt's optimality tolerance
+    max_iter: int = 3000  # Ipopt iterations per homotopy stage or polish
+    linear_solver: str = "mumps"  # Ipopt's linear solver (mumps ships with CasADi)
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.tol <= 0 or self.max_iter < 1:
+            raise ConfigError("solver.ipopt.tol must be > 0 and solver.ipopt.max_iter >= 1")
