@@ -1,0 +1,50 @@
+"""Shared fixtures: float64 JAX everywhere, and resolved problems built once per session."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+@functools.lru_cache(maxsize=None)
+def make_config(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", terrain="flat",
+                angle_deg=0.0, duration=0.6, distance=0.2, speed=0.5):
+    from cheetah_jax.config import GridConfig, PlanConfig, TaskConfig, TerrainConfig, resolve_plan_config
+
+    cfg = PlanConfig(
+        task=TaskConfig(kind=task, duration=duration, distance=distance, speed=speed),
+        grid=GridConfig(phases=phases, knots_per_phase=knots, contact_per=contact_per, scheme=scheme,
+                        min_phase_duration=0.05, max_phase_duration=duration),
+        terrain=TerrainConfig(kind=terrain, angle_deg=angle_deg),
+    )
+    return resolve_plan_config(cfg)
+
+
+@functools.lru_cache(maxsize=None)
+def make_problem(**kwargs):
+    from cheetah_jax.program import Problem
+
+    return Problem.from_config(make_config(**kwargs))
+
+
+@pytest.fixture(scope="session")
+def config_factory():
+    return make_config
+
+
+@pytest.fixture(scope="session")
+def problem_factory():
+    return make_problem
+
+
+def replace(obj, **changes):
+    return dataclasses.replace(obj, **changes)

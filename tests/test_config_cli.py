@@ -1,0 +1,90 @@
+"""Configs: every committed config loads; bad input gets one line naming the key and exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from cheetah_jax.cli import main as cli_main
+from cheetah_jax.config import (
+    ConfigError,
+    apply_overrides,
+    config_to_dict,
+    load_plan_config,
+    plan_config_from_dict,
+    resolve_plan_config,
+)
+from conftest import CONFIGS
+
+PLAN_CONFIGS = ["stand", "translate", "periodic", "tiny"]
+
+
+@pytest.mark.parametrize("name", PLAN_CONFIGS)
+def test_committed_plan_configs_load_and_resolve(name):
+    cfg = resolve_plan_config(load_plan_config(CONFIGS / f"{name}.toml"))
+    assert cfg.robot.mass == pytest.approx(14.0)
+    assert plan_config_from_dict(config_to_dict(cfg)) == cfg
+
+
+def test_robot_defaults_come_from_the_mjcf():
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    assert robot.pitch_inertia == pytest.approx(3.32, abs=0.01)
+    assert robot.com_offset == pytest.approx((0.038, -0.149), abs=1e-3)
+    assert robot.friction == pytest.approx(0.4)
+    assert robot.hip_front[0] - robot.hip_hind[0] == pytest.approx(1.0)
+    overridden = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", ["robot.mass=20.0"])).robot
+    assert overridden.mass == 20.0 and overridden.pitch_inertia == robot.pitch_inertia
+
+
+BAD_INPUT = [
+    (["grid.phase=3"], "unknown key 'grid.phase'"),
+    (["grid.phases=0"], "grid.phases"),
+    (["grid.phases=2.5"], "grid.phases must be an integer"),
+    (["robot.mass=-3.0"], "robot.mass"),
+    (["grid.scheme='rk4'"], "grid.scheme"),
+    (["task.distance=50.0"], "beyond robot.max_body_speed"),
+    (["robot.box_size=[0.6, 0.6]"], "robot.box_size"),
+    (["task.duration=0.05"], "task.duration"),
+    (["solver.name='gurobi'"], "solver.name"),
+    (["nosection.key=1"], "unknown key 'nosection'"),
+]
+
+
+@pytest.mark.parametrize("overrides,message", BAD_INPUT, ids=[b[1] for b in BAD_INPUT])
+def test_bad_values_are_named(overrides, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[")):
+        resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", overrides))
+
+
+@pytest.mark.parametrize("overrides,message", BAD_INPUT[:4], ids=[b[1] for b in BAD_INPUT[:4]])
+def test_the_command_line_prints_one_line_and_exits_2(overrides, message, capsys):
+    argv = ["plan", str(CONFIGS / "tiny.toml")] + [a for o in overrides for a in ("--set", o)]
+    assert cli_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and message in err and "\n" not in err
+
+
+def test_missing_files_are_reported(tmp_path, capsys):
+    assert cli_main(["plan", str(tmp_path / "nope.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert cli_main(["verify", str(tmp_path / "nope.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[grid\nphases = 2")
+    assert cli_main(["plan", str(broken)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_overrides_parse_values_as_toml():
+    data = apply_overrides({"grid": {"phases": 2}}, ["grid.phases=5", "solver.name=scip", "robot.box_size=[0.2, 0.1]"])
+    assert data == {"grid": {"phases": 5}, "solver": {"name": "scip"}, "robot": {"box_size": [0.2, 0.1]}}
+    with pytest.raises(ConfigError, match="section.key=value"):
+        apply_overrides({}, ["phases"])
+
+
+def test_help_lists_every_verb_of_the_mission():
+    out = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "--help"], capture_output=True, text=True).stdout
+    for verb in ("plan", "verify", "run", "compare", "demos", "train", "evaluate"):
+        assert verb in out

@@ -1,0 +1,164 @@
+"""The verifier certifies a feasible standing plan and names the group of every planted violation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cheetah_jax.cli import main as cli_main
+from cheetah_jax.plan import Plan, load_plan, make_plan, save_plan
+from cheetah_jax.program import NUMPY, Variables, objective, torque
+from cheetah_jax.status import Status
+from cheetah_jax.verify import verify
+
+FRONT, HIND = 0, 1
+FOOT_X = 0.56  # symmetric about the CoM and inside both kinematic boxes
+
+
+def standing_variables(problem) -> Variables:
+    """At rest at the nominal height on both feet, each carrying m g / 2: every constraint holds exactly."""
+    n = problem.n_knots
+    body = np.zeros((n, 6))
+    body[:, 1] = problem.nominal_height
+    foot_pos = np.zeros((n, 2, 2))
+    foot_pos[:, FRONT, 0], foot_pos[:, HIND, 0] = FOOT_X, -FOOT_X
+    force = np.zeros((n, 2, 2))
+    force[:, :, 1] = problem.body_weight / 2
+    return Variables(body=body, foot_pos=foot_pos, foot_vel=np.zeros((n, 2, 2)), force=force,
+                     contact=np.ones(problem.contact_shape),
+                     durations=np.full(problem.n_phases, problem.duration / problem.n_phases))
+
+
+@pytest.fixture(scope="module")
+def stand(config_factory, problem_factory):
+    kwargs = dict(task="stand", phases=2, knots=3)
+    return config_factory(**kwargs), problem_factory(**kwargs)
+
+
+def plan_of(cfg, problem, v):
+    return make_plan(cfg, v, Status.FEASIBLE.value, float(objective(problem, v, NUMPY)), {"name": "test"})
+
+
+def test_standing_on_both_feet_with_half_the_weight_each_satisfies_everything(stand):
+    cfg, problem = stand
+    v = standing_variables(problem)
+    assert np.allclose(torque(v.body, v.foot_pos, v.force), 0.0)
+    result = verify(plan_of(cfg, problem, v))
+    assert result.ok, result.summary()
+    assert set(result.groups) == {"body_dynamics", "foot_dynamics", "contact", "terrain", "kinematics", "friction",
+                                  "boundary", "timing"}
+
+
+def plant_force_in_swing(problem, v):
+    contact = v.contact.copy()
+    contact[1, FRONT] = 0.0  # front foot declared in swing in phase 1, yet it still pushes
+    return v._replace(contact=contact), "contact", problem.knots_per_phase, "front"
+
+
+def plant_foot_moving_in_stance(problem, v):
+    k = 2
+    h = problem.duration / problem.n_intervals
+    foot_vel, foot_pos = v.foot_vel.copy(), v.foot_pos.copy()
+    foot_vel[k, HIND, 1] = 0.01  # lifts while in stance (vertical motion leaves the torque unchanged)
+    foot_pos[k + 1:, HIND, 1] += 0.01 * h
+    return v._replace(foot_vel=foot_vel, foot_pos=foot_pos), "contact", k, "hind"
+
+
+def plant_foot_below_ground(problem, v):
+    foot_pos = v.foot_pos.copy()
+    foot_pos[:, HIND, 1] = -0.01
+    return v._replace(foot_pos=foot_pos), "terrain", 0, "hind"
+
+
+def plant_box_violated(problem, v):
+    foot_pos = v.foot_pos.copy()
+    foot_pos[:, FRONT, 0] += 0.2  # both feet spread symmetrically: torque stays zero
+    foot_pos[:, HIND, 0] -= 0.2
+    return v._replace(foot_pos=foot_pos), "kinematics", 0, None
+
+
+def plant_friction_exceeded(problem, v):
+    force = v.force.copy()
+    push = 0.8 * problem.body_weight / 2  # mu = 0.4 allows only half of this
+    force[:, FRONT, 0], force[:, HIND, 0] = push, -push  # no net force, no net torque
+    return v._replace(force=force), "friction", 0, None
+
+
+def plant_dynamics_broken(problem, v):
+    body = v.body.copy()
+    body[3, 3] = 0.05
+    return v._replace(body=body), "body_dynamics", 2, None
+
+
+def plant_fractional_contact(problem, v):
+    contact = v.contact.copy()
+    contact[0, HIND] = 0.5
+    return v._replace(contact=contact), "contact", 0, "hind"
+
+
+PLANTS = [plant_force_in_swing, plant_foot_moving_in_stance, plant_foot_below_ground, plant_box_violated,
+          plant_friction_exceeded, plant_dynamics_broken, plant_fractional_contact]
+
+
+@pytest.mark.parametrize("plant", PLANTS, ids=lambda f: f.__name__.removeprefix("plant_"))
+def test_verifier_names_the_group_of_a_planted_violation(stand, plant):
+    cfg, problem = stand
+    v, group, knot, foot = plant(problem, standing_variables(problem))
+    result = verify(plan_of(cfg, problem, v))
+    assert not result.ok
+    assert result.failed_groups == [group]
+    check = result.groups[group]
+    assert check.knot == knot
+    if foot is not None:
+        assert check.foot == foot
+
+
+def test_plan_file_round_trip_and_the_verify_command(stand, tmp_path, capsys):
+    cfg, problem = stand
+    v = standing_variables(problem)
+    path = save_plan(tmp_path / "plan.json", plan_of(cfg, problem, v))
+    data = json.loads(path.read_text())
+    assert data["format"] == "cheetah-plan/1"
+    assert len(data["t"]) == problem.n_knots and len(data["phase_durations"]) == problem.n_phases
+    assert set(data["front"]) == {"px", "py", "vx", "vy", "fx", "fy", "contact"}
+    loaded = load_plan(path)
+    assert all(np.array_equal(a, b) for a, b in zip(loaded.variables, v))
+    assert cli_main(["verify", str(path)]) == 0
+    assert cli_main(["verify", str(path), "--json"]) == 0
+    bad, *_ = plant_foot_below_ground(problem, v)
+    bad_path = save_plan(tmp_path / "bad.json", plan_of(cfg, problem, bad))
+    capsys.readouterr()
+    assert cli_main(["verify", str(bad_path), "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["terrain"]["foot"] == "hind" and report["terrain"]["max_violation"] == pytest.approx(0.01)
+
+
+def test_a_tampered_time_axis_fails_timing(stand, tmp_path):
+    cfg, problem = stand
+    path = save_plan(tmp_path / "plan.json", plan_of(cfg, problem, standing_variables(problem)))
+    data = json.loads(path.read_text())
+    data["t"][-1] += 0.1
+    result = verify(Plan.from_dict(data))
+    assert result.failed_groups == ["timing"]
+
+
+def test_run_solver_downgrades_a_claim_the_verifier_rejects(config_factory, monkeypatch):
+    import dataclasses
+
+    from cheetah_jax import solvers
+    from cheetah_jax.program import initial_guess
+
+    def overconfident(problem, cfg, start=None):
+        return solvers.SolverOutput(initial_guess(problem), Status.OPTIMAL, None, {"note": "claims too much"})
+
+    monkeypatch.setitem(solvers.SOLVERS, "overconfident", "tests:overconfident")
+    monkeypatch.setattr(solvers, "get_solver", lambda name: overconfident)
+    cfg = config_factory()
+    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, name="overconfident"))
+    plan = solvers.run_solver(cfg)
+    assert plan.status == Status.FAILED_VERIFICATION.value
+    assert plan.solver["claimed_status"] == "optimal"
+    assert plan.solver["verification"]["ok"] is False
+    assert plan.objective is not None
