@@ -57,23 +57,22 @@ class PlanTrajectory:
 
 
 def trajectory_from_plan(plan) -> PlanTrajectory:
-    """Knot arrays of a `cheetah_jax.plan.Plan`."""
-    from cheetah_jax.program import NUMPY, contact_per_knot
+    """Knot arrays of a `cheetah_jax.plan.Plan` (which must hold a trajectory)."""
+    from cheetah_jax.config import ConfigError
+    from cheetah_jax.program import contact_per_knot
 
-    problem = plan.problem()
+    if plan.variables is None:
+        raise ConfigError(f"the plan has no trajectory (status {plan.status}): make a feasible plan first")
     v = plan.variables
-    durations = np.asarray(v.durations, dtype=float)
-    steps = np.repeat(durations / problem.knots_per_phase, problem.knots_per_phase)
-    contact = np.asarray(contact_per_knot(problem, np.asarray(v.contact), NUMPY), dtype=float)
-    robot = plan.config["robot"]
+    contact = contact_per_knot(plan.problem(), np.asarray(v.contact, dtype=float))
     return PlanTrajectory(
-        t=np.concatenate([[0.0], np.cumsum(steps)]),
+        t=np.asarray(plan.knot_times(), dtype=float),
         body=np.asarray(v.body, dtype=float),
         foot_pos=np.asarray(v.foot_pos, dtype=float),
         foot_vel=np.asarray(v.foot_vel, dtype=float),
         force=np.asarray(v.force, dtype=float),
-        contact=np.round(contact),
-        com_offset=np.asarray(robot["com_offset"], dtype=float),
+        contact=np.round(np.asarray(contact, dtype=float)),
+        com_offset=np.asarray(plan.config["robot"]["com_offset"], dtype=float),
         periodic=plan.config["task"]["kind"] == "periodic",
     )
 

@@ -33,6 +33,14 @@ class TuningOptions:
     kp_pitch: tuple[float, float] = (-150.0, 150.0)  # N m / rad
     kd_pitch: tuple[float, float] = (-15.0, 15.0)  # N m s / rad
 
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.candidates < 1 or self.batch < 1:
+            raise ConfigError("tuning.candidates and tuning.batch must be >= 1")
+        if min(self.kp_scale + self.kd_scale) <= 0:
+            raise ConfigError("tuning.kp_scale and tuning.kd_scale must be positive (log-uniform ranges)")
+
 
 def draw_candidates(base: Gains, options: TuningOptions) -> Gains:
     """`options.candidates` gain sets stacked on a leading axis; row 0 is `base`."""
