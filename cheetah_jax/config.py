@@ -306,6 +306,10 @@ def _coerce(tp: Any, value: Any, key: str) -> Any:
         return tuple(_coerce(t, v, f"{key}[{i}]") for i, (t, v) in enumerate(zip(items, value)))
     if dataclasses.is_dataclass(tp):
         return load_section(tp, value, key)
+    if tp is dict or origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} must be a table, got {type(value).__name__} {value!r}")
+        return _deep_copy(value)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{key} must be a number, got {type(value).__name__} {value!r}")

@@ -1,0 +1,65 @@
+"""``cheetah-jax run CONFIG [--quick] [--resume RUN_DIR]``: run an experiment described entirely by a config.
+
+The config's ``[experiment]`` table names its ``kind``: the experiment code is ``experiments/<kind>.py``, which
+provides ``load(raw, quick) -> typed config`` (raising ConfigError on bad input) and ``run(cfg, run_dir) -> int``.
+Every run gets a fresh ``results/<name>/<run-id>/`` (``<name>-quick`` for ``--quick``) holding the resolved
+config and provenance (versions, git revision); an earlier run is never overwritten. ``--resume RUN_DIR``
+continues an interrupted run in place, keeping its finished cells, provided the config is unchanged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+from cheetah_jax.config import ConfigError, config_to_dict, load_toml
+from cheetah_jax.io import new_run_dir, provenance, write_json
+
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
+
+
+def load_experiment_module(kind: str):
+    path = EXPERIMENTS_DIR / f"{kind}.py"
+    if not path.is_file():
+        known = sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.py") if not p.stem.startswith("_"))
+        raise ConfigError(f"experiment.kind = '{kind}': there is no experiments/{kind}.py; known kinds: {known}")
+    spec = importlib.util.spec_from_file_location(f"cheetah_experiments.{kind}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="experiment config, e.g. configs/compare.toml")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes and time limits (seconds, for tests)")
+    parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue an interrupted run in place")
+    parser.add_argument("--results", type=Path, default=Path("results"), help="results root (default results/)")
+
+
+def main(args: argparse.Namespace) -> int:
+    raw = load_toml(args.config)
+    kind = raw.get("experiment", {}).get("kind")
+    if not isinstance(kind, str):
+        raise ConfigError(f"{args.config}: [experiment] needs kind = \"<name of a file in experiments/>\"")
+    module = load_experiment_module(kind)
+    cfg = module.load(raw, quick=args.quick)
+    resolved = {"source": str(args.config), "quick": args.quick, "config": config_to_dict(cfg)}
+    if args.resume:
+        run_dir = args.resume
+        previous = run_dir / "config.json"
+        if not previous.is_file():
+            raise ConfigError(f"--resume {run_dir}: not a run directory (no config.json)")
+        if json.loads(previous.read_text())["config"] != json.loads(json.dumps(resolved["config"])):
+            raise ConfigError(f"--resume {run_dir}: the config changed since that run; start a new run instead")
+    else:
+        run_dir = new_run_dir(args.results, cfg.experiment.name + ("-quick" if args.quick else ""))
+        write_json(run_dir / "config.json", resolved)
+    write_json(run_dir / "provenance.json", provenance())
+    print(f"run directory: {run_dir}", flush=True)
+    status = module.run(cfg, run_dir)
+    print(f"report: {run_dir / 'summary.md'}")
+    return status

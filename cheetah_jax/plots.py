@@ -1,0 +1,198 @@
+"""Pictures of plans: trajectories, forces and a contact Gantt chart; a stick-figure GIF; solver bounds.
+
+All functions write a file and return its path; they use matplotlib's non-interactive Agg backend.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from cheetah_jax.io import atomic_write_bytes  # noqa: E402
+from cheetah_jax.plan import Plan  # noqa: E402
+from cheetah_jax.program import FEET, contact_per_knot  # noqa: E402
+
+FOOT_COLORS = {"front": "tab:red", "hind": "tab:blue"}
+
+
+def _save(fig, path: str | Path, **kwargs) -> Path:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", bbox_inches="tight", **kwargs)
+    plt.close(fig)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def contact_segments(times: np.ndarray, contact: np.ndarray) -> list[tuple[float, float]]:
+    """(start, length) of every stance interval of one foot; interval k is in stance when knot k is."""
+    segments, start = [], None
+    for k in range(len(times) - 1):
+        if contact[k] > 0.5 and start is None:
+            start = times[k]
+        if contact[k] <= 0.5 and start is not None:
+            segments.append((start, times[k] - start))
+            start = None
+    if start is not None:
+        segments.append((start, times[-1] - start))
+    return segments
+
+
+def _plan_arrays(plan: Plan):
+    problem = plan.problem()
+    v = plan.variables
+    return problem, v, plan.knot_times(), contact_per_knot(problem, np.asarray(v.contact))
+
+
+def draw_gantt(ax, times, contact, label_prefix=""):
+    for row, foot in enumerate(FEET):
+        ax.broken_barh(contact_segments(times, contact[:, row]), (row - 0.35, 0.7), color=FOOT_COLORS[foot],
+                       alpha=0.8)
+    ax.set_yticks(range(len(FEET)), [f"{label_prefix}{foot}" for foot in FEET])
+    ax.set_ylim(-0.6, len(FEET) - 0.4)
+
+
+def plot_plan(plan: Plan, path: str | Path, title: str | None = None) -> Path:
+    problem, v, t, contact = _plan_arrays(plan)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True, gridspec_kw={"height_ratios": [2, 2, 2, 1]})
+    ax = axes[0]
+    ax.plot(t, v.body[:, 0], label="x (m)")
+    ax.plot(t, v.body[:, 1], label="y (m)")
+    ax.plot(t, v.body[:, 2], label="pitch (rad, nose up +)")
+    ax.plot(t, v.body[:, 3], "--", label="vx (m/s)")
+    ax.set_ylabel("body")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
+    ax = axes[1]
+    for i, foot in enumerate(FEET):
+        clearance = v.foot_pos[:, i, 1] - problem.terrain.height(v.foot_pos[:, i, 0], np)
+        ax.plot(t, clearance, color=FOOT_COLORS[foot], label=f"{foot} height above ground")
+        ax.plot(t, v.foot_pos[:, i, 0] - v.body[:, 0], ":", color=FOOT_COLORS[foot], label=f"{foot} x - body x")
+    ax.set_ylabel("feet (m)")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
+    ax = axes[2]
+    weight = problem.body_weight
+    for i, foot in enumerate(FEET):
+        ax.plot(t, v.force[:, i, 1] / weight, color=FOOT_COLORS[foot], label=f"{foot} Fy")
+        ax.plot(t, v.force[:, i, 0] / weight, "--", color=FOOT_COLORS[foot], label=f"{foot} Fx")
+    ax.set_ylabel("force (body weights)")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
+    draw_gantt(axes[3], t, contact)
+    axes[3].set_xlabel("time (s)")
+    axes[3].set_title("stance", fontsize=9)
+    for boundary in np.cumsum(v.durations)[:-1]:
+        for ax in axes:
+            ax.axvline(boundary, color="0.7", lw=0.8, zorder=0)
+    cost = "-" if plan.objective is None else f"{plan.objective:.4g}"
+    fig.suptitle(title or f"{plan.solver.get('name', '?')}: {plan.status}, cost {cost}")
+    return _save(fig, path, dpi=110)
+
+
+def stick_figure(problem, body_state, feet) -> tuple[np.ndarray, list[np.ndarray]]:
+    """World coordinates of the torso (hind hip -> front hip) and of each leg (hip -> foot)."""
+    x, y, theta = body_state[:3]
+    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    hips = np.asarray(problem.hip) @ rot.T + [x, y]
+    torso = np.array([hips[1], hips[0]])
+    legs = [np.array([hips[i], feet[i]]) for i in range(2)]
+    return torso, legs
+
+
+def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) -> Path:
+    """A stick-figure GIF of the plan on its terrain (periodic plans can be shown ``repeats`` times)."""
+    from PIL import Image
+
+    problem, v, t, contact = _plan_arrays(plan)
+    shift = float(problem.travel) if problem.task_kind == "periodic" else 0.0
+    x_min = float(v.foot_pos[:, :, 0].min()) - 0.3
+    x_max = float(v.foot_pos[:, :, 0].max()) + 0.3 + shift * (repeats - 1)
+    ground_x = np.linspace(x_min, x_max, 50)
+    frames = []
+    scale = 0.3 / problem.body_weight
+    for cycle in range(repeats):
+        for k in range(problem.n_knots - (1 if cycle < repeats - 1 else 0)):
+            offset = np.array([cycle * shift, 0.0])
+            body = v.body[k].copy()
+            body[:2] += offset
+            feet = v.foot_pos[k] + offset
+            torso, legs = stick_figure(problem, body, feet)
+            fig, ax = plt.subplots(figsize=(6, 2.8))
+            ax.fill_between(ground_x, problem.terrain.height(ground_x, np), -0.2, color="0.85")
+            ax.plot(*torso.T, color="k", lw=4)
+            ax.plot(*body[:2], "o", color="k")
+            for i, foot in enumerate(FEET):
+                stance = contact[k, i] > 0.5
+                ax.plot(*legs[i].T, color=FOOT_COLORS[foot], lw=2.5)
+                ax.plot(*feet[i], "o" if stance else "s", color=FOOT_COLORS[foot], ms=6,
+                        mfc=FOOT_COLORS[foot] if stance else "white")
+                ax.arrow(*feet[i], *(v.force[k, i] * scale), color="tab:green", width=0.004,
+                         length_includes_head=True)
+            ax.set_xlim(x_min, x_max)
+            ax.set_ylim(-0.2, float(v.body[:, 1].max()) + 0.4)
+            ax.set_aspect("equal")
+            ax.set_title(f"t = {t[k] + cycle * problem.duration:.2f} s   (green: ground force, filled foot: stance)",
+                         fontsize=8)
+            buffer = io.BytesIO()
+            fig.savefig(buffer, format="png", dpi=80)
+            plt.close(fig)
+            frames.append(Image.open(io.BytesIO(buffer.getvalue())).convert("P", palette=Image.ADAPTIVE))
+    out = io.BytesIO()
+    frames[0].save(out, format="GIF", save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    return atomic_write_bytes(path, out.getvalue())
+
+
+def plot_bounds(panels: Sequence[dict], path: str | Path) -> Path:
+    """SCIP's primal and dual bounds over time, one panel per task, with relaxed plans marked.
+
+    Each panel: {"title", "history": [(time, primal, dual), ...], "marks": [(label, time, cost), ...]}.
+    """
+    cols = min(3, max(1, len(panels)))
+    rows = int(np.ceil(len(panels) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
+    for ax, panel in zip(axes.ravel(), panels):
+        history = np.array([[np.nan if x is None else x for x in row] for row in panel.get("history", [])],
+                           dtype=float).reshape(-1, 3)
+        if len(history):
+            ax.step(history[:, 0], history[:, 1], where="post", color="tab:red", label="SCIP primal (incumbent)")
+            ax.step(history[:, 0], history[:, 2], where="post", color="tab:blue", label="SCIP dual bound")
+        for label, time_s, cost in panel.get("marks", []):
+            if cost is not None and time_s is not None:
+                ax.plot(time_s, cost, "*", ms=12, label=f"{label} ({time_s:.2g} s)")
+        ax.set_xscale("symlog", linthresh=0.1)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("cost")
+        ax.set_title(panel["title"], fontsize=10)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis("off")
+    fig.tight_layout()
+    return _save(fig, path, dpi=110)
+
+
+def plot_overlay(plans: Sequence[Plan], labels: Sequence[str], path: str | Path) -> Path:
+    """Two (or more) plans on the same axes: body, foot heights, vertical forces and contact schedules."""
+    fig, axes = plt.subplots(3 + len(plans), 1, figsize=(8, 7 + 0.9 * len(plans)), sharex=True,
+                             gridspec_kw={"height_ratios": [2, 2, 2] + [1] * len(plans)})
+    styles = ["-", "--", ":", "-."]
+    for j, (plan, label) in enumerate(zip(plans, labels)):
+        problem, v, t, contact = _plan_arrays(plan)
+        style = styles[j % len(styles)]
+        axes[0].plot(t, v.body[:, 1], style, color="tab:green", label=f"{label} y")
+        axes[0].plot(t, v.body[:, 2], style, color="tab:purple", label=f"{label} pitch")
+        for i, foot in enumerate(FEET):
+            axes[1].plot(t, v.foot_pos[:, i, 1], style, color=FOOT_COLORS[foot], label=f"{label} {foot}")
+            axes[2].plot(t, v.force[:, i, 1] / problem.body_weight, style, color=FOOT_COLORS[foot],
+                         label=f"{label} {foot}")
+        draw_gantt(axes[3 + j], t, contact)
+        axes[3 + j].set_title(f"stance: {label}", fontsize=9)
+    axes[0].set_ylabel("body y (m), pitch (rad)")
+    axes[1].set_ylabel("foot y (m)")
+    axes[2].set_ylabel("Fy (body weights)")
+    for ax in axes[:3]:
+        ax.legend(fontsize=7, ncol=2)
+    axes[-1].set_xlabel("time (s)")
+    return _save(fig, path, dpi=110)
