@@ -11,17 +11,53 @@ from typing import Literal
 
 @dataclasses.dataclass(frozen=True)
 class ScipOptions:
-    pass
+    """SCIP (:mod:`cheetah_jax.solvers.scip`); time, gap, node limits and seed come from ``[solver]``."""
+
+    history_interval: float = 1.0  # s between dual-bound samples in the incumbent history (new incumbents always)
+    tighten_bounds: bool = True  # physics-tightened variable bounds (cheetah_jax.program.bounds.tighten_bounds)
+    tight_big_m: bool = True  # extra big-M rows with M from the tightened bounds (cheetah_jax.solvers.tightening)
+    objective_bound: bool = True  # impulse / Cauchy-Schwarz lower bound on the force cost
+    final_knot_dominance: bool = True  # Euler, non-periodic: fix the final knot's unused forces and foot velocities
+    partial_start: bool = True  # offer a rejected start's contact bits as a partial solution
+    feasibility_tol: float = 1e-7  # SCIP numerics/feastol (the verifier checks 1e-5 on scaled rows)
+    verbose: bool = False  # print SCIP's log
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.history_interval <= 0 or not 0 < self.feasibility_tol < 1e-4:
+            raise ConfigError("solver.scip.history_interval must be > 0 and solver.scip.feasibility_tol in (0, 1e-4)")
 
 
 @dataclasses.dataclass(frozen=True)
 class BonminOptions:
-    pass
+    """Bonmin through CasADi (:mod:`cheetah_jax.solvers.bonmin`): NLP branch-and-bound, local on the continuous part."""
+
+    algorithm: Literal["B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP"] = "B-BB"  # B-BB: NLP branch-and-bound
+    resolves_at_root: int = 0  # extra Ipopt solves from random starts at the root (nonconvexity heuristic)
+    resolves_at_node: int = 0  # the same at every node
+    verbose: bool = False  # print Bonmin's and Ipopt's logs
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.resolves_at_root < 0 or self.resolves_at_node < 0:
+            raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0")
 
 
 @dataclasses.dataclass(frozen=True)
 class EnumerateOptions:
-    pass
+    """Enumeration of every contact sequence (:mod:`cheetah_jax.solvers.enumerate`), one Ipopt NLP each."""
+
+    workers: int = 0  # worker processes, 0 = os.cpu_count()
+    max_sequences: int = 4096  # refuse (with a clear message) above this many sequences, i.e. 4^6
+    max_iter: int = 3000  # Ipopt iterations per sequence
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1:
+            raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences and max_iter >= 1")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,6 +28,10 @@ from typing import Any
 import numpy as np
 import pyscipopt
 
+from cheetah_jax import program
+from cheetah_jax.program import Kind
+from cheetah_jax.solvers import tightening
+from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.status import Status
 
 GUARANTEE = "global (spatial branch-and-bound: the dual bound is proven, the gap is a certificate)"
@@ -37,6 +41,7 @@ _LIMIT_STATUSES = frozenset({
     "restartlimit", "userinterrupt",
 })
 _INFINITY = 1e20
+BACKEND = program.object_backend(pyscipopt.sin, pyscipopt.cos, "scip")
 
 
 def map_status(scip_status: str, has_solution: bool) -> Status:
@@ -86,3 +91,125 @@ class IncumbentHistory(pyscipopt.Eventhdlr):
         self.rows.append({"time_s": round(now, 4), "primal": finite_or_none(primal), "dual": finite_or_none(dual),
                           "event": event})
         self._last_sample = now
+
+
+class ScipProgram:
+    """The SCIP model of a problem: one SCIP variable per layout entry, every residual row, the epigraph."""
+
+    def __init__(self, problem: program.Problem, options):
+        self.problem = problem
+        self.layout = program.Layout(problem)
+        self.model = pyscipopt.Model("cheetah")
+        lower, upper = tightening.solver_bounds(problem, options)
+        lo = self.layout.flatten(lower, program.NUMPY)
+        hi = self.layout.flatten(upper, program.NUMPY)
+        contact = self.layout.slices["contact"]
+        names = self.layout.names()
+        self.z = np.empty(self.layout.size, dtype=object)
+        for i in range(self.layout.size):
+            binary = contact.start <= i < contact.stop
+            self.z[i] = self.model.addVar(names[i], vtype="B" if binary else "C", lb=lo[i], ub=hi[i])
+        self.contact = contact
+        self.variables = self.layout.unflatten(self.z)
+        self.violated_constant_rows: list[str] = []
+        for group in program.CONSTRAINT_GROUPS:
+            self.add_rows(group.name, group.kind, group.residual(problem, self.variables, BACKEND))
+        for name, rows in tightening.extra_rows(problem, self.variables, lower, upper, options, BACKEND).items():
+            self.add_rows(name, Kind.INEQUALITY, rows)
+        self.epigraph = self.model.addVar("objective", lb=tightening.objective_lower_bound(problem, options), ub=None)
+        self.model.addCons(program.objective(problem, self.variables, BACKEND) <= self.epigraph, name="epigraph")
+        self.model.setObjective(self.epigraph, "minimize")
+
+    def add_rows(self, name: str, kind: Kind, rows: np.ndarray) -> None:
+        for index, row in enumerate(np.ravel(rows)):
+            if not isinstance(row, (pyscipopt.scip.Expr, pyscipopt.scip.GenExpr)):
+                # a row without variables (fixed by the problem's numbers) is checked here, not by SCIP
+                value = float(row)
+                if (abs(value) if kind is Kind.EQUALITY else value) > 1e-9:
+                    self.violated_constant_rows.append(f"{name}[{index}]")
+                continue
+            self.model.addCons(row == 0 if kind is Kind.EQUALITY else row <= 0, name=f"{name}[{index}]")
+
+    def values(self, sol) -> program.Variables:
+        z = np.array([self.model.getSolVal(sol, var) for var in self.z])
+        z[self.contact] = np.round(z[self.contact])  # binaries, integral within SCIP's tolerance
+        return self.layout.unflatten(z)
+
+    def offer_start(self, start, partial: bool) -> dict[str, Any]:
+        """Hand ``start`` to SCIP as a complete solution, else (if ``partial``) its contact bits alone."""
+        try:
+            v = program.Variables(*(np.asarray(part, dtype=float) for part in start.variables))
+            z = np.asarray(self.layout.flatten(v, program.NUMPY), float)
+        except (AttributeError, TypeError, ValueError) as exc:
+            return {"given": True, "accepted": False, "reason": f"start plan does not fit this problem: {exc}"}
+        if z.shape != (self.layout.size,):
+            return {"given": True, "accepted": False,
+                    "reason": f"start plan has {z.size} values, this problem {self.layout.size}"}
+        model = self.model
+        sol = model.createSol()
+        for var, value in zip(self.z, z):
+            model.setSolVal(sol, var, float(value))
+        model.setSolVal(sol, self.epigraph, float(program.objective(self.problem, v, program.NUMPY)))
+        if model.checkSol(sol, printreason=False, completely=True, original=True):
+            model.addSol(sol)
+            return {"given": True, "accepted": True, "mode": "complete solution",
+                    "objective": float(program.objective(self.problem, v, program.NUMPY))}
+        model.freeSol(sol)
+        if not partial:
+            return {"given": True, "accepted": False, "reason": "infeasible at SCIP's tolerances"}
+        sol = model.createPartialSol()
+        for var, value in zip(self.z[self.contact], z[self.contact]):
+            model.setSolVal(sol, var, float(round(value)))
+        model.addSol(sol)
+        return {"given": True, "accepted": False, "mode": "partial (contact bits only)",
+                "reason": "the complete start is infeasible at SCIP's tolerances; its rounded contact bits were "
+                          "passed to SCIP's completion heuristic"}
+
+
+def configure(model: pyscipopt.Model, solver_cfg, options) -> None:
+    model.setParam("limits/time", solver_cfg.time_limit)
+    model.setParam("limits/gap", solver_cfg.gap_limit)
+    model.setParam("limits/nodes", solver_cfg.node_limit)
+    model.setParam("randomization/randomseedshift", solver_cfg.seed)
+    model.setParam("numerics/feastol", options.feasibility_tol)
+    if not options.verbose:
+        model.hideOutput()
+
+
+def solve(problem: program.Problem, cfg, start=None):
+    from cheetah_jax.solvers import SolverOutput
+
+    options = cfg.solver.scip
+    tic = time.perf_counter()
+    scip = ScipProgram(problem, options)
+    model = scip.model
+    info: dict[str, Any] = {"guarantee": GUARANTEE, "build_time_s": time.perf_counter() - tic,
+                            "n_variables": model.getNVars(), "n_constraints": model.getNConss(),
+                            "tightening": tightening.describe(options)}
+    if scip.violated_constant_rows:
+        info["message"] = (f"rows without variables are violated ({', '.join(scip.violated_constant_rows[:3])}); "
+                           + infeasibility_message(problem))
+        return SolverOutput(None, Status.INFEASIBLE, None, info)
+    configure(model, cfg.solver, options)
+    info["start"] = scip.offer_start(start, options.partial_start) if start is not None else {"given": False}
+    history = IncumbentHistory(options.history_interval)
+    model.includeEventhdlr(history, "incumbent_history", "records primal and dual bounds over time")
+    try:
+        model.optimize()
+        scip_status = model.getStatus()
+    except Exception as exc:  # keep any incumbent SCIP already holds
+        scip_status = "error"
+        info |= {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+    has_solution = model.getNSols() > 0
+    history.record(model.getSolvingTime(), model.getPrimalbound(), model.getDualbound(), "final")
+    status = Status.ERROR if scip_status == "error" else map_status(scip_status, has_solution)
+    info |= {"scip_status": scip_status, "scip_time_s": model.getSolvingTime(), "nodes": model.getNNodes(),
+             "primal_bound": finite_or_none(model.getPrimalbound()),
+             "dual_bound": finite_or_none(model.getDualbound()),
+             "gap": finite_or_none(model.getGap()) if has_solution else None,
+             "n_solutions": model.getNSols(), "history": history.rows}
+    if status is Status.INFEASIBLE:
+        info["message"] = infeasibility_message(problem)
+    variables = scip.values(model.getBestSol()) if has_solution else None
+    objective = float(program.objective(problem, variables, program.NUMPY)) if has_solution else None
+    return SolverOutput(variables, status, objective, info)

@@ -1,0 +1,111 @@
+"""Formulation tightenings for the exact solvers: valid for every optimal plan, each one switchable.
+
+* ``tighten_bounds``: the per-knot bounds of :func:`cheetah_jax.program.bounds.tighten_bounds` instead of the
+  uniform physical ones.
+* ``tight_big_m``: the foot-height big-M row ``P_y - h(P_x) <= M (1 - c)`` once more with the knot's own
+  ``M_k = max P_y,k - min h`` from the (tightened) bounds, which is smaller than the program's uniform M, so the
+  relaxation at fractional c is tighter. The program's rows stay as they are (the verifier checks those).
+* ``final_knot_dominance`` (Euler, non-periodic tasks): the final knot's forces and foot velocities enter no
+  dynamics row (Euler uses rates at k < N) and carry zero cost weight, so fixing them to 0 (and, with per-knot
+  contacts, the final contact bits to 0) keeps an optimal plan: a dominance reduction, not a relaxation.
+* ``objective_bound``: a lower bound on the cost from the vertical impulse. Every task has vy(T) = vy(0), so the
+  dynamics give ``sum_k eta_k G_k = T`` with ``G_k = sum_i F_y,k^i / (m g)`` and ``eta_k`` the scheme's weight of
+  knot k in the step sums (Euler: ``eta_k = h_k``). By Cauchy-Schwarz over feet and knots the force cost
+  ``c0 sum_k w_k sum_i |F_k^i|^2 / (m g)^2 >= (c0 / 2) T^2 / sum_k eta_k^2 / w_k``, and the denominator is a convex
+  quadratic in the durations, largest at a vertex of ``{d_lo <= d <= d_hi, sum d = T}``; that constant bounds the
+  epigraph variable from below.
+
+No symmetry breaking is added: front and hind feet differ, and phases with equal contacts are not
+interchangeable (each phase has its own knots and duration), so the program has no exact symmetry to break;
+the one exact redundancy, the final knot, is the dominance above.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from cheetah_jax import program
+from cheetah_jax.program import bounds
+from cheetah_jax.program.cost import quadrature_weights
+
+SWITCHES = ("tighten_bounds", "tight_big_m", "final_knot_dominance", "objective_bound")
+
+
+def describe(options) -> dict[str, bool]:
+    return {name: bool(getattr(options, name)) for name in SWITCHES}
+
+
+def solver_bounds(problem: program.Problem, options) -> tuple[program.Variables, program.Variables]:
+    lower, upper = bounds.physical_bounds(problem)
+    if options.tighten_bounds:
+        lower, upper = bounds.tighten_bounds(problem, lower, upper)
+    if options.final_knot_dominance and final_knot_is_free(problem):
+        for part in ("force", "foot_vel"):
+            getattr(lower, part)[-1] = 0.0
+            getattr(upper, part)[-1] = 0.0
+        if problem.contact_per == "knot":
+            lower.contact[-1] = upper.contact[-1] = 0.0
+    return lower, upper
+
+
+def final_knot_is_free(problem: program.Problem) -> bool:
+    """Euler uses rates only at k < N and weighs knot N by 0; periodic tasks tie knot N to knot 0."""
+    return problem.scheme == "euler" and problem.task_kind != "periodic"
+
+
+def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Variables,
+               upper: program.Variables, options, xp) -> dict[str, np.ndarray]:
+    """Additional valid ``<= 0`` rows (scaled to O(1)), by name."""
+    if not options.tight_big_m:
+        return {}
+    px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
+    ground = np.minimum(problem.terrain.height(lower.foot_pos[..., 0], np),
+                        problem.terrain.height(upper.foot_pos[..., 0], np))
+    big_m = upper.foot_pos[..., 1] - ground  # (knots, feet)
+    useful = big_m < 0.99 * float(problem.big_m_height)
+    if not useful.any():
+        return {}
+    swing = 1.0 - program.contact_per_knot(problem, v.contact)
+    rows = (py - problem.terrain.height(px, xp)) / np.maximum(big_m, 1e-9) - swing
+    return {"tight_big_m_height": rows[useful]}
+
+
+def objective_lower_bound(problem: program.Problem, options) -> float:
+    """The impulse bound on the cost (0 when the switch is off)."""
+    if not options.objective_bound or problem.w_force == 0:
+        return 0.0
+    lower, upper = solver_bounds(problem, options)
+    d_lo, d_hi = lower.durations, upper.durations
+    weights = quadrature_weights(problem)
+    worst = max(_impulse_denominator(problem, d, weights) for d in duration_vertices(d_lo, d_hi, problem.duration))
+    return float(problem.w_force * problem.nominal_step * problem.duration ** 2 / (2 * worst))
+
+
+def duration_vertices(d_lo: np.ndarray, d_hi: np.ndarray, total: float):
+    """Vertices of {d_lo <= d <= d_hi, sum d = total}: every coordinate but one at a bound."""
+    n = d_lo.size
+    for free in range(n):
+        others = [p for p in range(n) if p != free]
+        for choice in itertools.product((0, 1), repeat=n - 1):
+            d = np.empty(n)
+            d[others] = np.where(choice, d_hi[others], d_lo[others])
+            d[free] = total - d[others].sum()
+            if d_lo[free] - 1e-12 <= d[free] <= d_hi[free] + 1e-12:
+                yield d
+
+
+def _impulse_denominator(problem: program.Problem, durations: np.ndarray, weights: np.ndarray) -> float:
+    """sum_k eta_k^2 / w_k for the scheme's impulse weights eta (the force at knot k enters with eta_k)."""
+    h = program.interval_steps(problem, durations)
+    eta = np.zeros(problem.n_knots)
+    if problem.scheme == "euler":
+        eta[:-1] = h
+    else:
+        eta[:-1] += h / 2
+        eta[1:] += h / 2
+    if np.any((weights == 0) & (eta > 0)):
+        return np.inf  # a knot pushes without cost: no bound
+    mask = weights > 0
+    return float((eta[mask] ** 2 / weights[mask]).sum())
