@@ -1,0 +1,161 @@
+"""Plan -> Brax bridge: kinematics against MuJoCo, IK round trip, retargeting, real Brax transitions."""
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+from cheetah_jax.brax_bridge import demos, kinematics as kin, quality, retarget, tracking
+from cheetah_jax.config import ConfigError
+from cheetah_jax.robot import brax_half_cheetah_xml
+
+MODEL = kin.load_model()
+STEPS = 60  # a short rollout: compile cost dominates
+DT = 0.05
+
+
+def hand_made_bound(speed=1.5, period=0.5, knots=40, height=0.45, lift=0.08, duty=0.4) -> retarget.PlanTrajectory:
+    """A periodic bound: each foot in stance for `duty` of the cycle, half a cycle apart, feet at their nominal
+    contact points; forces carry the weight in stance. Not dynamically exact: it only needs to be a plausible
+    reference to track."""
+    t = np.linspace(0.0, period, knots + 1)
+    body = np.zeros((knots + 1, 6))
+    body[:, 0], body[:, 1], body[:, 3] = speed * t, height, speed
+    foot_pos = np.zeros((knots + 1, 2, 2))
+    force, contact = np.zeros_like(foot_pos), np.zeros((knots + 1, 2))
+    stride = speed * duty * period
+    for foot, (leg, offset) in enumerate([("front", 0.5), ("back", 0.0)]):
+        nominal = kin.foot_tip(MODEL.leg(leg), np.zeros(3))[0] - MODEL.com_offset[0]
+        phase = (t / period + offset) % 1.0
+        stance = phase < duty
+        swing = np.clip((phase - duty) / (1 - duty), 0, 1)
+        rel = np.where(stance, nominal + stride / 2 - stride * phase / duty,
+                       nominal - stride / 2 + stride * (swing - np.sin(2 * np.pi * swing) / (2 * np.pi)))
+        foot_pos[:, foot, 0] = body[:, 0] + rel
+        foot_pos[:, foot, 1] = np.where(stance, 0.0, lift * 0.5 * (1 - np.cos(2 * np.pi * swing)))
+        force[:, foot, 1] = np.where(stance, MODEL.total_mass * 9.81 / (2 * duty), 0.0)
+        contact[:, foot] = stance
+    foot_vel = np.gradient(foot_pos, t, axis=0) * (1 - contact)[..., None]
+    return retarget.PlanTrajectory(t=t, body=body, foot_pos=foot_pos, foot_vel=foot_vel, force=force,
+                                   contact=contact, com_offset=MODEL.com_offset, periodic=True)
+
+
+def test_leg_kinematics_match_mujoco():
+    m = mujoco.MjModel.from_xml_path(str(brax_half_cheetah_xml()))
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        d.qpos[:] = rng.uniform(-0.6, 0.6, m.nq)
+        mujoco.mj_kinematics(m, d)
+        root = np.array([d.qpos[0], d.qpos[1] + MODEL.torso_height, d.qpos[2]])
+        for leg, geom in zip(MODEL.legs, ("bfoot", "ffoot")):
+            g = m.geom(geom).id
+            axis = d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g][1]
+            ends = np.array([(d.geom_xpos[g] + s * axis)[[0, 2]] for s in (1, -1)])
+            tip = kin.world_from_torso(root, kin.foot_tip(leg, d.qpos[list(leg.qpos_index)]))
+            assert np.min(np.linalg.norm(ends - tip, axis=1)) < 1e-12
+
+
+def test_tip_jacobian_matches_finite_differences():
+    leg = MODEL.leg("front")
+    q = np.array([0.2, -0.3, 0.1])
+    eps = 1e-6
+    numeric = np.stack([(kin.foot_tip(leg, q + eps * e) - kin.foot_tip(leg, q - eps * e)) / (2 * eps)
+                        for e in np.eye(3)], axis=-1)
+    np.testing.assert_allclose(kin.tip_jacobian(leg, q), numeric, atol=1e-8)
+
+
+@pytest.mark.parametrize("leg", MODEL.legs, ids=lambda leg: leg.name)
+def test_ik_round_trip_on_random_reachable_targets(leg):
+    rng = np.random.default_rng(1)
+    targets = kin.foot_tip(leg, rng.uniform(leg.lower, leg.upper, (500, 3)))
+    result = kin.inverse_kinematics(leg, targets)
+    assert result.reachable.all()
+    assert np.all((result.q >= leg.lower) & (result.q <= leg.upper))
+    np.testing.assert_allclose(kin.foot_tip(leg, result.q), targets, atol=1e-9)
+    assert result.error.max() < 1e-9
+
+
+def test_ik_flags_targets_out_of_reach():
+    leg = MODEL.leg("back")
+    result = kin.inverse_kinematics(leg, leg.hip + np.array([[0.0, -1.5], [0.9, 0.0]]))
+    assert not result.reachable.any()
+    assert np.all(result.error > 0.3)
+    assert np.all((result.q >= leg.lower) & (result.q <= leg.upper))
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return retarget.retarget(hand_made_bound(), STEPS, DT)
+
+
+def test_retarget_conventions_and_periodic_repeat(reference):
+    traj = hand_made_bound()
+    assert reference.reachable.all() and reference.ik_error.max() < 1e-9
+    np.testing.assert_allclose(reference.qpos[:, 2], -reference.body[:, 2])  # rooty = -theta
+    # torso origin + R(pitch) com_offset is the body point r
+    r = reference.qpos[:, [0, 1]] + [0.0, MODEL.torso_height] + kin.rotate(
+        reference.qpos[:, 2], np.broadcast_to(MODEL.com_offset, (STEPS + 1, 2)))
+    np.testing.assert_allclose(r, reference.body[:, :2], atol=1e-12)
+    cycle = round(traj.duration / DT)  # 10 steps
+    shifted = reference.qpos[cycle:] - reference.qpos[:-cycle]
+    np.testing.assert_allclose(shifted[:, 0], traj.cycle_shift, atol=1e-9)
+    np.testing.assert_allclose(shifted[:, 1:], 0.0, atol=1e-9)
+    # stance feet stay put and the planned contact point is where FK of the joints puts it
+    feet = quality.contact_points(reference.qpos, MODEL) + reference.qpos[:, None, [0, 1]] + [0.0, MODEL.torso_height]
+    np.testing.assert_allclose(feet, reference.foot, atol=1e-9)
+    np.testing.assert_allclose(reference.foot[:, :, 1][reference.contact == 1], 0.0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def episode(reference):
+    env = tracking.make_env()
+    gains = demos.ControllerOptions().gains()
+    state0 = tracking.initial_state(env, jax.random.PRNGKey(0))
+    out = tracking.make_tracker(env)(gains, tracking.targets(reference), state0)
+    return env, jax.tree.map(np.asarray, out)
+
+
+def test_short_demo_from_periodic_plan_moves_forward(episode, reference):
+    env, out = episode
+    assert out.obs.shape == (STEPS, 17) and out.actions.shape == (STEPS, 6) and out.rewards.shape == (STEPS,)
+    assert np.all(np.abs(out.actions) <= 1.0)
+    metrics = quality.episode_metrics(out.rewards, out.qpos, float(env.dt))
+    assert metrics["mean_speed"] > 0.3
+    assert not metrics["fell"]
+    assert metrics["return"] > 0.0
+
+
+def test_replayed_actions_reproduce_recorded_next_observations(episode):
+    env, out = episode
+
+    def replay(q, qd, action):
+        state = env.pipeline_init(q, qd)
+        return env._get_obs(env.pipeline_step(state, action))
+
+    next_obs = np.asarray(jax.jit(jax.vmap(replay))(out.qpos[:-1], out.qvel[:-1], out.actions))
+    np.testing.assert_allclose(next_obs, out.next_obs, atol=1e-4)
+    np.testing.assert_allclose(out.obs, np.concatenate([out.qpos[:-1, 1:], out.qvel[:-1]], axis=1), atol=1e-6)
+    np.testing.assert_allclose(out.obs[1:], out.next_obs[:-1])
+
+
+def test_demo_arrays_and_files(tmp_path, episode, reference):
+    _, out = episode
+    arrays = demos.demo_arrays(out, reference)
+    path = demos.save_npz(tmp_path / "demo.npz", arrays)
+    loaded = np.load(path)
+    assert loaded["qpos_ref"].shape == (STEPS, 9) and loaded["next_obs"].shape == (STEPS, 17)
+    assert loaded["truncations"][-1] == 1 and loaded["truncations"][:-1].sum() == 0
+
+
+def test_demos_config_errors_name_the_key(tmp_path):
+    bad = tmp_path / "demos.toml"
+    bad.write_text('[demos]\nstart = "sideways"\n[[plan]]\nname = "a"\nfile = "p.json"\n')
+    with pytest.raises(ConfigError, match="demos.start"):
+        demos.load_demos_config(bad)
+    bad.write_text('[controler]\nkp = 1\n')
+    with pytest.raises(ConfigError, match="controler"):
+        demos.load_demos_config(bad)
+    bad.write_text('[demos]\nsteps = 10\n')
+    with pytest.raises(ConfigError, match="plan"):
+        demos.load_demos_config(bad)
