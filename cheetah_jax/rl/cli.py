@@ -16,8 +16,11 @@ def add_arguments_train(parser: argparse.ArgumentParser) -> None:
 
 def main_train(args: argparse.Namespace) -> int:
     from cheetah_jax.rl.train import load_train_config, train
+    from cheetah_jax.rl.vecenv import enable_compilation_cache
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    enable_compilation_cache()
+    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
     cfg = load_train_config(args.config, args.overrides)
     progress = train(cfg)
     last = progress["evaluations"][-1]
@@ -39,7 +42,9 @@ def add_arguments_evaluate(parser: argparse.ArgumentParser) -> None:
 def main_evaluate(args: argparse.Namespace) -> int:
     from cheetah_jax.io import provenance, write_json
     from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, render_rollout, run_episodes
+    from cheetah_jax.rl.vecenv import enable_compilation_cache
 
+    enable_compilation_cache()
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is impossible: it must be >= 1")
     model, stats = load_policy(args.policy)

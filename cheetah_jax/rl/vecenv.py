@@ -19,6 +19,7 @@ Seeding: ``BraxVecEnv(seed=s)`` or ``venv.seed(s)`` followed by ``reset()`` star
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -32,6 +33,12 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 ENV_NAME = "halfcheetah"
 BACKEND = "generalized"
 MAX_EPISODE_STEPS = 1000
+
+
+def enable_compilation_cache(path: str | Path = Path.home() / ".cache" / "cheetah_jax" / "jax") -> None:
+    """Keep compiled XLA programs on disk: later processes skip the half-minute Brax compiles."""
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def make_brax_env(env_name: str = ENV_NAME, backend: str = BACKEND) -> envs.Env:
@@ -104,7 +111,7 @@ class BraxVecEnv(VecEnv):
         self._state = self._reset(self._next_keys())
         self.episode_steps[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return np.array(self._state.obs)
+        return np.array(self._state.obs, dtype=np.float32)
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
@@ -114,8 +121,8 @@ class BraxVecEnv(VecEnv):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         self._state = self._step(self._state, self._actions)
-        obs = np.array(self._state.obs)
-        rewards = np.array(self._state.reward)
+        obs = np.array(self._state.obs, dtype=np.float32)
+        rewards = np.array(self._state.reward, dtype=np.float32)
         x_velocity = np.array(self._state.metrics["x_velocity"])
         self.episode_steps += 1
         dones = self.episode_steps >= self.max_episode_steps
@@ -125,7 +132,7 @@ class BraxVecEnv(VecEnv):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = True
             self._state = self._reset_where(self._state, jnp.asarray(dones), self._next_keys())
-            obs = np.array(self._state.obs)
+            obs = np.array(self._state.obs, dtype=np.float32)
             self.episode_steps[dones] = 0
         return obs, rewards, dones, infos
 
