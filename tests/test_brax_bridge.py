@@ -126,26 +126,28 @@ def test_short_demo_from_periodic_plan_moves_forward(episode, reference):
     assert metrics["return"] > 0.0
 
 
-def test_replayed_actions_reproduce_recorded_next_observations(episode):
+def test_replayed_actions_reproduce_recorded_next_observations(episode, reference):
     env, out = episode
+    arrays = demos.demo_arrays(jax.tree.map(lambda a: a[None], out), reference)
 
     def replay(q, qd, action):
         state = env.pipeline_init(q, qd)
         return env._get_obs(env.pipeline_step(state, action))
 
-    next_obs = np.asarray(jax.jit(jax.vmap(replay))(out.qpos[:-1], out.qvel[:-1], out.actions))
-    np.testing.assert_allclose(next_obs, out.next_obs, atol=1e-4)
-    np.testing.assert_allclose(out.obs, np.concatenate([out.qpos[:-1, 1:], out.qvel[:-1]], axis=1), atol=1e-6)
-    np.testing.assert_allclose(out.obs[1:], out.next_obs[:-1])
+    next_obs = np.asarray(jax.jit(jax.vmap(replay))(arrays["qpos"], arrays["qvel"], arrays["actions"]))
+    np.testing.assert_allclose(next_obs, arrays["next_obs"], atol=1e-4)
+    np.testing.assert_allclose(arrays["obs"], np.concatenate([arrays["qpos"][:, 1:], arrays["qvel"]], axis=1))
+    np.testing.assert_allclose(arrays["obs"][1:], arrays["next_obs"][:-1])
 
 
-def test_demo_arrays_and_files(tmp_path, episode, reference):
+def test_demo_files_hold_concatenated_episodes(tmp_path, episode, reference):
     _, out = episode
-    arrays = demos.demo_arrays(out, reference)
-    path = demos.save_npz(tmp_path / "demo.npz", arrays)
+    two = jax.tree.map(lambda a: np.stack([a, a]), out)
+    path = demos.save_npz(tmp_path / "demo.npz", demos.demo_arrays(two, reference))
     loaded = np.load(path)
-    assert loaded["qpos_ref"].shape == (STEPS, 9) and loaded["next_obs"].shape == (STEPS, 17)
-    assert loaded["truncations"][-1] == 1 and loaded["truncations"][:-1].sum() == 0
+    assert loaded["qpos_ref"].shape == (2 * STEPS, 9) and loaded["next_obs"].shape == (2 * STEPS, 17)
+    np.testing.assert_array_equal(np.flatnonzero(loaded["truncations"]), [STEPS - 1, 2 * STEPS - 1])
+    np.testing.assert_array_equal(loaded["next_qpos"][STEPS - 1], out.qpos[-1])
 
 
 def test_demos_config_errors_name_the_key(tmp_path):

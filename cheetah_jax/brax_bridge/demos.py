@@ -31,13 +31,16 @@ START_KINDS = ("reset", "reference")
 class DemoRunOptions:
     output: str = "results/demos"  # directory of the demonstrations and the quality table
     steps: int = 1000  # env steps per episode (Brax half-cheetah episodes are 1000 steps)
-    seed: int = 0  # PRNG seed of the env reset and of the random-action baseline
+    seed: int = 0  # episode i starts from the env reset with PRNG seed seed + i (baselines too)
+    episodes: int = 4  # tracked episodes recorded per plan
     start: str = "reset"  # "reset": seeded standard Brax reset; "reference": the reference's first state
     tune: bool = True  # random search over gains (see [tuning]); False records the [controller] gains
 
     def validate(self) -> None:
         if self.steps < 2:
             raise ConfigError(f"demos.steps = {self.steps}: use at least 2 steps (1000 is a Brax episode)")
+        if self.episodes < 1:
+            raise ConfigError(f"demos.episodes = {self.episodes}: record at least 1 episode per plan")
         if self.start not in START_KINDS:
             raise ConfigError(f"demos.start = '{self.start}': choose one of {list(START_KINDS)}")
 
@@ -111,102 +114,167 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
 
 
 def demo_arrays(out: tracking.Rollout, ref: retarget.Reference) -> dict[str, np.ndarray]:
-    steps = out.rewards.shape[0]
-    truncations = np.zeros(steps, np.float32)
-    truncations[-1] = 1.0  # the episode ends by the time limit
+    """Episodes (E, T, ...) flattened to (E T, ...) transitions; states before/after each step; its target."""
+    episodes, steps = out.rewards.shape
+
+    def flat(a):
+        a = np.asarray(a)
+        return a.reshape((episodes * steps,) + a.shape[2:])
+
+    truncations = np.zeros((episodes, steps), np.float32)
+    truncations[:, -1] = 1.0  # every episode ends by the time limit
+    qpos, qvel = np.asarray(out.qpos), np.asarray(out.qvel)
     return {
-        "obs": np.asarray(out.obs), "actions": np.asarray(out.actions), "rewards": np.asarray(out.rewards),
-        "next_obs": np.asarray(out.next_obs), "dones": np.asarray(out.dones), "truncations": truncations,
-        "qpos": np.asarray(out.qpos), "qvel": np.asarray(out.qvel),
-        "qpos_ref": ref.qpos[1:].astype(np.float32), "qvel_ref": ref.qvel[1:].astype(np.float32),
+        "obs": flat(out.obs), "actions": flat(out.actions), "rewards": flat(out.rewards),
+        "next_obs": flat(out.next_obs), "dones": flat(out.dones), "truncations": truncations.ravel(),
+        "qpos": flat(qpos[:, :-1]), "qvel": flat(qvel[:, :-1]),
+        "next_qpos": flat(qpos[:, 1:]), "next_qvel": flat(qvel[:, 1:]),
+        "qpos_ref": np.tile(ref.qpos[1:], (episodes, 1)).astype(np.float32),
+        "qvel_ref": np.tile(ref.qvel[1:], (episodes, 1)).astype(np.float32),
     }
 
 
 class DemoRecorder:
-    """One env and its jitted rollouts, shared by every plan of a run."""
+    """One env and its jitted rollouts, shared by every plan of a run; episode i starts from seed + i."""
 
-    def __init__(self, steps: int, seed: int, start: str):
+    def __init__(self, steps: int, seed: int, episodes: int, start: str):
         self.env = tracking.make_env()
         self.dt = float(self.env.dt)
-        self.steps, self.seed, self.start = steps, seed, start
+        self.steps, self.start = steps, start
+        self.keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(episodes)])
         self.track = tracking.make_tracker(self.env)
-        self.open_loop = tracking.make_open_loop(self.env)
+        self._track_all = jax.jit(jax.vmap(self.track, in_axes=(None, None, 0)))
+        self._open_loop_all = jax.jit(jax.vmap(tracking.make_open_loop(self.env)))
         self.model = kin.load_model()
 
     def reference(self, plan_traj: retarget.PlanTrajectory) -> retarget.Reference:
         return retarget.retarget(plan_traj, self.steps, self.dt, self.model)
 
-    def state0(self, ref: retarget.Reference | None = None):
-        key = jax.random.PRNGKey(self.seed)
+    def initial_states(self, ref: retarget.Reference | None = None):
+        """Batched start states: seeded resets, or the reference's first state plus the same reset noise."""
         if self.start == "reference" and ref is not None:
-            return tracking.initial_state(self.env, key, ref.qpos[0], ref.qvel[0])
-        return tracking.initial_state(self.env, key)
+            return jax.vmap(lambda k: tracking.initial_state(self.env, k, ref.qpos[0], ref.qvel[0]))(self.keys)
+        return jax.vmap(lambda k: tracking.initial_state(self.env, k))(self.keys)
+
+    def first_state(self, ref: retarget.Reference):
+        return jax.tree.map(lambda a: a[0], self.initial_states(ref))
 
     def record(self, ref: retarget.Reference, gains: tracking.Gains) -> tracking.Rollout:
-        return self.track(gains, tracking.targets(ref, self.model), self.state0(ref))
+        return self._track_all(gains, tracking.targets(ref, self.model), self.initial_states(ref))
 
     def baselines(self) -> dict[str, tracking.Rollout]:
-        zero = jnp.zeros((self.steps, 6))
-        rand = jax.random.uniform(jax.random.PRNGKey(self.seed + 1), (self.steps, 6), minval=-1.0, maxval=1.0)
-        return {name: self.open_loop(a, self.state0()) for name, a in (("zero_action", zero), ("random_action", rand))}
+        shape = (self.keys.shape[0], self.steps, 6)
+        rand = jax.random.uniform(jax.random.fold_in(self.keys[0], 1), shape, minval=-1.0, maxval=1.0)
+        return {name: self._open_loop_all(a, self.initial_states())
+                for name, a in (("zero_action", jnp.zeros(shape)), ("random_action", rand))}
+
+
+def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: retarget.Reference | None = None) -> dict:
+    """Per-episode metrics and their summary (mean return and speed, worst return, any fall)."""
+    rewards, qpos = np.asarray(out.rewards), np.asarray(out.qpos)
+    episodes = [quality.episode_metrics(r, q, dt, model) for r, q in zip(rewards, qpos)]
+    if ref is not None:
+        for metrics, q in zip(episodes, qpos):
+            metrics["tracking"] = quality.tracking_metrics(q, ref, model)
+    returns = [e["return"] for e in episodes]
+    return {
+        "return": float(np.mean(returns)), "return_min": float(np.min(returns)), "return_std": float(np.std(returns)),
+        "mean_speed": float(np.mean([e["mean_speed"] for e in episodes])),
+        "fell": any(e["fell"] for e in episodes), "falls": sum(e["fell"] for e in episodes),
+        "episodes": episodes,
+    }
 
 
 def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> dict:
-    """Retarget, tune, record and save one plan's demonstration; returns its metadata."""
+    """Retarget, tune, record and save one plan's demonstrations; returns their metadata."""
     from cheetah_jax.io import provenance, write_json
     from cheetah_jax.plan import load_plan
     from cheetah_jax.verify import verify
 
     plan = load_plan(source.file)
-    check = verify(plan)
-    if not check.ok:
+    if not verify(plan).ok:
         raise ConfigError(f"plan '{source.file}' fails the verifier (status {plan.status}): make a feasible plan first")
     traj = retarget.trajectory_from_plan(plan)
     ref = recorder.reference(traj)
     gains = cfg.controller.gains()
     if cfg.demos.tune:
         tgt = tracking.targets(ref, recorder.model)
-        gains, _ = tuning.tune(recorder.track, gains, tgt, recorder.state0(ref), recorder.dt, cfg.tuning, recorder.model)
+        gains, _ = tuning.tune(recorder.track, gains, tgt, recorder.first_state(ref), recorder.dt, cfg.tuning,
+                               recorder.model)
     out = recorder.record(ref, gains)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
+    plot_tracking(out_dir / "tracking.png", out, ref, source.name)
     meta = {
         "name": source.name,
         "plan": {"file": source.file, "made_by": source.made_by, "status": plan.status,
                  "objective": plan.objective, "solver": plan.solver.get("name"), "task": plan.config["task"],
                  "periodic": traj.periodic, "cycle_duration_s": traj.duration, "speed": traj.mean_speed},
         "env": {"name": tracking.ENV_NAME, "backend": tracking.BACKEND, "dt": recorder.dt, "steps": recorder.steps},
-        "seed": cfg.demos.seed,
+        "seeds": [cfg.demos.seed + i for i in range(cfg.demos.episodes)],
         "start": cfg.demos.start,
         "controller": gains.to_dict(),
         "tuned": cfg.demos.tune,
         "tuning": dataclasses.asdict(cfg.tuning) if cfg.demos.tune else None,
-        **quality.episode_metrics(out.rewards, out.qpos, recorder.dt, recorder.model),
-        "tracking": quality.tracking_metrics(out.qpos, ref, recorder.model),
         "reach": retarget.reach_report(ref),
         "fall_criterion": {"abs_pitch_above_rad": quality.FALL_PITCH, "torso_height_below_m": quality.FALL_HEIGHT},
+        "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",
+        **summarize(out, recorder.dt, recorder.model, ref),
         "provenance": provenance(),
     }
     write_json(out_dir / "demo.json", meta)
     return meta
 
 
+def plot_tracking(path: Path, out: tracking.Rollout, ref: retarget.Reference, title: str) -> Path:
+    """Joint angles, torso height and pitch of the first episode against the reference (first 3 cycles' worth)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cheetah_jax.io import atomic_write_bytes
+
+    qpos = np.asarray(out.qpos[0])
+    shown = min(len(qpos), 60)
+    t = np.arange(shown) * ref.dt
+    names = ["torso height (m)", "pitch rooty (rad)", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"]
+    fig, axes = plt.subplots(4, 2, figsize=(10, 9), sharex=True)
+    for i, ax in enumerate(axes.T.ravel()):
+        j = i + 1
+        offset = kin.load_model().torso_height if j == 1 else 0.0
+        ax.plot(t, ref.qpos[:shown, j] + offset, "k--", label="reference")
+        ax.plot(t, qpos[:shown, j] + offset, "C0", label="Brax")
+        ax.set_title(names[i], fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(f"{title}: tracking, episode 0 (first {shown} steps)")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    plt.close(fig)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
 def quality_table(rows: list[dict]) -> str:
-    """Markdown table of the episodes (demos and baselines)."""
-    head = ("| episode | plan speed m/s | mean speed m/s | return | fell | body y rms m | theta rms rad "
-            "| back foot rms m | front foot rms m | joints rms rad |")
+    """Markdown table of the episodes (demos and baselines); errors are means over the episodes."""
+    head = ("| episode | plan speed m/s | mean speed m/s | return (mean / min) | falls | body y rms m | "
+            "theta rms rad | back foot rms m | front foot rms m | joints rms rad |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
 
-    def f(v, spec=".3f"):
-        return "-" if v is None else format(v, spec)
+    def mean(episodes, key, leg=None):
+        values = [e["tracking"][key] if leg is None else e["tracking"][key][leg] for e in episodes if "tracking" in e]
+        return f"{np.mean(values):.3f}" if values else "-"
 
     for r in rows:
-        t = r.get("tracking") or {}
-        feet = t.get("feet_rms", {})
+        eps = r["episodes"]
+        plan_speed = "-" if r.get("plan_speed") is None else f"{r['plan_speed']:.2f}"
         lines.append(
-            f"| {r['name']} | {f(t.get('plan_speed'), '.2f')} | {r['mean_speed']:.2f} | {r['return']:.1f} | "
-            f"{'yes' if r['fell'] else 'no'} | {f(t.get('body_y_rms'))} | {f(t.get('body_theta_rms'))} | "
-            f"{f(feet.get('back'))} | {f(feet.get('front'))} | {f(t.get('joints_rms'))} |"
+            f"| {r['name']} | {plan_speed} | {r['mean_speed']:.2f} | {r['return']:.1f} / {r['return_min']:.1f} | "
+            f"{r['falls']}/{len(eps)} | {mean(eps, 'body_y_rms')} | {mean(eps, 'body_theta_rms')} | "
+            f"{mean(eps, 'feet_rms', 'back')} | {mean(eps, 'feet_rms', 'front')} | {mean(eps, 'joints_rms')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -215,17 +283,20 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     """Every demo of the config plus the baselines; writes the quality table."""
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
-    recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.start)
+    recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start)
     rows = []
     for source in cfg.plans:
         meta = make_demo(recorder, source, cfg)
-        print(f"{source.name}: return {meta['return']:.1f}, speed {meta['mean_speed']:.2f} m/s "
-              f"(plan {meta['plan']['speed']:.2f}), fell {meta['fell']}", flush=True)
-        rows.append({k: meta[k] for k in ("name", "return", "mean_speed", "fell", "first_fall_step", "tracking")})
+        print(f"{source.name}: return {meta['return']:.1f} (min {meta['return_min']:.1f}), speed "
+              f"{meta['mean_speed']:.2f} m/s (plan {meta['plan']['speed']:.2f}), falls {meta['falls']}", flush=True)
+        rows.append({"name": source.name, "plan_speed": meta["plan"]["speed"],
+                     **{k: meta[k] for k in ("return", "return_min", "return_std", "mean_speed", "fell", "falls",
+                                             "episodes")}})
     for name, out in recorder.baselines().items():
-        rows.append({"name": name, **quality.episode_metrics(out.rewards, out.qpos, recorder.dt, recorder.model)})
+        rows.append({"name": name, **summarize(out, recorder.dt, recorder.model)})
     out_dir = Path(cfg.demos.output)
     write_json(out_dir / "quality.json", {"config": config_path, "seed": cfg.demos.seed, "start": cfg.demos.start,
-                                          "steps": cfg.demos.steps, "episodes": rows, "provenance": provenance()})
+                                          "steps": cfg.demos.steps, "episodes_per_row": cfg.demos.episodes,
+                                          "rows": rows, "provenance": provenance()})
     atomic_write_text(out_dir / "quality.md", quality_table(rows))
     return rows
