@@ -16,7 +16,7 @@ class ScipOptions:
     history_interval: float = 1.0  # s between dual-bound samples in the incumbent history (new incumbents always)
     tighten_bounds: bool = True  # physics-tightened variable bounds (cheetah_jax.program.bounds.tighten_bounds)
     tight_big_m: bool = True  # extra big-M rows with M from the tightened bounds (cheetah_jax.solvers.tightening)
-    objective_bound: bool = True  # impulse / Cauchy-Schwarz lower bound on the force cost
+    objective_bound: bool = False  # impulse / Cauchy-Schwarz lower bound on the cost (slows SCIP to a first plan)
     final_knot_dominance: bool = True  # Euler, non-periodic: fix the final knot's unused forces and foot velocities
     partial_start: bool = True  # offer a rejected start's contact bits as a partial solution
     feasibility_tol: float = 1e-7  # SCIP numerics/feastol (the verifier checks 1e-5 on scaled rows)

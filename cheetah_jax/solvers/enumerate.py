@@ -25,6 +25,7 @@ import numpy as np
 
 from cheetah_jax import program
 from cheetah_jax.config import ConfigError
+from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.status import Status
 
 GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
@@ -55,3 +56,105 @@ def check_enumerable(problem: program.Problem, max_sequences: int) -> int:
             f"grid.phases = {problem.n_phases} gives {count} contact sequences, more than "
             f"solver.enumerate.max_sequences = {max_sequences}: lower grid.phases or raise the limit")
     return count
+
+
+def solve(problem: program.Problem, cfg, start=None):
+    from cheetah_jax.config import config_to_dict
+    from cheetah_jax.solvers import SolverOutput
+    from tqdm import tqdm
+
+    options = cfg.solver.enumerate
+    count = check_enumerable(problem, options.max_sequences)
+    schedules = all_schedules(problem.n_phases)
+    workers = min(options.workers or os.cpu_count() or 1, count)
+    deadline = time.time() + cfg.solver.time_limit
+    rows: list[dict[str, Any] | None] = [None] * count
+    solutions: dict[int, np.ndarray] = {}
+    info: dict[str, Any] = {"guarantee": GUARANTEE, "n_sequences": count, "workers": workers}
+    context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
+    try:
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
+                                                    initargs=(config_to_dict(cfg), options.max_iter)) as pool:
+            futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
+            for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate",
+                               unit="seq", leave=False):
+                index = futures[future]
+                rows[index], z = future.result()
+                if z is not None:
+                    solutions[index] = z
+    except Exception as exc:  # a dead worker: keep every finished row, mark the rest
+        info |= {"error": f"{type(exc).__name__}: {exc}"}
+    for index, row in enumerate(rows):
+        if row is None:
+            rows[index] = _row(schedules[index], "not run (worker error)")
+    info["table"] = rows
+    info |= _summary(rows)
+    verified = [i for i in solutions if rows[i]["verified"]]
+    if not verified:
+        status = _no_plan_status(rows, "error" in info)
+        if status is Status.INFEASIBLE:
+            info["message"] = infeasibility_message(problem, local=True)
+        return SolverOutput(None, status, None, info)
+    best = min(verified, key=lambda i: rows[i]["cost"])
+    info |= {"best_sequence": rows[best]["sequence"], "best_index": best}
+    status = Status.FEASIBLE if info["n_skipped"] == 0 and "error" not in info else Status.TIME_LIMIT
+    variables = program.Layout(problem).unflatten(solutions[best])
+    return SolverOutput(variables, status, rows[best]["cost"], info)
+
+
+def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
+    row = {"sequence": sequence_label(schedule), "contact": np.asarray(schedule).tolist(), "status": status,
+           "converged": False, "cost": None, "time_s": 0.0, "iterations": 0, "verified": False,
+           "max_violation": None}
+    return row | values
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, int]:
+    return {"n_converged": sum(r["converged"] for r in rows), "n_verified": sum(r["verified"] for r in rows),
+            "n_skipped": sum(r["status"] == "skipped (time limit)" for r in rows)}
+
+
+def _no_plan_status(rows: list[dict[str, Any]], crashed: bool) -> Status:
+    if crashed:
+        return Status.ERROR
+    if all(r["status"] == "Infeasible_Problem_Detected" for r in rows):
+        return Status.INFEASIBLE  # Ipopt's local verdict on every sequence
+    return Status.NO_SOLUTION
+
+
+# ------------------------------------------------------------------------------------------ worker processes
+_WORKER: dict[str, Any] = {}
+
+
+def _start_worker(config: dict[str, Any], max_iter: int) -> None:
+    """Build the problem, its NLP and one Ipopt solver per process (reused for every sequence)."""
+    from cheetah_jax.config import plan_config_from_dict
+    from cheetah_jax.solvers import nlp
+
+    cfg = plan_config_from_dict(config)
+    problem = program.Problem.from_config(cfg)
+    problem_nlp = nlp.build_nlp(problem)
+    _WORKER.update(cfg=cfg, problem=problem, nlp=problem_nlp,
+                   solver=nlp.ipopt(problem_nlp, {"ipopt.max_iter": max_iter}),
+                   bounds=program.variable_bounds(problem))
+
+
+def _solve_sequence(index: int, schedule: np.ndarray, deadline: float) -> tuple[dict[str, Any], np.ndarray | None]:
+    """Solve one fixed-contact NLP and verify its result; returns the table row and the solution if verified."""
+    from cheetah_jax.plan import make_plan
+    from cheetah_jax.solvers import nlp
+    from cheetah_jax.verify import verify
+
+    if time.time() > deadline:
+        return _row(schedule, "skipped (time limit)"), None
+    problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
+    lower, upper = program.with_fixed_contacts(*_WORKER["bounds"], schedule)
+    layout = problem_nlp.layout
+    result = nlp.solve(_WORKER["solver"], problem_nlp, program.initial_guess(problem, schedule),
+                       lbx=layout.flatten(lower, program.NUMPY), ubx=layout.flatten(upper, program.NUMPY))
+    check = verify(make_plan(_WORKER["cfg"], result.variables, Status.FEASIBLE.value, result.objective, {}))
+    row = _row(schedule, result.return_status, converged=result.success,
+               cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),
+               iterations=result.iterations, verified=bool(result.success and check.ok),
+               max_violation=check.max_violation)
+    return row, (result.z if row["verified"] else None)

@@ -20,7 +20,10 @@ so the rows are exactly those the verifier checks.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
+import sys
 import time
 from typing import Any
 
@@ -145,3 +148,29 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
         objective=float(out["f"]) - penalty * float(np.sum(c * (1 - c))),
         return_status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
         iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed)
+
+
+def verified(problem: program.Problem, cfg, result: NlpResult) -> bool:
+    """Whether the verifier accepts ``result`` as a plan of ``cfg`` (binary contacts included)."""
+    from cheetah_jax.plan import make_plan
+    from cheetah_jax.verify import verify
+
+    return verify(make_plan(cfg, result.variables, "feasible", result.objective, {})).ok
+
+
+@contextlib.contextmanager
+def quiet_stdout(enabled: bool = True):
+    """Silence C-level stdout (Bonmin prints node logs whatever its print levels say)."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)

@@ -101,8 +101,8 @@ class ScipProgram:
         self.layout = program.Layout(problem)
         self.model = pyscipopt.Model("cheetah")
         lower, upper = tightening.solver_bounds(problem, options)
-        lo = self.layout.flatten(lower, program.NUMPY)
-        hi = self.layout.flatten(upper, program.NUMPY)
+        lo = self.lower = self.layout.flatten(lower, program.NUMPY)
+        hi = self.upper = self.layout.flatten(upper, program.NUMPY)
         contact = self.layout.slices["contact"]
         names = self.layout.names()
         self.z = np.empty(self.layout.size, dtype=object)
@@ -145,6 +145,9 @@ class ScipProgram:
         if z.shape != (self.layout.size,):
             return {"given": True, "accepted": False,
                     "reason": f"start plan has {z.size} values, this problem {self.layout.size}"}
+        # inside the bounds already if feasible, except entries a dominance fixes (their value is immaterial)
+        z = np.clip(z, self.lower, self.upper)
+        v = self.layout.unflatten(z)
         model = self.model
         sol = model.createSol()
         for var, value in zip(self.z, z):

@@ -1,0 +1,168 @@
+"""SCIP's gap after a fixed time on the standard tasks, before and after each tightening (issue 3, item 4).
+
+The variants are cumulative: ``none`` (the program with its uniform physical bounds), then each switch of
+:data:`cheetah_jax.solvers.tightening.SWITCHES` added in turn. Every variant of a task gets the same start plan
+(the best enumerated plan, when ``start = "enumerate"``), so the primal side is shared and the gap
+``(primal - dual) / dual`` mostly measures the dual bound, i.e. the tightness of the formulation. The long time
+limit runs only for the final formulation on ``long_tasks`` (CPU time on a shared 2-core machine).
+
+    python benchmarks/tightening.py configs/bench_tightening.toml
+
+writes ``results/tightening/<run id>/``: ``table.md``, ``table.json``, every plan, the start plans, a plot of
+the dual bound over time, the resolved benchmark config and provenance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from cheetah_jax.config import ConfigError, load_plan_config, load_toml
+from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json
+from cheetah_jax.plan import save_plan
+from cheetah_jax.solvers import run_solver, tightening
+
+KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "start": str,
+        "enumerate_time_limit": float, "seed": int, "out": str}
+
+
+def variants() -> dict[str, dict[str, bool]]:
+    """``none``, then the switches of :data:`tightening.SWITCHES` switched on one after another."""
+    out = {"none": {name: False for name in tightening.SWITCHES}}
+    for i, name in enumerate(tightening.SWITCHES):
+        out[f"+{name}"] = {s: j <= i for j, s in enumerate(tightening.SWITCHES)}
+    return out
+
+
+def load_bench_config(path: str) -> dict:
+    data = load_toml(path)
+    unknown = sorted(set(data) - set(KEYS))
+    if unknown:
+        raise ConfigError(f"{path}: unknown key '{unknown[0]}', known keys are {sorted(KEYS)}")
+    missing = sorted(set(KEYS) - set(data))
+    if missing:
+        raise ConfigError(f"{path}: missing key '{missing[0]}'")
+    for key, kind in KEYS.items():
+        if kind is float and isinstance(data[key], int):
+            data[key] = float(data[key])
+        if not isinstance(data[key], kind):
+            raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
+    if data["start"] not in ("enumerate", "none"):
+        raise ConfigError(f"{path}: start = '{data['start']}' must be 'enumerate' or 'none'")
+    for task in data["tasks"] + data["long_tasks"]:
+        if not Path(task).is_file():
+            raise ConfigError(f"{path}: task config '{task}' does not exist")
+    return data
+
+
+def row_of(task: str, variant: str, time_limit: float, plan) -> dict:
+    info = plan.solver
+    incumbents = [h["time_s"] for h in info.get("history", []) if h["event"] == "incumbent"]
+    return {"task": Path(task).stem, "variant": variant, "time_limit_s": time_limit, "status": plan.status,
+            "primal": info.get("primal_bound"), "dual": info.get("dual_bound"), "gap": info.get("gap"),
+            "nodes": info.get("nodes"), "first_incumbent_s": incumbents[0] if incumbents else None,
+            "start_accepted": info.get("start", {}).get("accepted"), "verified": info["verification"]["ok"]}
+
+
+def percent(value) -> str:
+    return "-" if value is None else f"{100 * value:.2f} %"
+
+
+def number(value) -> str:
+    return "-" if value is None else f"{value:.5f}"
+
+
+def markdown(rows: list[dict], bench: dict) -> str:
+    lines = [f"# SCIP gap after {bench['time_limit']:g} s (and {bench['long_time_limit']:g} s for the final "
+             "formulation), cumulative tightenings", "",
+             "gap = (primal - dual) / dual as SCIP reports it; every variant of a task starts from the same plan "
+             f"(start = {bench['start']}). Measured on a shared 2-core machine (other jobs running).", "",
+             f"| task | variant | dual @{bench['time_limit']:g}s | primal @{bench['time_limit']:g}s | "
+             f"gap @{bench['time_limit']:g}s | gap @{bench['long_time_limit']:g}s | nodes | status |",
+             "|---|---|---|---|---|---|---|---|"]
+    long = {(r["task"], r["variant"]): r for r in rows if r["time_limit_s"] == bench["long_time_limit"]}
+    for r in rows:
+        if r["time_limit_s"] != bench["time_limit"]:
+            continue
+        other = long.get((r["task"], r["variant"]))
+        lines.append(f"| {r['task']} | {r['variant']} | {number(r['dual'])} | {number(r['primal'])} | "
+                     f"{percent(r['gap'])} | {percent(other['gap']) if other else 'not run'} | {r['nodes']} | "
+                     f"{r['status']} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(plans: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({task for task, _, _ in plans})
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.2), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for (t, variant, limit), plan in sorted(plans.items()):
+            history = [h for h in plan.solver.get("history", []) if h["dual"] is not None]
+            if t != task or not history:
+                continue
+            style = "-" if limit == min(lim for tt, _, lim in plans if tt == t) else ":"
+            ax.step([h["time_s"] for h in history], [h["dual"] for h in history], style, where="post",
+                    label=f"{variant} ({limit:g} s)")
+        primal = [p.solver.get("primal_bound") for (t, _, _), p in plans.items() if t == task]
+        primal = [p for p in primal if p is not None]
+        if primal:
+            ax.axhline(min(primal), color="k", lw=0.8, ls="--", label="best primal")
+        ax.set(title=task, xlabel="SCIP time (s)", ylabel="dual bound", xscale="symlog")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("config", help="benchmark config, e.g. configs/bench_tightening.toml")
+    args = parser.parse_args(argv)
+    try:
+        bench = load_bench_config(args.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    run_dir = new_run_dir(bench["out"], "tightening")
+    write_json(run_dir / "bench_config.json", {"config_file": args.config, **bench, "variants": variants()})
+    write_json(run_dir / "provenance.json", provenance())
+    rows, plans = [], {}
+    jobs = [(task, name, bench["time_limit"]) for task in bench["tasks"] for name in variants()]
+    jobs += [(task, list(variants())[-1], bench["long_time_limit"]) for task in bench["long_tasks"]]
+    starts = {}
+    for task in dict.fromkeys(task for task, _, _ in jobs):
+        if bench["start"] == "enumerate":
+            start_cfg = load_plan_config(task, ['solver.name="enumerate"',
+                                                f"solver.time_limit={bench['enumerate_time_limit']}"])
+            starts[task] = run_solver(start_cfg)
+            save_plan(run_dir / f"start-{Path(task).stem}.json", starts[task])
+            print(f"[start] {task}: {starts[task].status} cost {starts[task].objective}", flush=True)
+    for i, (task, name, limit) in enumerate(jobs):
+        cfg = load_plan_config(task, ['solver.name="scip"', f"solver.time_limit={limit}",
+                                      f"solver.seed={bench['seed']}"])
+        cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
+            cfg.solver, scip=dataclasses.replace(cfg.solver.scip, **variants()[name])))
+        start = starts.get(task)
+        tic = time.perf_counter()
+        plan = run_solver(cfg, start=start if start is not None and start.variables is not None else None)
+        plans[(Path(task).stem, name, limit)] = plan
+        save_plan(run_dir / f"plan-{Path(task).stem}-{name.strip('+')}-{limit:g}s.json", plan)
+        rows.append(row_of(task, name, limit, plan))
+        print(f"[{i + 1}/{len(jobs)}] {task} {name} {limit:g}s: {plan.status} gap {percent(rows[-1]['gap'])} "
+              f"dual {number(rows[-1]['dual'])} ({time.perf_counter() - tic:.0f} s)", flush=True)
+        write_json(run_dir / "table.json", rows)
+        atomic_write_text(run_dir / "table.md", markdown(rows, bench))
+    plot(plans, run_dir / "dual_bound.png")
+    print(f"wrote {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,143 @@
+"""Exact solvers on the tiny instance (2 phases x 3 knots): SCIP's proof against enumeration and Bonmin.
+
+Each solver runs once per module (fixtures); the tests read the plans. SCIP stops at a 5 % gap, so "no worse
+than the best enumerated cost" is checked within that certified gap, and its dual bound must lie below the cost
+of every verified plan of the instance, whoever found it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cheetah_jax.config import ConfigError, load_plan_config, resolve_plan_config
+from cheetah_jax.plan import load_plan, save_plan
+from cheetah_jax.program import NUMPY, Layout, Problem, Variables, variable_bounds
+from cheetah_jax.solver_options import ScipOptions
+from cheetah_jax.solvers import bonmin, enumerate as enumeration, run_solver, scip, tightening
+from cheetah_jax.status import Status
+from cheetah_jax.verify import verify
+
+from conftest import CONFIGS
+
+GAP = 0.05
+
+
+def tiny(*overrides: str):
+    return load_plan_config(CONFIGS / "tiny.toml", overrides)
+
+
+@pytest.fixture(scope="module")
+def enumerated():
+    return run_solver(tiny('solver.name="enumerate"', "solver.time_limit=120"))
+
+
+@pytest.fixture(scope="module")
+def scip_plan():
+    return run_solver(tiny('solver.name="scip"', "solver.time_limit=90", f"solver.gap_limit={GAP}"))
+
+
+@pytest.fixture(scope="module")
+def bonmin_plan():
+    return run_solver(tiny('solver.name="bonmin"', "solver.time_limit=60"))
+
+
+def verified_costs(*plans) -> list[float]:
+    costs = [p.objective for p in plans if p.status in ("optimal", "feasible", "time_limit")]
+    for p in plans:
+        costs += [row["cost"] for row in p.solver.get("table", []) if row["verified"]]
+    return costs
+
+
+def test_enumeration_tries_every_sequence_and_returns_the_best_verified_one(enumerated):
+    table = enumerated.solver["table"]
+    assert len(table) == 16 and len({row["sequence"] for row in table}) == 16
+    assert all(row["status"] != "skipped (time limit)" for row in table)
+    best = min(row["cost"] for row in table if row["verified"])
+    assert enumerated.status == Status.FEASIBLE.value
+    assert enumerated.objective == pytest.approx(best)
+    assert "local" in enumerated.solver["guarantee"]
+
+
+def test_scip_optimum_is_no_worse_than_the_best_enumerated_cost(scip_plan, enumerated):
+    assert scip_plan.status == Status.OPTIMAL.value, scip_plan.solver.get("scip_status")
+    assert scip_plan.solver["gap"] <= GAP
+    assert scip_plan.objective <= enumerated.objective * (1 + GAP) + 1e-6
+
+
+def test_scip_dual_bound_is_below_every_verified_plan(scip_plan, enumerated, bonmin_plan):
+    dual = scip_plan.solver["dual_bound"]
+    costs = verified_costs(scip_plan, enumerated, bonmin_plan)
+    assert len(costs) >= 4
+    assert all(dual <= cost + 1e-7 for cost in costs)
+
+
+def test_every_returned_plan_passes_the_verifier(scip_plan, enumerated, bonmin_plan):
+    for plan in (scip_plan, enumerated, bonmin_plan):
+        assert plan.solver["verification"]["ok"], (plan.solver["name"], plan.solver["verification"])
+        assert verify(plan).ok
+    assert "local" in bonmin_plan.solver["guarantee"]
+    assert bonmin_plan.status == Status.FEASIBLE.value
+
+
+def test_incumbent_history_is_ordered_and_bounds_are_consistent(scip_plan):
+    history = scip_plan.solver["history"]
+    times = [row["time_s"] for row in history]
+    assert times == sorted(times) and history[-1]["event"] == "final"
+    incumbents = [row["primal"] for row in history if row["event"] == "incumbent"]
+    assert incumbents and all(a >= b - 1e-9 for a, b in zip(incumbents, incumbents[1:]))
+    assert all(row["dual"] <= row["primal"] + 1e-9 for row in history if None not in (row["dual"], row["primal"]))
+
+
+def test_tightened_bounds_and_objective_bound_hold_for_every_verified_plan(scip_plan, enumerated, bonmin_plan):
+    cfg = resolve_plan_config(tiny())
+    problem = Problem.from_config(cfg)
+    layout = Layout(problem)
+    lower, upper = (layout.flatten(b, NUMPY) for b in variable_bounds(problem))
+    plans = [scip_plan, enumerated, bonmin_plan]
+    for plan in plans:
+        z = layout.flatten(Variables(*plan.variables), NUMPY)
+        assert np.all(z >= lower - 1e-7) and np.all(z <= upper + 1e-7), plan.solver["name"]
+    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound=True))
+    assert 0 < bound <= min(verified_costs(*plans)) + 1e-9
+
+
+def test_a_start_plan_is_accepted_and_a_short_time_limit_keeps_it(enumerated, tmp_path):
+    save_plan(tmp_path / "start.json", enumerated)
+    start = load_plan(tmp_path / "start.json")
+    plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=1", "solver.gap_limit=0"), start=start)
+    assert plan.solver["start"]["accepted"] is True
+    assert plan.status == Status.TIME_LIMIT.value
+    assert plan.objective <= enumerated.objective + 1e-9
+    assert plan.solver["verification"]["ok"]
+    save_plan(tmp_path / "plan.json", plan)
+    assert load_plan(tmp_path / "plan.json").solver["history"] == plan.solver["history"]
+
+
+def test_a_task_beyond_reach_is_proven_infeasible_and_reach_is_named():
+    plan = run_solver(tiny('solver.name="scip"', "task.distance=1.5", "solver.time_limit=30"))
+    assert plan.status == Status.INFEASIBLE.value
+    assert "reach" in plan.solver["message"]
+    assert plan.variables is None
+
+
+def test_enumeration_refuses_per_knot_contacts_and_too_many_phases():
+    problem = Problem.from_config(resolve_plan_config(tiny('grid.contact_per="knot"')))
+    with pytest.raises(ConfigError, match="contact_per"):
+        enumeration.check_enumerable(problem, 4096)
+    problem = Problem.from_config(resolve_plan_config(tiny("grid.phases=7", "task.duration=1.4")))
+    with pytest.raises(ConfigError, match="16384 contact sequences"):
+        enumeration.check_enumerable(problem, 4096)
+
+
+def test_status_maps():
+    assert scip.map_status("gaplimit", True) is Status.OPTIMAL
+    assert scip.map_status("timelimit", True) is Status.TIME_LIMIT
+    assert scip.map_status("timelimit", False) is Status.NO_SOLUTION
+    assert scip.map_status("nodelimit", True) is Status.TIME_LIMIT
+    assert scip.map_status("infeasible", False) is Status.INFEASIBLE
+    assert scip.map_status("unbounded", False) is Status.ERROR
+    assert bonmin.map_status("SUCCESS", lambda: True) is Status.FEASIBLE
+    assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is Status.NO_SOLUTION
+    assert bonmin.map_status("MINLP_ERROR", lambda: True) is Status.ERROR
+    assert enumeration.sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
