@@ -8,10 +8,12 @@ verifier afterwards, never here.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from cheetah_jax.optim import AlOptions, Multipliers, Solution, augmented_lagrangian
 from cheetah_jax.program import Layout, Problem
+from cheetah_jax.relaxed import sparse_jacobian as sj
 from cheetah_jax.relaxed import transcription as tr
 
 
@@ -30,3 +32,36 @@ def polish(problem: Problem, scale: tr.Scaling, box: tr.Box, u, multipliers: Mul
         lambda u: tr.equalities(problem, scale, u),
         lambda u: tr.inequalities(problem, scale, u),
         u, options, pinned.lower, pinned.upper, multipliers)
+
+
+def constraint_residual(problem: Problem, scale: tr.Scaling, u):
+    """Equality rows then inequality rows, one vector."""
+    return jnp.concatenate([tr.equalities(problem, scale, u), tr.inequalities(problem, scale, u)])
+
+
+def project_feasible(problem: Problem, scale: tr.Scaling, box: tr.Box, u, pattern: sj.Pattern, steps: int,
+                     cg_iterations: int = 200, active_tol: float = 1e-6, damping: float = 1e-12):
+    """Gauss-Newton projection onto the constraint set: ``steps`` least-squares corrections of the violation.
+
+    Rows taken: all equalities, and the inequalities within ``active_tol`` of active or violated, each driven to
+    zero; variables at a bound (pinned contacts among them) stay put. Each step solves
+    ``min ||du||`` s.t. ``J du = -r`` approximately, as damped least squares on the sparse Jacobian
+    (:mod:`sparse_jacobian`), and clips to the box. Near a feasible point it converges fast, so the first-order
+    polish only has to get close; ``pattern`` is the structural pattern of :func:`constraint_residual`.
+    """
+    n_eq = tr.equalities(problem, scale, u).shape[0]
+
+    def residual(u):
+        return constraint_residual(problem, scale, u)
+
+    def step(u, _):
+        r = residual(u)
+        rows = jnp.concatenate([jnp.ones(n_eq, bool), r[n_eq:] > -active_tol])
+        cols = (u > box.lower) & (u < box.upper)
+        values = sj.jacobian_values(residual, u, pattern)
+        values = jnp.where(rows[pattern.rows] & cols[pattern.cols], values, 0.0)
+        du = sj.least_squares_step(values, pattern, jnp.where(rows, r, 0.0), damping, cg_iterations)
+        return jnp.clip(u + du, box.lower, box.upper), None
+
+    u, _ = jax.lax.scan(step, u, None, length=steps)
+    return u

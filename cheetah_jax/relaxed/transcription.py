@@ -42,7 +42,7 @@ class Box(NamedTuple):
 
 def scaled_bounds(problem: Problem, lower: program.Variables | None = None,
                   upper: program.Variables | None = None) -> tuple[Scaling, Box]:
-    """Scaling from the physical bounds, and the box in scaled units (host-side, NumPy)."""
+    """Scaling from the physical bounds, and the box in scaled units (computed on the host)."""
     if lower is None or upper is None:
         lower, upper = program.variable_bounds(problem)
     layout = Layout(problem)
@@ -51,8 +51,8 @@ def scaled_bounds(problem: Problem, lower: program.Variables | None = None,
     width = hi - lo
     half = np.where(width > 0, width / 2, 1.0)
     center = (lo + hi) / 2
-    scale = Scaling(center, half)
-    return scale, Box((lo - center) / half, (hi - center) / half)
+    scale = Scaling(jnp.asarray(center), jnp.asarray(half))
+    return scale, Box(jnp.asarray((lo - center) / half), jnp.asarray((hi - center) / half))
 
 
 def pin_contacts(problem: Problem, scale: Scaling, box: Box, contact):
