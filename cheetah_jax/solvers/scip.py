@@ -196,6 +196,8 @@ def solve(problem: program.Problem, cfg, start=None):
     configure(model, cfg.solver, options)
     info["start"] = scip.offer_start(start, options.partial_start) if start is not None else {"given": False}
     history = IncumbentHistory(options.history_interval)
+    if info["start"].get("accepted"):
+        history.record(0.0, info["start"]["objective"], -math.inf, "start")
     model.includeEventhdlr(history, "incumbent_history", "records primal and dual bounds over time")
     try:
         model.optimize()
