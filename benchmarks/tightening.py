@@ -109,7 +109,7 @@ def plot(plans: dict, path: Path) -> None:
                 continue
             style = "-" if limit == min(lim for tt, _, lim in plans if tt == t) else ":"
             ax.step([h["time_s"] for h in history], [h["dual"] for h in history], style, where="post",
-                    label=f"{variant} ({limit:g} s)")
+                    marker=".", markersize=3, label=f"{variant} ({limit:g} s)")
         primal = [p.solver.get("primal_bound") for (t, _, _), p in plans.items() if t == task]
         primal = [p for p in primal if p is not None]
         if primal:

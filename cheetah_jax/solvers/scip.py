@@ -61,9 +61,13 @@ def finite_or_none(value: float) -> float | None:
 
 
 class IncumbentHistory(pyscipopt.Eventhdlr):
-    """Records (time, primal bound, dual bound) at every new incumbent and every ``interval`` s of node solving."""
+    """Records (time, primal bound, dual bound) at every new incumbent and every ``interval`` s of solving.
 
-    _EVENTS = (pyscipopt.SCIP_EVENTTYPE.BESTSOLFOUND, pyscipopt.SCIP_EVENTTYPE.NODESOLVED)
+    Samples are taken when an LP is solved (also during the long root node) or a node is finished.
+    """
+
+    _EVENTS = (pyscipopt.SCIP_EVENTTYPE.BESTSOLFOUND, pyscipopt.SCIP_EVENTTYPE.NODESOLVED,
+               pyscipopt.SCIP_EVENTTYPE.LPSOLVED)
 
     def __init__(self, interval: float):
         self.interval = interval
