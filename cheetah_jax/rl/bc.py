@@ -39,7 +39,7 @@ class Demos(NamedTuple):
     actions: np.ndarray  # (T, act_dim)
     rewards: np.ndarray  # (T,)
     next_obs: np.ndarray  # (T, obs_dim)
-    ends: np.ndarray  # (T,) bool: last step of a recorded segment (file end or recorded done)
+    ends: np.ndarray  # (T,) bool: last step of a recorded segment (file end, recorded done or truncation)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +64,7 @@ def load_demos(paths: list[str | Path]) -> Demos:
             missing = {"obs", "actions", "rewards", "next_obs", "dones"} - set(data.files)
             if missing:
                 raise ValueError(f"{path}: demonstration file lacks {sorted(missing)}")
-            ends = data["dones"].astype(bool).copy()
+            ends = data["dones"].astype(bool) | (data["truncations"].astype(bool) if "truncations" in data else False)
             ends[-1] = True
             parts.append(
                 Demos(
@@ -171,8 +171,8 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            nll_sum += float(actor_loss) * len(idx)
-            mse_sum += float(critic_loss) * len(idx)
+            nll_sum += actor_loss.item() * len(idx)
+            mse_sum += critic_loss.item() * len(idx)
         history["actor_nll"].append(nll_sum / len(obs))
         history["critic_mse"].append(mse_sum / len(obs))
     policy.log_std.requires_grad_(True)
@@ -200,7 +200,7 @@ def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            nll_sum += float(actor_loss) * len(idx)
+            nll_sum += actor_loss.item() * len(idx)
         history["actor_nll"].append(nll_sum / len(obs))
     actor.set_training_mode(False)
     return history

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 
 from cheetah_jax.config import ConfigError
+
+# GIF rendering needs an OpenGL context without a display; MuJoCo reads this when it is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def add_arguments_train(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +40,7 @@ def add_arguments_evaluate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--simulator", choices=("brax", "mujoco", "both"), default="both",
                         help="Brax half-cheetah, Gymnasium MuJoCo HalfCheetah-v5, or both")
     parser.add_argument("--render", metavar="OUT.html|OUT.gif", help="also render one Brax episode to this file")
+    parser.add_argument("--max-episode-steps", type=int, default=1000, help="episode length (truncation)")
     parser.add_argument("--json", metavar="OUT.json", help="write the results to this JSON file")
 
 
@@ -47,16 +52,18 @@ def main_evaluate(args: argparse.Namespace) -> int:
     enable_compilation_cache()
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is impossible: it must be >= 1")
+    if args.render and not args.render.endswith((".html", ".gif")):
+        raise ConfigError(f"--render '{args.render}' must end in .html or .gif")
     model, stats = load_policy(args.policy)
     simulators = SIMULATORS if args.simulator == "both" else (args.simulator,)
     results = {}
     for simulator in simulators:
-        result = run_episodes(model, make_env(simulator, args.episodes), stats, args.seed)
+        result = run_episodes(model, make_env(simulator, args.episodes, args.max_episode_steps), stats, args.seed)
         results[simulator] = result
         print(f"{simulator}: return {result['mean_return']:.1f} +- {result['std_return']:.1f} over "
               f"{args.episodes} episodes, forward speed {result['mean_forward_speed']:.2f} m/s")
     if args.render:
-        rendered = render_rollout(model, stats, args.render, args.seed)
+        rendered = render_rollout(model, stats, args.render, args.seed, args.max_episode_steps)
         print(f"rendered one Brax episode (return {rendered['mean_return']:.1f}) to {args.render}")
     if args.json:
         write_json(args.json, {"policy": args.policy, "episodes": args.episodes, "seed": args.seed,

@@ -104,7 +104,7 @@ class SACConfig:
 @dataclasses.dataclass(frozen=True)
 class WarmStartConfig:
     enabled: bool = False  # behaviour-clone on the demonstrations before RL
-    demos: tuple[str, ...] = ("results/demos/*.npz",)  # glob patterns of demonstration files
+    demos: tuple[str, ...] = ("results/demos/*/demo.npz",)  # glob patterns of demonstration files
     bc: bc.BCConfig = bc.BCConfig()  # cloning settings
 
 
@@ -152,9 +152,8 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
     return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
 
 
-def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize) -> dict:
-    """Behaviour-clone ``model`` on the demonstrations; returns what to record about it."""
-    paths = demo_paths(cfg.warmstart)
+def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str]) -> dict:
+    """Behaviour-clone ``model`` on the demonstrations in ``paths``; returns what to record about it."""
     demos = bc.load_demos(paths)
     train_part, held_out = bc.split_holdout(demos, cfg.warmstart.bc.holdout)
     bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
@@ -258,6 +257,7 @@ def _without_budget(config: dict) -> dict:
 def train(cfg: TrainConfig) -> dict:
     """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
     run_dir = cfg.run_dir
+    paths = demo_paths(cfg.warmstart) if cfg.warmstart.enabled else []
     run_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
@@ -278,7 +278,7 @@ def train(cfg: TrainConfig) -> dict:
                     "evaluations": [], "wall_s": 0.0}
         if cfg.warmstart.enabled:
             started = time.perf_counter()
-            progress["warm_start"] = warm_start(cfg, model, env)
+            progress["warm_start"] = warm_start(cfg, model, env, paths)
             progress["warm_start"]["wall_s"] = time.perf_counter() - started
             log.info("behaviour cloning: held-out action MSE %.4f -> %.4f",
                      progress["warm_start"]["held_out_action_mse_before"],

@@ -1,0 +1,167 @@
+"""The warm-start study: RL from scratch against RL warm-started from planned demonstrations.
+
+    python experiments/warmstart.py run --config configs/train_ppo.toml --condition scratch --seeds 0 1 2
+    python experiments/warmstart.py run --config configs/train_ppo.toml --condition warm --seeds 0 1 2
+    python experiments/warmstart.py report
+
+``run`` trains one run per seed, one after another (``cheetah_jax.rl.train``; runs resume from their
+checkpoints). ``report`` reads every ``results/warmstart/runs/*/progress.json`` and writes, per algorithm:
+learning curves (mean and std over seeds of the deterministic evaluation return against env steps) as
+``curves_<algo>.png`` and ``curves.csv``; the scratch final return ``R*`` (mean over scratch seeds of the
+last evaluation); for every run the first evaluated step with return >= ``R*``; final returns; both
+conditions' final policies evaluated again in Brax and in Gymnasium MuJoCo ``HalfCheetah-v5``; the best
+run of each condition copied to ``best_<algo>_<condition>.zip`` / ``.pkl``; all in ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
+from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
+from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, load_train_config, train
+from cheetah_jax.rl.vecenv import enable_compilation_cache
+
+RESULTS = Path("results/warmstart")
+CONDITIONS = ("scratch", "warm")
+log = logging.getLogger("cheetah_jax.warmstart")
+
+
+def run(args: argparse.Namespace) -> None:
+    for seed in args.seeds:
+        overrides = [*args.overrides, f"run.seed={seed}", f"warmstart.enabled={str(args.condition == 'warm').lower()}"]
+        train(load_train_config(args.config, overrides))
+
+
+def load_runs(runs_dir: Path) -> list[dict]:
+    runs = []
+    for path in sorted(runs_dir.glob(f"*/{PROGRESS_FILE}")):
+        progress = json.loads(path.read_text())
+        runs.append({"dir": path.parent, "algo": progress["config"]["run"]["algo"], "seed": progress["config"]["run"]["seed"],
+                     "condition": progress["condition"], "progress": progress})
+    return runs
+
+
+def curve(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluation steps shared by all runs and their returns (runs x steps)."""
+    steps = sorted(set.intersection(*({e["timesteps"] for e in r["progress"]["evaluations"]} for r in runs)))
+    returns = np.array([[next(e["mean_return"] for e in r["progress"]["evaluations"] if e["timesteps"] == s)
+                         for s in steps] for r in runs])
+    return np.array(steps), returns
+
+
+def steps_to_reach(evaluations: list[dict], target: float) -> int | None:
+    return next((e["timesteps"] for e in evaluations if e["mean_return"] >= target), None)
+
+
+def plot(algo: str, curves: dict, target: float, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    for condition, (steps, returns) in curves.items():
+        mean, std = returns.mean(axis=0), returns.std(axis=0)
+        line, = ax.plot(steps, mean, label=f"{condition} ({len(returns)} seeds)", lw=2)
+        ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    ax.axhline(target, color="grey", ls="--", lw=1, label=f"scratch final return {target:.0f}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation return (1000 steps, deterministic)")
+    ax.set_title(f"{algo.upper()} on the Brax half-cheetah: warm start vs scratch (mean ± std over seeds)")
+    ax.title.set_fontsize(9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    atomic_write_bytes(out, buffer.getvalue())
+
+
+def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
+    model, stats = load_policy(run_dir / POLICY_FILE)
+    return {sim: run_episodes(model, make_env(sim, episodes), stats, seed) for sim in SIMULATORS}
+
+
+def report(args: argparse.Namespace) -> None:
+    runs = load_runs(args.results / "runs")
+    summary, rows = {"provenance": provenance(), "eval_episodes": args.episodes, "eval_seed": args.seed}, []
+    for algo in sorted({r["algo"] for r in runs}):
+        by_condition = {c: [r for r in runs if r["algo"] == algo and r["condition"] == c] for c in CONDITIONS}
+        by_condition = {c: rs for c, rs in by_condition.items() if rs}
+        curves = {c: curve(rs) for c, rs in by_condition.items()}
+        if "scratch" not in curves:
+            log.warning("%s: no scratch runs yet, skipped", algo)
+            continue
+        target = float(curves["scratch"][1][:, -1].mean())
+        algo_summary = {"scratch_final_return": target, "conditions": {}}
+        for condition, condition_runs in by_condition.items():
+            steps, returns = curves[condition]
+            for s, mean, std in zip(steps, returns.mean(axis=0), returns.std(axis=0)):
+                rows.append([algo, condition, int(s), float(mean), float(std), len(returns)])
+            per_run = []
+            for r in condition_runs:
+                evaluations = r["progress"]["evaluations"]
+                final = evaluate_final(r["dir"], args.episodes, args.seed)
+                log.info("%s: brax %.1f, mujoco %.1f", r["dir"].name, final["brax"]["mean_return"],
+                             final["mujoco"]["mean_return"])
+                per_run.append({
+                    "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
+                    "final_eval_return": evaluations[-1]["mean_return"],
+                    "steps_to_scratch_final": steps_to_reach(evaluations, target),
+                    "wall_s": r["progress"]["wall_s"],
+                    "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
+                    **{f"{sim}_{k}": final[sim][k] for sim in SIMULATORS
+                       for k in ("mean_return", "std_return", "mean_forward_speed")},
+                })
+            best = max(per_run, key=lambda p: p["final_eval_return"])
+            for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
+                data = (args.results / "runs" / best["run"] / source).read_bytes()
+                atomic_write_bytes(args.results / f"best_{algo}_{condition}{suffix}", data)
+            finals = np.array([p["final_eval_return"] for p in per_run])
+            algo_summary["conditions"][condition] = {
+                "runs": per_run, "best_run": best["run"],
+                "final_return_mean": float(finals.mean()), "final_return_std": float(finals.std()),
+                "mean_curve_steps_to_scratch_final": steps_to_reach(
+                    [{"timesteps": int(s), "mean_return": float(m)} for s, m in zip(steps, returns.mean(axis=0))],
+                    target),
+                **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
+                   for sim in SIMULATORS},
+            }
+        summary[algo] = algo_summary
+        plot(algo, curves, target, args.results / f"curves_{algo}.png")
+    text = io.StringIO()
+    csv.writer(text).writerows([["algo", "condition", "timesteps", "mean_return", "std_return", "seeds"], *rows])
+    atomic_write_text(args.results / "curves.csv", text.getvalue())
+    write_json(args.results / "summary.json", summary)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run_parser = sub.add_parser("run", help="train one run per seed of one condition")
+    run_parser.add_argument("--config", required=True)
+    run_parser.add_argument("--condition", choices=CONDITIONS, required=True)
+    run_parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    run_parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    report_parser = sub.add_parser("report", help="curves, steps-to-target, final returns, best policies")
+    report_parser.add_argument("--results", type=Path, default=RESULTS)
+    report_parser.add_argument("--episodes", type=int, default=10, help="final evaluation episodes per simulator")
+    report_parser.add_argument("--seed", type=int, default=2024, help="final evaluation seed")
+    args = parser.parse_args()
+    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
+    enable_compilation_cache()
+    {"run": run, "report": report}[args.command](args)
+
+
+if __name__ == "__main__":
+    main()
