@@ -2,7 +2,7 @@
 
 The variants are cumulative: ``none`` (the program with its uniform physical bounds), then each switch of
 :data:`cheetah_jax.solvers.tightening.SWITCHES` added in turn. Every variant of a task gets the same start plan
-(the best enumerated plan, when ``start = "enumerate"``), so the primal side is shared and the gap
+(Bonmin's plan or the best enumerated one, as ``start`` says), so the primal side is shared and the gap
 ``(primal - dual) / dual`` mostly measures the dual bound, i.e. the tightness of the formulation. The long time
 limit runs only for the final formulation on ``long_tasks`` (CPU time on a shared 2-core machine).
 
@@ -26,7 +26,7 @@ from cheetah_jax.plan import save_plan
 from cheetah_jax.solvers import run_solver, tightening
 
 KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "start": str,
-        "enumerate_time_limit": float, "seed": int, "out": str}
+        "start_time_limit": float, "seed": int, "out": str}
 
 
 def variants() -> dict[str, dict[str, bool]]:
@@ -50,8 +50,8 @@ def load_bench_config(path: str) -> dict:
             data[key] = float(data[key])
         if not isinstance(data[key], kind):
             raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
-    if data["start"] not in ("enumerate", "none"):
-        raise ConfigError(f"{path}: start = '{data['start']}' must be 'enumerate' or 'none'")
+    if data["start"] not in ("bonmin", "enumerate", "none"):
+        raise ConfigError(f"{path}: start = '{data['start']}' must be 'bonmin', 'enumerate' or 'none'")
     for task in data["tasks"] + data["long_tasks"]:
         if not Path(task).is_file():
             raise ConfigError(f"{path}: task config '{task}' does not exist")
@@ -138,9 +138,9 @@ def main(argv=None) -> int:
     jobs += [(task, list(variants())[-1], bench["long_time_limit"]) for task in bench["long_tasks"]]
     starts = {}
     for task in dict.fromkeys(task for task, _, _ in jobs):
-        if bench["start"] == "enumerate":
-            start_cfg = load_plan_config(task, ['solver.name="enumerate"',
-                                                f"solver.time_limit={bench['enumerate_time_limit']}"])
+        if bench["start"] != "none":
+            start_cfg = load_plan_config(task, [f'solver.name="{bench["start"]}"',
+                                                f"solver.time_limit={bench['start_time_limit']}"])
             starts[task] = run_solver(start_cfg)
             save_plan(run_dir / f"start-{Path(task).stem}.json", starts[task])
             print(f"[start] {task}: {starts[task].status} cost {starts[task].objective}", flush=True)

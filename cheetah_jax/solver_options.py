@@ -52,12 +52,14 @@ class EnumerateOptions:
     workers: int = 0  # worker processes, 0 = os.cpu_count()
     max_sequences: int = 4096  # refuse (with a clear message) above this many sequences, i.e. 4^6
     max_iter: int = 3000  # Ipopt iterations per sequence
+    max_seconds: float = 20.0  # Ipopt wall time per sequence (infeasible sequences can take long to be declared so)
 
     def validate(self) -> None:
         from cheetah_jax.config import ConfigError
 
-        if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1:
-            raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences and max_iter >= 1")
+        if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1 or self.max_seconds <= 0:
+            raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences and max_iter >= 1, "
+                              "max_seconds > 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,9 +68,10 @@ class RelaxedOptions:
 
     inner: Literal["lbfgs", "adam"] = "lbfgs"  # inner gradient method of the augmented Lagrangian
     starts: int = 8  # multi-start initial guesses solved as one batch; the best certified plan wins
+    vmap_width: int = 0  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
     start_noise: float = 0.1  # size of the seeded perturbation of each extra start (fraction of each bound range)
-    penalty_start: float = 0.01  # homotopy weight on sum c (1 - c) at the first stage
-    penalty_end: float = 10.0  # weight at the last stage (geometric schedule in between)
+    penalty_start: float = 0.1  # homotopy weight on sum c (1 - c) at the first stage
+    penalty_end: float = 100.0  # weight at the last stage (geometric schedule in between)
     penalty_stages: int = 5  # number of homotopy stages
     complementarity: float = 0.0  # extra weight on force x foot height and force x foot speed products
     outer_per_stage: int = 4  # augmented-Lagrangian outer iterations per homotopy stage
@@ -92,8 +95,9 @@ class RelaxedOptions:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be > 0")
         if self.penalty_end < self.penalty_start:
             raise ConfigError("solver.relaxed.penalty_end must be >= solver.relaxed.penalty_start (the weight rises)")
-        if self.start_noise < 0 or self.complementarity < 0 or self.newton_steps < 0:
-            raise ConfigError("solver.relaxed.start_noise, complementarity and newton_steps must be >= 0")
+        for name in ("start_noise", "complementarity", "newton_steps", "vmap_width"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 
 
 @dataclasses.dataclass(frozen=True)

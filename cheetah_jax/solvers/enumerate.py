@@ -74,7 +74,7 @@ def solve(problem: program.Problem, cfg, start=None):
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     try:
         with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                    initargs=(config_to_dict(cfg), options.max_iter)) as pool:
+                                                    initargs=(config_to_dict(cfg), options)) as pool:
             futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
             for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate",
                                unit="seq", leave=False):
@@ -126,7 +126,7 @@ def _no_plan_status(rows: list[dict[str, Any]], crashed: bool) -> Status:
 _WORKER: dict[str, Any] = {}
 
 
-def _start_worker(config: dict[str, Any], max_iter: int) -> None:
+def _start_worker(config: dict[str, Any], options) -> None:
     """Build the problem, its NLP and one Ipopt solver per process (reused for every sequence)."""
     from cheetah_jax.config import plan_config_from_dict
     from cheetah_jax.solvers import nlp
@@ -135,7 +135,8 @@ def _start_worker(config: dict[str, Any], max_iter: int) -> None:
     problem = program.Problem.from_config(cfg)
     problem_nlp = nlp.build_nlp(problem)
     _WORKER.update(cfg=cfg, problem=problem, nlp=problem_nlp,
-                   solver=nlp.ipopt(problem_nlp, {"ipopt.max_iter": max_iter}),
+                   solver=nlp.ipopt(problem_nlp, {"ipopt.max_iter": options.max_iter,
+                                                  "ipopt.max_wall_time": options.max_seconds}),
                    bounds=program.variable_bounds(problem))
 
 
