@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import tomllib
 from pathlib import Path
 
 import jax
@@ -22,7 +21,7 @@ import numpy as np
 
 from cheetah_jax.brax_bridge import kinematics as kin
 from cheetah_jax.brax_bridge import quality, retarget, tracking, tuning
-from cheetah_jax.config import ConfigError, load_section
+from cheetah_jax.config import ConfigError, apply_overrides, load_section, load_toml
 
 START_KINDS = ("reset", "reference")
 
@@ -83,14 +82,9 @@ class DemosConfig:
     plans: tuple[PlanSource, ...]
 
 
-def load_demos_config(path: str | Path) -> DemosConfig:
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"demos config '{path}' does not exist: pass e.g. configs/demos.toml")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"demos config '{path}' is not valid TOML: {exc}") from None
+def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
+    """Read a demos config; `overrides` like "demos.episodes=2" as for plan configs."""
+    raw = apply_overrides(load_toml(path), overrides)
     unknown = set(raw) - {"demos", "controller", "tuning", "plan"}
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; use [demos], [controller], [tuning], [[plan]]")
@@ -199,8 +193,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> d
     gains = cfg.controller.gains()
     if cfg.demos.tune:
         tgt = tracking.targets(ref, recorder.model)
-        gains, _ = tuning.tune(recorder.track, gains, tgt, recorder.first_state(ref), recorder.dt, cfg.tuning,
-                               recorder.model)
+        gains, _ = tuning.tune(recorder.track, gains, ref, tgt, recorder.first_state(ref), cfg.tuning, recorder.model)
     out = recorder.record(ref, gains)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
@@ -219,6 +212,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> d
         "reach": retarget.reach_report(ref),
         "fall_criterion": {"abs_pitch_above_rad": quality.FALL_PITCH, "torso_height_below_m": quality.FALL_HEIGHT},
         "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",
+        "config": dataclasses.asdict(cfg),
         **summarize(out, recorder.dt, recorder.model, ref),
         "provenance": provenance(),
     }
@@ -295,8 +289,7 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     for name, out in recorder.baselines().items():
         rows.append({"name": name, **summarize(out, recorder.dt, recorder.model)})
     out_dir = Path(cfg.demos.output)
-    write_json(out_dir / "quality.json", {"config": config_path, "seed": cfg.demos.seed, "start": cfg.demos.start,
-                                          "steps": cfg.demos.steps, "episodes_per_row": cfg.demos.episodes,
+    write_json(out_dir / "quality.json", {"config_file": config_path, "config": dataclasses.asdict(cfg),
                                           "rows": rows, "provenance": provenance()})
     atomic_write_text(out_dir / "quality.md", quality_table(rows))
     return rows

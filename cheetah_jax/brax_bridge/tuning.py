@@ -3,7 +3,8 @@
 Candidates scale a base `Gains`: joint gains by s_p (log-uniform), derivative gains by s_d
 (log-uniform), the feed-forward scales and the pitch gains uniform in their ranges. Each candidate
 tracks the same reference from the same seeded start for the whole episode; the score is the
-episode return, and a candidate that falls (`quality.falls`) scores -inf. The base gains are
+episode return (objective "return") or minus the summed RMS error of the feet relative to the body
+(objective "tracking"), and a candidate that falls (`quality.falls`) scores -inf. The base gains are
 always candidate 0, so tuning never returns something worse than the base.
 """
 
@@ -18,7 +19,10 @@ from tqdm import tqdm
 
 from cheetah_jax.brax_bridge import kinematics as kin
 from cheetah_jax.brax_bridge import quality
+from cheetah_jax.brax_bridge.retarget import Reference
 from cheetah_jax.brax_bridge.tracking import Gains, Targets
+
+OBJECTIVES = ("return", "tracking")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,6 +30,7 @@ class TuningOptions:
     candidates: int = 64  # gain sets tried, base included
     batch: int = 32  # rollouts per vmapped call
     seed: int = 0  # numpy seed of the candidate draw
+    objective: str = "return"  # "return": highest episode return; "tracking": least feet RMS error
     kp_scale: tuple[float, float] = (0.4, 2.5)  # log-uniform multiplier of the base kp
     kd_scale: tuple[float, float] = (0.3, 3.0)  # log-uniform multiplier of the base kd
     spring_ff: tuple[float, float] = (0.0, 1.0)
@@ -36,6 +41,8 @@ class TuningOptions:
     def validate(self) -> None:
         from cheetah_jax.config import ConfigError
 
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(f"tuning.objective = '{self.objective}': choose one of {list(OBJECTIVES)}")
         if self.candidates < 1 or self.batch < 1:
             raise ConfigError("tuning.candidates and tuning.batch must be >= 1")
         if min(self.kp_scale + self.kd_scale) <= 0:
@@ -56,9 +63,9 @@ def draw_candidates(base: Gains, options: TuningOptions) -> Gains:
     return Gains(*(jnp.concatenate([jnp.asarray(b)[None], jnp.asarray(d, jnp.float32)]) for b, d in zip(base, drawn)))
 
 
-def tune(track, base: Gains, tgt: Targets, state0, dt: float, options: TuningOptions,
+def tune(track, base: Gains, ref: Reference, tgt: Targets, state0, options: TuningOptions,
          model: kin.CheetahModel | None = None) -> tuple[Gains, list[dict]]:
-    """Best gains by episode return among non-falling candidates, and every candidate's result."""
+    """Best gains among non-falling candidates by `options.objective`, and every candidate's result."""
     model = model or kin.load_model()
     candidates = draw_candidates(base, options)
     batched = jax.jit(jax.vmap(track, in_axes=(0, None, None)))
@@ -67,7 +74,15 @@ def tune(track, base: Gains, tgt: Targets, state0, dt: float, options: TuningOpt
         chunk = jax.tree.map(lambda a: a[start : start + options.batch], candidates)
         out = batched(chunk, tgt, state0)
         rewards, qpos = np.asarray(out.rewards), np.asarray(out.qpos)
-        results += [quality.episode_metrics(r, q, dt, model) for r, q in zip(rewards, qpos)]
-    scores = [-np.inf if r["fell"] else r["return"] for r in results]
+        for r, q in zip(rewards, qpos):
+            results.append({**quality.episode_metrics(r, q, ref.dt, model),
+                            "tracking": quality.tracking_metrics(q, ref, model)})
+    scores = [-np.inf if r["fell"] else _score(r, options.objective) for r in results]
     best = int(np.argmax(scores))
     return jax.tree.map(lambda a: a[best], candidates), results
+
+
+def _score(result: dict, objective: str) -> float:
+    if objective == "return":
+        return result["return"]
+    return -sum(result["tracking"]["feet_rms"].values())
