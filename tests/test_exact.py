@@ -141,3 +141,43 @@ def test_status_maps():
     assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is Status.NO_SOLUTION
     assert bonmin.map_status("MINLP_ERROR", lambda: True) is Status.ERROR
     assert enumeration.sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
+
+
+@pytest.mark.parametrize("case", [dict(task="translate", distance=0.2), dict(task="stand", scheme="trapezoidal"),
+                                  dict(task="translate", terrain="slope", angle_deg=10.0, distance=0.2)])
+def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(case, config_factory, problem_factory):
+    """Tightening must cut no plan: fixed-contact optima found without it satisfy it."""
+    from cheetah_jax.plan import make_plan
+    from cheetah_jax.program import initial_guess, with_fixed_contacts
+    from cheetah_jax.program.bounds import physical_bounds, tighten_bounds
+    from cheetah_jax.solvers import nlp
+
+    cfg, problem = config_factory(**case), problem_factory(**case)
+    lower, upper = physical_bounds(problem)
+    problem_nlp = nlp.build_nlp(problem, lower, upper)
+    solver = nlp.ipopt(problem_nlp)
+    layout = problem_nlp.layout
+    tight_lo, tight_hi = (layout.flatten(b, NUMPY) for b in tighten_bounds(problem, lower, upper))
+    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound=True))
+    checked = 0
+    for schedule in ([[1, 1], [1, 1]], [[1, 1], [1, 0]], [[1, 1], [0, 1]]):
+        lo, hi = with_fixed_contacts(lower, upper, schedule)
+        result = nlp.solve(solver, problem_nlp, initial_guess(problem, np.array(schedule, float)),
+                           lbx=layout.flatten(lo, NUMPY), ubx=layout.flatten(hi, NUMPY))
+        if not (result.success and verify(make_plan(cfg, result.variables, "feasible", result.objective, {})).ok):
+            continue
+        checked += 1
+        assert np.all(result.z >= tight_lo - 1e-7) and np.all(result.z <= tight_hi + 1e-7)
+        assert result.objective >= bound - 1e-9
+    assert checked >= 1
+
+
+def test_a_solver_crash_is_reported_as_an_error_and_the_plan_still_saves(monkeypatch, tmp_path):
+    def crash(*args, **kwargs):
+        raise RuntimeError("planted crash")
+
+    monkeypatch.setattr(scip.ScipProgram, "add_rows", crash)
+    plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=5"))
+    assert plan.status == Status.ERROR.value and "planted crash" in plan.solver["error"]
+    save_plan(tmp_path / "plan.json", plan)
+    assert load_plan(tmp_path / "plan.json").status == Status.ERROR.value

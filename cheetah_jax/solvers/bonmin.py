@@ -51,7 +51,7 @@ def solve(problem: program.Problem, cfg, start=None):
     with nlp.quiet_stdout(not options.verbose):
         result = nlp.solve(solver, problem_nlp, guess)
     info = {"guarantee": GUARANTEE, "bonmin_status": result.return_status, "bonmin_time_s": result.solve_time_s,
-            "start": {"given": start is not None}}
+            "start": {"given": start is not None, "used_as": "initial point of the root NLP"}}
     status = map_status(result.return_status, lambda: nlp.verified(problem, cfg, result))
     if status is Status.INFEASIBLE:
         info["message"] = infeasibility_message(problem, local=True)

@@ -11,7 +11,9 @@ where every residual is evaluated once on PySCIPOpt expressions (the object back
 epigraph variable ``t``. SCIP bounds the nonconvex rows (bilinear rotation dynamics ``h (p - r) x F``,
 trigonometric kinematics ``R(theta)(p - r)``) by convex relaxations refined by spatial branching, so its dual
 bound is a valid lower bound on the cost of every plan and ``gap = |primal - dual| / min(|primal|, |dual|)``
-(SCIP's definition) is a proof of quality.
+(SCIP's definition) is a proof of quality, up to SCIP's feasibility tolerance (``solver.scip.feasibility_tol``).
+The bounds and extra rows SCIP gets are those of :mod:`cheetah_jax.solvers.tightening` (each switchable).
+SCIP's branch-and-bound runs on one thread; ``solver.threads`` does not apply.
 
 A start plan (from any solver) is offered as a complete solution; when SCIP rejects it as infeasible at its
 tolerances, its contact bits are offered again as a partial solution, which SCIP's completion heuristic
