@@ -12,14 +12,17 @@ normal equations (CGLS) with a Jacobi preconditioner, using only sparse products
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 
-class Pattern(NamedTuple):
+@dataclasses.dataclass(frozen=True, eq=False)
+class Pattern:
+    """Hashed by identity, so that it can be a static argument of ``jit``; build it once per structure."""
+
     rows: np.ndarray  # (nnz,) row of each structural nonzero
     cols: np.ndarray  # (nnz,) column of each structural nonzero
     colours: np.ndarray  # (n,) colour of each column
@@ -36,7 +39,8 @@ def jacobian_pattern(fun, x: np.ndarray, seed: int = 0) -> Pattern:
         probe = np.asarray(x) + 0.1 * rng.standard_normal(np.shape(x))
         nonzero = nonzero | (np.asarray(jac(jnp.asarray(probe))) != 0)
     rows, cols = np.nonzero(nonzero)
-    return Pattern(rows, cols, *_greedy_colouring(nonzero), nonzero.shape)
+    colours, n_colours = _greedy_colouring(nonzero)
+    return Pattern(rows, cols, colours, n_colours, nonzero.shape)
 
 
 def _greedy_colouring(nonzero: np.ndarray) -> tuple[np.ndarray, int]:

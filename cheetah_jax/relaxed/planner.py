@@ -1,0 +1,108 @@
+"""One relaxed solve from one start, as a single traced function, and its batched forms.
+
+``solve_start``: homotopy (:mod:`homotopy`) -> round and polish (:mod:`polish`) -> Gauss-Newton projection
+onto the constraints. ``solve_starts`` maps it over a batch of starts of one task, ``solve_tasks`` over tasks
+too, in one compiled call each. ``vmap_width`` chooses how: 0 vmaps the whole batch (every ``while_loop`` then
+runs until its slowest member stops), ``w > 0`` runs ``lax.map`` over chunks of ``w`` vmapped solves, which on
+a CPU is often faster per solve (task numbers are leaves of :class:`~cheetah_jax.program.Problem`, so a batch of tasks is a batched
+Problem). All are jitted with the settings static. Which candidate is a plan is decided on the host by the
+verifier (:mod:`cheetah_jax.relaxed.search`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from cheetah_jax.optim import AlOptions, LbfgsOptions, AdamOptions
+from cheetah_jax.program import Problem
+from cheetah_jax.relaxed import homotopy, polish
+from cheetah_jax.relaxed import sparse_jacobian as sj
+from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.solver_options import RelaxedOptions
+
+
+class Settings(NamedTuple):
+    """Static (hashable) settings of a traced solve, derived from :class:`RelaxedOptions`."""
+
+    stage: AlOptions
+    polish: AlOptions
+    weights: tuple[float, ...]
+    complementarity: float
+    newton_steps: int
+    cg_iterations: int
+    vmap_width: int  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
+
+
+def settings_from_options(options: RelaxedOptions) -> Settings:
+    def al(outer: int, iters: int, tol: float, gtol_start: float) -> AlOptions:
+        return AlOptions(
+            max_outer=outer, ctol=tol, gtol=tol, gtol_start=gtol_start, rho0=10.0, rho_growth=3.0, rho_max=1e4,
+            inner=options.inner,
+            lbfgs=LbfgsOptions(max_iters=iters, memory=options.lbfgs_memory),
+            adam=AdamOptions(max_iters=iters, learning_rate=options.adam_learning_rate, decay_steps=iters / 2),
+        )
+
+    weights = homotopy.penalty_schedule(options.penalty_start, options.penalty_end, options.penalty_stages)
+    return Settings(
+        stage=al(options.outer_per_stage, options.inner_iters, 1e-6, 1e-2),
+        polish=al(options.polish_outer, options.polish_inner_iters, options.tolerance, 1e-3),
+        weights=tuple(float(w) for w in weights),
+        complementarity=options.complementarity,
+        newton_steps=options.newton_steps,
+        cg_iterations=200,
+        vmap_width=options.vmap_width,
+    )
+
+
+class Candidate(NamedTuple):
+    u: jnp.ndarray  # scaled point after the projection
+    relaxed_u: jnp.ndarray  # scaled point at the end of the homotopy
+    objective: jnp.ndarray
+    violation: jnp.ndarray  # largest scaled constraint violation (equalities |r|, inequalities max(r, 0))
+    non_integrality: jnp.ndarray  # (S,) sum c (1 - c) after each homotopy stage
+    polish_status: jnp.ndarray  # optim.Status code of the polish
+    evaluations: jnp.ndarray  # value-and-gradient evaluations, homotopy and polish
+
+
+def violation(problem: Problem, scale: tr.Scaling, u):
+    eq, ineq = tr.equalities(problem, scale, u), tr.inequalities(problem, scale, u)
+    return jnp.maximum(jnp.max(jnp.abs(eq)), jnp.max(jnp.maximum(ineq, 0.0)))
+
+
+def solve_start(problem: Problem, scale: tr.Scaling, box: tr.Box, u0, pattern: sj.Pattern,
+                settings: Settings) -> Candidate:
+    relaxed = homotopy.relax(problem, scale, box, u0, settings.weights, settings.complementarity, settings.stage)
+    polished = polish.polish(problem, scale, box, relaxed.u, relaxed.multipliers, settings.polish)
+    pinned = tr.pin_contacts(problem, scale, box, polish.rounded_contacts(problem, scale, relaxed.u))
+    u = polish.project_feasible(problem, scale, pinned, polished.value, pattern, settings.newton_steps,
+                                settings.cg_iterations)
+    return Candidate(
+        u, relaxed.u, tr.objective(problem, scale, u), violation(problem, scale, u), relaxed.non_integrality,
+        polished.status, relaxed.evaluations + polished.stats.evaluations,
+    )
+
+
+def _over_starts(problem, scale, box, starts, pattern, settings):
+    one = functools.partial(solve_start, problem, scale, box, pattern=pattern, settings=settings)
+    if settings.vmap_width == 0:
+        return jax.vmap(one)(starts)
+    return jax.lax.map(one, starts, batch_size=settings.vmap_width)
+
+
+@functools.partial(jax.jit, static_argnames=("pattern", "settings"))
+def solve_starts(problem, scale, box, starts, pattern, settings):
+    """Candidates of one task from a batch of starts (B, n)."""
+    return _over_starts(problem, scale, box, starts, pattern, settings)
+
+
+@functools.partial(jax.jit, static_argnames=("pattern", "settings"))
+def solve_tasks(problems, scales, boxes, starts, pattern, settings):
+    """Candidates of a batch of tasks (T) from their starts (T, B, n); vmapped over tasks like over starts."""
+    per_task = functools.partial(_over_starts, pattern=pattern, settings=settings)
+    if settings.vmap_width == 0:
+        return jax.vmap(per_task)(problems, scales, boxes, starts)
+    return jax.lax.map(lambda args: per_task(*args), (problems, scales, boxes, starts), batch_size=settings.vmap_width)

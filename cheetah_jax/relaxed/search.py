@@ -1,0 +1,107 @@
+"""Host side of the relaxed planner: build the batch, run it, certify every candidate, keep the best.
+
+A candidate counts only if :func:`cheetah_jax.verify.verify` passes on the plan it makes (binary contacts,
+every group within the verifier's tolerance); among those the lowest objective wins, ties broken by start
+index, so the result is deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import jax
+import numpy as np
+
+from cheetah_jax.config import PlanConfig
+from cheetah_jax.plan import make_plan
+from cheetah_jax.program import NUMPY, Problem, Variables
+from cheetah_jax.relaxed import multistart, planner, polish
+from cheetah_jax.relaxed import sparse_jacobian as sj
+from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.solver_options import RelaxedOptions
+from cheetah_jax.verify import DEFAULT_TOL, Verification, verify
+
+_PATTERNS: dict[tuple, sj.Pattern] = {}
+
+
+def structure_key(problem: Problem) -> tuple:
+    return (problem.n_phases, problem.knots_per_phase, problem.contact_per, problem.scheme, problem.task_kind,
+            problem.terrain)
+
+
+def constraint_pattern(problem: Problem, scale: tr.Scaling, u) -> sj.Pattern:
+    """The Jacobian pattern of the constraint rows, computed once per problem structure."""
+    key = structure_key(problem)
+    if key not in _PATTERNS:
+        _PATTERNS[key] = sj.jacobian_pattern(lambda z: polish.constraint_residual(problem, scale, z), np.asarray(u))
+    return _PATTERNS[key]
+
+
+@dataclasses.dataclass
+class Prepared:
+    """Everything the jitted batch needs for one task."""
+
+    problem: Problem
+    scale: tr.Scaling
+    box: tr.Box
+    starts: np.ndarray
+
+
+def prepare(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None) -> Prepared:
+    scale, box = tr.scaled_bounds(problem)
+    starts = multistart.initial_guesses(problem, scale, box, options.starts, seed, options.start_noise, start)
+    return Prepared(problem, scale, box, starts)
+
+
+@dataclasses.dataclass
+class Certified:
+    index: int  # start index
+    variables: Variables
+    objective: float
+    verification: Verification
+
+
+def certify(cfg: PlanConfig, prepared: Prepared, candidates: planner.Candidate, tol: float = DEFAULT_TOL):
+    """Verify each candidate of one task; return (best Certified | None, per-start summaries)."""
+    best, rows = None, []
+    for i in range(prepared.starts.shape[0]):
+        u = np.asarray(candidates.u[i])
+        variables = Variables(*(np.asarray(a, float) for a in tr.variables(prepared.problem, prepared.scale, u)))
+        value = float(np.asarray(candidates.objective[i]))
+        check = verify(make_plan(cfg, variables, "feasible", value, {}), tol)
+        rows.append({"start": i, "objective": value, "verified": check.ok,
+                     "max_violation": check.max_violation, "failed_groups": check.failed_groups,
+                     "contacts": np.asarray(variables.contact).T.astype(int).tolist()})
+        if check.ok and (best is None or value < best.objective):
+            best = Certified(i, variables, value, check)
+    return best, rows
+
+
+def plan(cfg: PlanConfig, problem: Problem, options: RelaxedOptions, seed: int,
+         start: Variables | None = None) -> tuple[Certified | None, dict]:
+    """Solve one task with a batch of starts; return the best certified candidate and a report."""
+    prepared = prepare(problem, options, seed, start)
+    pattern = constraint_pattern(problem, prepared.scale, prepared.starts[0])
+    settings = planner.settings_from_options(options)
+    args = (problem, prepared.scale, prepared.box, jax.numpy.asarray(prepared.starts))
+    started = time.perf_counter()
+    compiled = planner.solve_starts.lower(*args, pattern=pattern, settings=settings).compile()
+    compile_time = time.perf_counter() - started
+    started = time.perf_counter()
+    candidates = jax.block_until_ready(compiled(*args))
+    batch_time = time.perf_counter() - started
+    started = time.perf_counter()
+    best, rows = certify(cfg, prepared, candidates)
+    report: dict[str, Any] = {
+        "compile_time_s": compile_time,
+        "batch_time_s": batch_time,
+        "verify_time_s": time.perf_counter() - started,
+        "starts": rows,
+        "certified": sum(r["verified"] for r in rows),
+        "best_start": None if best is None else best.index,
+        "evaluations": np.asarray(candidates.evaluations).tolist(),
+        "final_non_integrality": np.asarray(candidates.non_integrality[:, -1]).tolist(),
+    }
+    return best, report
