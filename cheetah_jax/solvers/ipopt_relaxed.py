@@ -1,0 +1,64 @@
+"""The Ipopt peer ("ipopt"): the relaxed program and homotopy of the relaxed planner, solved by Ipopt.
+
+Same NLP (:func:`cheetah_jax.solvers.nlp.build_nlp`, contacts continuous in [0, 1], penalty weight ``p`` on
+``sum c (1 - c)``), same starts (:func:`cheetah_jax.relaxed.search.prepare`, same seed), same penalty
+schedule ``[solver.relaxed] penalty_start .. penalty_end`` over ``penalty_stages``, each stage warm-started from
+the last; then contacts rounded at 1/2 and pinned, the continuous program polished by Ipopt with ``p = 0``, and
+every candidate checked by the verifier. The best verified candidate wins. Starts run one after the other;
+none is started after ``solver.time_limit``. The relaxed planner's optional complementarity term is not in
+this NLP, so the comparison is like for like only with ``solver.relaxed.complementarity = 0`` (the default).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cheetah_jax import program
+from cheetah_jax.plan import make_plan
+from cheetah_jax.relaxed import homotopy, search
+from cheetah_jax.solvers import SolverOutput
+from cheetah_jax.solvers import nlp as casadi_nlp
+from cheetah_jax.status import Status
+from cheetah_jax.verify import verify
+
+
+def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
+    relaxed, options = cfg.solver.relaxed, cfg.solver.ipopt
+    nlp = casadi_nlp.build_nlp(problem)
+    solver = casadi_nlp.ipopt(nlp, {"ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
+                                    "ipopt.linear_solver": options.linear_solver})
+    prepared = search.prepare(problem, relaxed, cfg.solver.seed, None if start is None else start.variables)
+    weights = homotopy.penalty_schedule(relaxed.penalty_start, relaxed.penalty_end, relaxed.penalty_stages)
+    contact = nlp.layout.slices["contact"]
+    started = time.perf_counter()
+    rows, best = [], None
+    for i, u in enumerate(prepared.starts):
+        if time.perf_counter() - started > cfg.solver.time_limit:
+            break
+        tic = time.perf_counter()
+        z = np.asarray(prepared.scale.to_z(u))
+        iterations = 0
+        for weight in weights:
+            stage = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z, program.NUMPY), penalty=float(weight))
+            z, iterations = stage.z, iterations + stage.iterations
+        relaxed_contacts = z[contact].copy()
+        lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
+        lbx[contact] = ubx[contact] = np.where(relaxed_contacts >= 0.5, 1.0, 0.0)
+        polished = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z, program.NUMPY), lbx=lbx, ubx=ubx)
+        check = verify(make_plan(cfg, polished.variables, "feasible", polished.objective, {}))
+        rows.append({"start": i, "objective": polished.objective, "verified": check.ok,
+                     "max_violation": check.max_violation, "ipopt_status": polished.return_status,
+                     "iterations": iterations + polished.iterations, "time_s": time.perf_counter() - tic,
+                     "final_non_integrality": float(np.sum(relaxed_contacts * (1 - relaxed_contacts))),
+                     "contacts": np.asarray(polished.variables.contact).T.astype(int).tolist()})
+        if check.ok and (best is None or polished.objective < best.objective):
+            best = polished
+    info = {"guarantee": "local (Ipopt on the relaxation, then on the rounded program); certified by the verifier",
+            "starts": rows, "certified": sum(r["verified"] for r in rows), "starts_run": len(rows)}
+    if best is None:
+        info["failure"] = (f"none of {len(rows)} starts verified: try more starts (solver.relaxed.starts), "
+                           "another seed, or a longer solver.time_limit")
+        return SolverOutput(None, Status.NO_SOLUTION, None, info)
+    return SolverOutput(best.variables, Status.FEASIBLE, best.objective, info)
