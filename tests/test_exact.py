@@ -181,3 +181,21 @@ def test_a_solver_crash_is_reported_as_an_error_and_the_plan_still_saves(monkeyp
     assert plan.status == Status.ERROR.value and "planted crash" in plan.solver["error"]
     save_plan(tmp_path / "plan.json", plan)
     assert load_plan(tmp_path / "plan.json").status == Status.ERROR.value
+
+
+def test_casadi_nlp_rows_and_penalty_match_the_program(problem_factory):
+    import casadi
+
+    from cheetah_jax.program import CONSTRAINT_GROUPS, initial_guess, objective
+    from cheetah_jax.solvers import nlp
+
+    problem = problem_factory(task="translate", distance=0.2)
+    problem_nlp = nlp.build_nlp(problem)
+    v = initial_guess(problem)._replace(contact=np.full(problem.contact_shape, 0.3))
+    z = problem_nlp.layout.flatten(v, NUMPY)
+    g, f = casadi.Function("gf", [problem_nlp.x, problem_nlp.p], [problem_nlp.g, problem_nlp.f])(z, 2.0)
+    expected = np.concatenate([np.ravel(group.residual(problem, v, NUMPY)) for group in CONSTRAINT_GROUPS])
+    assert np.allclose(np.asarray(g).ravel(), expected, atol=1e-10)
+    penalty = 2.0 * np.sum(0.3 * 0.7 * np.ones(problem.contact_shape))
+    assert float(f) == pytest.approx(float(objective(problem, v, NUMPY)) + penalty, rel=1e-10)
+    assert sum(problem_nlp.discrete) == v.contact.size
