@@ -70,7 +70,9 @@ def solve(problem: program.Problem, cfg, start=None):
     deadline = time.time() + cfg.solver.time_limit
     rows: list[dict[str, Any] | None] = [None] * count
     solutions: dict[int, np.ndarray] = {}
-    info: dict[str, Any] = {"guarantee": GUARANTEE, "n_sequences": count, "workers": workers}
+    info: dict[str, Any] = {"guarantee": GUARANTEE, "n_sequences": count, "workers": workers,
+                            "start": {"given": start is not None, "accepted": False,
+                                      "reason": "every sequence starts from its deterministic initial guess"}}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     try:
         with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
