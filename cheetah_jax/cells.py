@@ -41,6 +41,7 @@ def solve_plan_cell(run_dir: Path, cell: Cell) -> dict[str, Any]:
         "verified": verification["ok"],
         "failed_groups": verification["failed_groups"],
         "solve_time_s": plan.solver.get("solve_time_s"),
+        "compile_time_s": plan.solver.get("compile_time_s"),
         "gap": plan.solver.get("gap"),
         "dual_bound": plan.solver.get("dual_bound"),
         "history": plan.solver.get("history"),

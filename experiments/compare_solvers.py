@@ -156,14 +156,16 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
     lines = [f"# {cfg.experiment.name}{' (quick)' if cfg.quick_run else ''}", "",
              "Every plan is re-checked by the verifier against the exact binary-contact program; `verified` is its "
              "verdict, not the solver's.", "",
-             "| task | solver | status | verified | objective | max violation | time (s) | gap | front | hind |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "Time is the solver's wall time in its own process; for the JAX planner it includes the compilation, "
+             "shown separately.", "",
+             "| task | solver | status | verified | objective | max violation | time (s) | compile (s) | gap | front | hind |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for task in cfg.tasks:
         for spec in cfg.solvers:
             key = cell_key(task.name, spec.label)
             if key in skipped:
                 lines.append(f"| {task.name} | {spec.label} | skipped (phases > {spec.max_phases}) |"
-                             " | | | | | | |")
+                             " | | | | | | | |")
                 continue
             r = results.get(key)
             if r is None:
@@ -171,7 +173,8 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
             sched = r.get("contact_schedule") or {}
             lines.append(f"| {task.name} | {spec.label} | {r['status']} | {_fmt(r.get('verified'))} | "
                          f"{_fmt(r.get('objective'))} | {_fmt(r.get('max_violation'), '.1e')} | "
-                         f"{_fmt(r.get('solve_time_s'), '.3g')} | {_fmt(r.get('gap'), '.2%')} | "
+                         f"{_fmt(r.get('solve_time_s'), '.3g')} | {_fmt(r.get('compile_time_s'), '.3g')} | "
+                         f"{_fmt(r.get('gap'), '.2%')} | "
                          f"{sched.get('front', '-')} | {sched.get('hind', '-')} |")
     relaxed = [s.label for s in cfg.solvers if not s.exact]
     lines += ["", "## Relaxed against the best certified exact plan", "",

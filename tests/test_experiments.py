@@ -1,0 +1,101 @@
+"""The solver comparison, end to end on its quick variant (narrowed to one task), plus its config checks."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+
+import pytest
+
+from cheetah_jax.cli import main as cli_main
+from cheetah_jax.config import ConfigError
+from cheetah_jax.experiment_cli import load_experiment_module
+from cheetah_jax.io import new_run_dir
+from conftest import CONFIGS
+
+compare = load_experiment_module("compare_solvers")
+
+
+def raw_compare() -> dict:
+    return tomllib.loads((CONFIGS / "compare.toml").read_text())
+
+
+def test_the_full_config_names_the_whole_suite():
+    cfg = compare.load(raw_compare(), quick=False)
+    tasks = {t.name for t in cfg.tasks}
+    assert {"translate_short", "translate_long", "periodic_slow", "periodic_medium", "periodic_fast", "slope_up",
+            "slope_down"} <= tasks
+    labels = {s.label for s in cfg.solvers}
+    assert {"relaxed", "ipopt_relaxed", "scip", "scip_from_relaxed", "bonmin", "enumerate"} <= labels
+    cells, skipped = compare.build_cells(cfg)
+    assert len(cells) + len(skipped) == len(tasks) * len(labels)
+    seeded = [c for c in cells if c.payload["solver"] == "scip_from_relaxed"]
+    assert all(c.depends_on.endswith("__relaxed") for c in seeded)
+
+
+def test_bad_experiment_configs_name_the_culprit():
+    raw = raw_compare()
+    raw["tasks"][0]["set"] = ["task.distanse=0.3"]
+    with pytest.raises(ConfigError, match="task 'translate_short' x solver 'relaxed': unknown key 'task.distanse'"):
+        compare.load(raw, quick=False)
+    raw = raw_compare()
+    raw["solvers"][3]["start_from"] = "nobody"
+    with pytest.raises(ConfigError, match="start_from = 'nobody'"):
+        compare.load(raw, quick=False)
+    raw = raw_compare()
+    raw["experiment"]["wrokers"] = 2
+    with pytest.raises(ConfigError, match="unknown key 'experiment.wrokers'"):
+        compare.load(raw, quick=False)
+
+
+def test_run_verb_rejects_an_unknown_experiment_kind(tmp_path, capsys):
+    config = tmp_path / "x.toml"
+    config.write_text('[experiment]\nkind = "no_such_experiment"\n')
+    assert cli_main(["run", str(config)]) == 2
+    assert "no experiments/no_such_experiment.py" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    cfg = compare.load(raw_compare(), quick=True)
+    keep = {"relaxed", "scip", "scip_from_relaxed", "enumerate"}
+    cfg = dataclasses.replace(
+        cfg, tasks=cfg.tasks[:1], solvers=tuple(s for s in cfg.solvers if s.label in keep),
+        quick=dataclasses.replace(cfg.quick, set=cfg.quick.set + ("solver.time_limit=20.0",)),
+        experiment=dataclasses.replace(cfg.experiment, workers=2))
+    run_dir = new_run_dir(tmp_path_factory.mktemp("results"), "compare-quick")
+    assert compare.run(cfg, run_dir) == 0
+    return cfg, run_dir
+
+
+def test_quick_comparison_writes_certified_plans_metrics_and_report(quick_run):
+    cfg, run_dir = quick_run
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    cells = metrics["cells"]
+    assert set(cells) == {f"translate_short__{s.label}" for s in cfg.solvers}
+    for key, cell in cells.items():
+        for field in ("status", "objective", "max_violation", "solve_time_s", "gap", "contact_schedule"):
+            assert field in cell, (key, field)
+        plan_file = run_dir / cell["plan"]
+        assert plan_file.is_file()
+        if cell["status"] in ("optimal", "feasible", "time_limit"):
+            assert cell["verified"] and cell["max_violation"] <= 1e-5
+            assert cli_main(["verify", str(plan_file)]) == 0
+    assert cells["translate_short__relaxed"]["verified"], cells["translate_short__relaxed"]
+    comparison = metrics["tasks"]["translate_short"]
+    assert comparison["best_exact"] is not None
+    relaxed = comparison["relaxed"]
+    assert relaxed["relative_cost_gap"] is not None and relaxed["hamming"] is not None
+    summary = (run_dir / "summary.md").read_text()
+    assert "Relaxed against the best certified exact plan" in summary
+    assert (run_dir / "plans" / "translate_short__relaxed.png").is_file()
+    assert (run_dir / "plans" / "translate_short__relaxed.gif").is_file()
+
+
+def test_rerunning_a_finished_run_keeps_every_cell(quick_run):
+    cfg, run_dir = quick_run
+    before = {p.name: p.stat().st_mtime_ns for p in (run_dir / "cells").glob("*.json")}
+    assert compare.run(cfg, run_dir) == 0
+    after = {p.name: p.stat().st_mtime_ns for p in (run_dir / "cells").glob("*.json")}
+    assert before == after
