@@ -1,10 +1,10 @@
 """SCIP's gap after a fixed time on the standard tasks, before and after each tightening (issue 3, item 4).
 
 The variants are cumulative: ``none`` (the program with its uniform physical bounds), then each switch of
-:data:`cheetah_jax.solvers.tightening.SWITCHES` added in turn. Every variant of a task gets the same start plan
+:data:`cheetah_jax.solvers.tightening.LADDER` taken in turn. Every variant of a task gets the same start plan
 (Bonmin's plan or the best enumerated one, as ``start`` says), so the primal side is shared and the gap
 ``(primal - dual) / dual`` mostly measures the dual bound, i.e. the tightness of the formulation. The long time
-limit runs only for the final formulation on ``long_tasks`` (CPU time on a shared 2-core machine).
+limit runs only for ``long_variants`` on ``long_tasks`` (CPU time on a shared 2-core machine).
 
     python benchmarks/tightening.py configs/bench_tightening.toml
 
@@ -25,15 +25,18 @@ from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_jso
 from cheetah_jax.plan import save_plan
 from cheetah_jax.solvers import run_solver, tightening
 
-KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "start": str,
+KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "long_variants": list,
+        "start": str,
         "start_time_limit": float, "seed": int, "out": str}
 
 
-def variants() -> dict[str, dict[str, bool]]:
-    """``none``, then the switches of :data:`tightening.SWITCHES` switched on one after another."""
-    out = {"none": {name: False for name in tightening.SWITCHES}}
-    for i, name in enumerate(tightening.SWITCHES):
-        out[f"+{name}"] = {s: j <= i for j, s in enumerate(tightening.SWITCHES)}
+def variants() -> dict[str, dict]:
+    """``none``, then the steps of :data:`tightening.LADDER` taken one after another."""
+    out = {"none": dict(tightening.UNTIGHTENED)}
+    current = dict(tightening.UNTIGHTENED)
+    for name, value in tightening.LADDER:
+        current[name] = value
+        out[f"+{name}" if value is True else f"+{name}={value}"] = dict(current)
     return out
 
 
@@ -52,6 +55,9 @@ def load_bench_config(path: str) -> dict:
             raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
     if data["start"] not in ("bonmin", "enumerate", "none"):
         raise ConfigError(f"{path}: start = '{data['start']}' must be 'bonmin', 'enumerate' or 'none'")
+    for variant in data["long_variants"]:
+        if variant not in variants():
+            raise ConfigError(f"{path}: long_variants has '{variant}', not one of {list(variants())}")
     for task in data["tasks"] + data["long_tasks"]:
         if not Path(task).is_file():
             raise ConfigError(f"{path}: task config '{task}' does not exist")
@@ -76,10 +82,12 @@ def number(value) -> str:
 
 
 def markdown(rows: list[dict], bench: dict) -> str:
-    lines = [f"# SCIP gap after {bench['time_limit']:g} s (and {bench['long_time_limit']:g} s for the final "
-             "formulation), cumulative tightenings", "",
-             "gap = (primal - dual) / dual as SCIP reports it; every variant of a task starts from the same plan "
-             f"(start = {bench['start']}). Measured on a shared 2-core machine (other jobs running).", "",
+    lines = [f"# SCIP gap after {bench['time_limit']:g} s (and {bench['long_time_limit']:g} s for "
+             f"{', '.join(bench['long_variants'])} on {', '.join(bench['long_tasks'])}), cumulative tightenings", "",
+             "gap = (primal - dual) / dual (SCIP's definition); with objective_bound on, dual = max(SCIP's dual "
+             "bound, the impulse bound). Every variant of a task starts from the same plan "
+             f"(start = {bench['start']}). Measured on a shared 2-core machine (other jobs running). Command: "
+             f"`python benchmarks/tightening.py {bench['config_file']}`.", "",
              f"| task | variant | dual @{bench['time_limit']:g}s | primal @{bench['time_limit']:g}s | "
              f"gap @{bench['time_limit']:g}s | gap @{bench['long_time_limit']:g}s | nodes | status |",
              "|---|---|---|---|---|---|---|---|"]
@@ -130,12 +138,13 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    bench["config_file"] = args.config
     run_dir = new_run_dir(bench["out"], "tightening")
-    write_json(run_dir / "bench_config.json", {"config_file": args.config, **bench, "variants": variants()})
+    write_json(run_dir / "bench_config.json", {**bench, "variants": variants()})
     write_json(run_dir / "provenance.json", provenance())
     rows, plans = [], {}
     jobs = [(task, name, bench["time_limit"]) for task in bench["tasks"] for name in variants()]
-    jobs += [(task, list(variants())[-1], bench["long_time_limit"]) for task in bench["long_tasks"]]
+    jobs += [(task, name, bench["long_time_limit"]) for task in bench["long_tasks"] for name in bench["long_variants"]]
     starts = {}
     for task in dict.fromkeys(task for task, _, _ in jobs):
         if bench["start"] != "none":
@@ -153,7 +162,7 @@ def main(argv=None) -> int:
         tic = time.perf_counter()
         plan = run_solver(cfg, start=start if start is not None and start.variables is not None else None)
         plans[(Path(task).stem, name, limit)] = plan
-        save_plan(run_dir / f"plan-{Path(task).stem}-{name.strip('+')}-{limit:g}s.json", plan)
+        save_plan(run_dir / f"plan-{Path(task).stem}-{name.strip('+').replace('=', '-')}-{limit:g}s.json", plan)
         rows.append(row_of(task, name, limit, plan))
         print(f"[{i + 1}/{len(jobs)}] {task} {name} {limit:g}s: {plan.status} gap {percent(rows[-1]['gap'])} "
               f"dual {number(rows[-1]['dual'])} ({time.perf_counter() - tic:.0f} s)", flush=True)

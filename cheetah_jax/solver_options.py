@@ -16,7 +16,8 @@ class ScipOptions:
     history_interval: float = 1.0  # s between dual-bound samples in the incumbent history (new incumbents always)
     tighten_bounds: bool = True  # physics-tightened variable bounds (cheetah_jax.program.bounds.tighten_bounds)
     tight_big_m: bool = True  # extra big-M rows with M from the tightened bounds (cheetah_jax.solvers.tightening)
-    objective_bound: bool = False  # impulse / Cauchy-Schwarz lower bound on the cost (slows SCIP to a first plan)
+    objective_bound: Literal["off", "report", "impose"] = "report"  # impulse bound on the cost: joins the dual
+    # bound ("report"), or is also the epigraph's lower bound in SCIP's LP ("impose"; flattens the LP objective)
     final_knot_dominance: bool = True  # Euler, non-periodic: fix the final knot's unused forces and foot velocities
     partial_start: bool = True  # offer a rejected start's contact bits as a partial solution
     feasibility_tol: float = 1e-7  # SCIP numerics/feastol (the verifier checks 1e-5 on scaled rows)
@@ -74,8 +75,8 @@ class RelaxedOptions:
     penalty_end: float = 100.0  # weight at the last stage (geometric schedule in between)
     penalty_stages: int = 5  # number of homotopy stages
     complementarity: float = 0.0  # extra weight on force x foot height and force x foot speed products
-    outer_per_stage: int = 4  # augmented-Lagrangian outer iterations per homotopy stage
-    inner_iters: int = 200  # inner iterations per outer iteration
+    outer_per_stage: int = 6  # augmented-Lagrangian outer iterations per homotopy stage
+    inner_iters: int = 500  # inner iterations per outer iteration
     polish_outer: int = 20  # outer iterations of the fixed-contact polish
     polish_inner_iters: int = 400  # inner iterations per polish outer iteration
     tolerance: float = 1e-7  # polish constraint tolerance (scaled residuals; the verifier checks 1e-5)

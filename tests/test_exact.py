@@ -98,7 +98,7 @@ def test_tightened_bounds_and_objective_bound_hold_for_every_verified_plan(scip_
     for plan in plans:
         z = layout.flatten(Variables(*plan.variables), NUMPY)
         assert np.all(z >= lower - 1e-7) and np.all(z <= upper + 1e-7), plan.solver["name"]
-    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound=True))
+    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound="report"))
     assert 0 < bound <= min(verified_costs(*plans)) + 1e-9
 
 
@@ -141,6 +141,8 @@ def test_status_maps():
     assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is Status.NO_SOLUTION
     assert bonmin.map_status("MINLP_ERROR", lambda: True) is Status.ERROR
     assert enumeration.sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
+    assert scip.relative_gap(1.1, 1.0) == pytest.approx(0.1) and scip.relative_gap(1.0, None) is None
+    assert scip.relative_gap(1.0, -1.0) is None and scip.relative_gap(2.0, 2.0) == 0.0
 
 
 @pytest.mark.parametrize("case", [dict(task="translate", distance=0.2), dict(task="stand", scheme="trapezoidal"),
@@ -158,7 +160,7 @@ def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(cas
     solver = nlp.ipopt(problem_nlp)
     layout = problem_nlp.layout
     tight_lo, tight_hi = (layout.flatten(b, NUMPY) for b in tighten_bounds(problem, lower, upper))
-    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound=True))
+    bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound="report"))
     checked = 0
     for schedule in ([[1, 1], [1, 1]], [[1, 1], [1, 0]], [[1, 1], [0, 1]]):
         lo, hi = with_fixed_contacts(lower, upper, schedule)

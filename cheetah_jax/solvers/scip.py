@@ -62,17 +62,33 @@ def finite_or_none(value: float) -> float | None:
     return None if not math.isfinite(value) or abs(value) >= _INFINITY else float(value)
 
 
+def relative_gap(primal: float | None, dual: float | None) -> float | None:
+    """SCIP's gap ``|primal - dual| / min(|primal|, |dual|)``; None where it is infinite or undefined."""
+    if primal is None or dual is None:
+        return None
+    if primal == dual:
+        return 0.0
+    if primal * dual <= 0:
+        return None
+    return abs(primal - dual) / min(abs(primal), abs(dual))
+
+
 class IncumbentHistory(pyscipopt.Eventhdlr):
     """Records (time, primal bound, dual bound) at every new incumbent and every ``interval`` s of solving.
 
-    Samples are taken when an LP is solved (also during the long root node) or a node is finished.
+    Samples are taken when an LP is solved (also during the long root node) or a node is finished. The dual
+    bound recorded is the larger of SCIP's and ``dual_floor`` (a valid bound SCIP does not know); when the
+    floor brings the gap within ``gap_limit``, the search is stopped (``stopped_at_gap``).
     """
 
     _EVENTS = (pyscipopt.SCIP_EVENTTYPE.BESTSOLFOUND, pyscipopt.SCIP_EVENTTYPE.NODESOLVED,
                pyscipopt.SCIP_EVENTTYPE.LPSOLVED)
 
-    def __init__(self, interval: float):
+    def __init__(self, interval: float, dual_floor: float = -math.inf, gap_limit: float = 0.0):
         self.interval = interval
+        self.dual_floor = dual_floor
+        self.gap_limit = gap_limit
+        self.stopped_at_gap = False
         self.rows: list[dict[str, Any]] = []
         self._last_sample = -math.inf
 
@@ -94,9 +110,18 @@ class IncumbentHistory(pyscipopt.Eventhdlr):
             self.record(now, model.getPrimalbound(), model.getDualbound(), "sample")
 
     def record(self, now: float, primal: float, dual: float, event: str) -> None:
-        self.rows.append({"time_s": round(now, 4), "primal": finite_or_none(primal), "dual": finite_or_none(dual),
-                          "event": event})
+        primal, scip_dual = finite_or_none(primal), finite_or_none(dual)
+        dual = self.dual(dual)
+        self.rows.append({"time_s": round(now, 4), "primal": primal, "dual": dual, "event": event})
         self._last_sample = now
+        gap = relative_gap(primal, dual)
+        if event in ("incumbent", "sample") and gap is not None and gap <= self.gap_limit and dual != scip_dual:
+            self.stopped_at_gap = True
+            self.model.interruptSolve()
+
+    def dual(self, scip_dual: float) -> float | None:
+        """The better of SCIP's dual bound and the floor."""
+        return finite_or_none(max(scip_dual, self.dual_floor))
 
 
 class ScipProgram:
@@ -122,7 +147,9 @@ class ScipProgram:
             self.add_rows(group.name, group.kind, group.residual(problem, self.variables, BACKEND))
         for name, rows in tightening.extra_rows(problem, self.variables, lower, upper, options, BACKEND).items():
             self.add_rows(name, Kind.INEQUALITY, rows)
-        self.epigraph = self.model.addVar("objective", lb=tightening.objective_lower_bound(problem, options), ub=None)
+        self.objective_bound = tightening.objective_lower_bound(problem, options)
+        impose = options.objective_bound == "impose"
+        self.epigraph = self.model.addVar("objective", lb=self.objective_bound if impose else 0.0, ub=None)
         self.model.addCons(program.objective(problem, self.variables, BACKEND) <= self.epigraph, name="epigraph")
         self.model.setObjective(self.epigraph, "minimize")
 
@@ -201,7 +228,7 @@ def solve(problem: program.Problem, cfg, start=None):
         return SolverOutput(None, Status.INFEASIBLE, None, info)
     configure(model, cfg.solver, options)
     info["start"] = scip.offer_start(start, options.partial_start) if start is not None else {"given": False}
-    history = IncumbentHistory(options.history_interval)
+    history = IncumbentHistory(options.history_interval, scip.objective_bound, cfg.solver.gap_limit)
     if info["start"].get("accepted"):
         history.record(0.0, info["start"]["objective"], -math.inf, "start")
     model.includeEventhdlr(history, "incumbent_history", "records primal and dual bounds over time")
@@ -213,11 +240,16 @@ def solve(problem: program.Problem, cfg, start=None):
         info |= {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
     has_solution = model.getNSols() > 0
     history.record(model.getSolvingTime(), model.getPrimalbound(), model.getDualbound(), "final")
-    status = Status.ERROR if scip_status == "error" else map_status(scip_status, has_solution)
+    if scip_status == "error":
+        status = Status.ERROR
+    elif history.stopped_at_gap:
+        status = Status.OPTIMAL  # proven within the gap limit by the objective bound
+    else:
+        status = map_status(scip_status, has_solution)
+    primal, dual = finite_or_none(model.getPrimalbound()), history.dual(model.getDualbound())
     info |= {"scip_status": scip_status, "scip_time_s": model.getSolvingTime(), "nodes": model.getNNodes(),
-             "primal_bound": finite_or_none(model.getPrimalbound()),
-             "dual_bound": finite_or_none(model.getDualbound()),
-             "gap": finite_or_none(model.getGap()) if has_solution else None,
+             "primal_bound": primal, "dual_bound": dual, "scip_dual_bound": finite_or_none(model.getDualbound()),
+             "objective_bound": scip.objective_bound, "gap": relative_gap(primal, dual) if has_solution else None,
              "n_solutions": model.getNSols(), "history": history.rows}
     if status is Status.INFEASIBLE:
         info["message"] = infeasibility_message(problem)

@@ -12,8 +12,10 @@
   dynamics give ``sum_k eta_k G_k = T`` with ``G_k = sum_i F_y,k^i / (m g)`` and ``eta_k`` the scheme's weight of
   knot k in the step sums (Euler: ``eta_k = h_k``). By Cauchy-Schwarz over feet and knots the force cost
   ``c0 sum_k w_k sum_i |F_k^i|^2 / (m g)^2 >= (c0 / 2) T^2 / sum_k eta_k^2 / w_k``, and the denominator is a convex
-  quadratic in the durations, largest at a vertex of ``{d_lo <= d <= d_hi, sum d = T}``; that constant bounds the
-  epigraph variable from below.
+  quadratic in the durations, largest at a vertex of ``{d_lo <= d <= d_hi, sum d = T}``. With ``"report"`` the
+  constant joins SCIP's dual bound (the larger of the two is reported, and stops the search at the gap limit);
+  with ``"impose"`` it is also the epigraph variable's lower bound, which flattens the LP objective at every
+  node below it (measured: SCIP then branches with less information and finds plans later).
 
 No symmetry breaking is added: front and hind feet differ, and phases with equal contacts are not
 interchangeable (each phase has its own knots and duration), so the program has no exact symmetry to break;
@@ -30,11 +32,14 @@ from cheetah_jax import program
 from cheetah_jax.program import bounds
 from cheetah_jax.program.cost import quadrature_weights
 
-SWITCHES = ("tighten_bounds", "tight_big_m", "final_knot_dominance", "objective_bound")
+#: Every tightening off, and the steps that switch them on one after another (the benchmark's variants).
+UNTIGHTENED = {"tighten_bounds": False, "tight_big_m": False, "final_knot_dominance": False, "objective_bound": "off"}
+LADDER = (("tighten_bounds", True), ("tight_big_m", True), ("final_knot_dominance", True),
+          ("objective_bound", "report"), ("objective_bound", "impose"))
 
 
-def describe(options) -> dict[str, bool]:
-    return {name: bool(getattr(options, name)) for name in SWITCHES}
+def describe(options) -> dict[str, bool | str]:
+    return {name: getattr(options, name) for name in UNTIGHTENED}
 
 
 def solver_bounds(problem: program.Problem, options) -> tuple[program.Variables, program.Variables]:
@@ -74,7 +79,7 @@ def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Va
 
 def objective_lower_bound(problem: program.Problem, options) -> float:
     """The impulse bound on the cost (0 when the switch is off)."""
-    if not options.objective_bound or problem.w_force == 0:
+    if options.objective_bound == "off" or problem.w_force == 0:
         return 0.0
     lower, upper = solver_bounds(problem, options)
     d_lo, d_hi = lower.durations, upper.durations
