@@ -1,7 +1,8 @@
 """Deterministic initial guesses for the multi-start batch.
 
-Start 0 is the program's :func:`~cheetah_jax.program.initial_guess` with every contact at 1/2 (no contact
-decided). Starts ``i > 0`` take distinct contact schedules drawn without replacement by
+Start 0 is the program's :func:`~cheetah_jax.program.initial_guess` with every contact near 1/2 (no contact
+decided; a seeded offset of at most ``SYMMETRY_BREAK`` moves it off 1/2, where the gradient of ``c (1 - c)``
+vanishes and the homotopy would never push). Starts ``i > 0`` take distinct contact schedules drawn without replacement by
 ``numpy.random.default_rng(seed)``; for tasks that start and end at rest (stand, translate) the first and last
 phases are double stance (every good plan of the standard translate task found by enumeration has them). Each
 builds the initial guess for its schedule (footholds and forces consistent with it), softens its contacts to
@@ -19,6 +20,7 @@ from cheetah_jax.program import Layout, Problem
 from cheetah_jax.relaxed import transcription as tr
 
 SOFTNESS = 0.2  # softened contacts are 0.2 and 0.8
+SYMMETRY_BREAK = 0.05
 
 
 def initial_guesses(problem: Problem, scale: tr.Scaling, box: tr.Box, starts: int, seed: int,
@@ -36,7 +38,8 @@ def initial_guesses(problem: Problem, scale: tr.Scaling, box: tr.Box, starts: in
             perturbation = np.zeros(layout.size)
         elif i == 0:
             guess = program.initial_guess(problem)
-            guess = guess._replace(contact=np.full(problem.contact_shape, 0.5))
+            offset = SYMMETRY_BREAK * rng.uniform(-1.0, 1.0, size=problem.contact_shape)
+            guess = guess._replace(contact=0.5 + offset)
             perturbation = np.zeros(layout.size)
         else:
             schedule = schedules[(i - 1) % len(schedules)]

@@ -24,6 +24,7 @@ from cheetah_jax.solver_options import RelaxedOptions
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify
 
 _PATTERNS: dict[tuple, sj.Pattern] = {}
+_COMPILED: dict[tuple, Any] = {}
 
 
 def structure_key(problem: Problem) -> tuple:
@@ -37,6 +38,17 @@ def constraint_pattern(problem: Problem, scale: tr.Scaling, u) -> sj.Pattern:
     if key not in _PATTERNS:
         _PATTERNS[key] = sj.jacobian_pattern(lambda z: polish.constraint_residual(problem, scale, z), np.asarray(u))
     return _PATTERNS[key]
+
+
+def compiled_batch(function, key: tuple, args: tuple, pattern: sj.Pattern, settings: planner.Settings):
+    """``function`` compiled for ``args``' shapes (cached); returns it and the compile time (0 on a cache hit)."""
+    shapes = tuple((np.shape(a), np.asarray(a).dtype.str) for a in jax.tree.leaves(args))
+    cache_key = (function.__name__, key, settings, shapes)
+    if cache_key in _COMPILED:
+        return _COMPILED[cache_key], 0.0
+    started = time.perf_counter()
+    _COMPILED[cache_key] = function.lower(*args, pattern=pattern, settings=settings).compile()
+    return _COMPILED[cache_key], time.perf_counter() - started
 
 
 @dataclasses.dataclass
@@ -86,9 +98,7 @@ def plan(cfg: PlanConfig, problem: Problem, options: RelaxedOptions, seed: int,
     pattern = constraint_pattern(problem, prepared.scale, prepared.starts[0])
     settings = planner.settings_from_options(options)
     args = (problem, prepared.scale, prepared.box, jax.numpy.asarray(prepared.starts))
-    started = time.perf_counter()
-    compiled = planner.solve_starts.lower(*args, pattern=pattern, settings=settings).compile()
-    compile_time = time.perf_counter() - started
+    compiled, compile_time = compiled_batch(planner.solve_starts, structure_key(problem), args, pattern, settings)
     started = time.perf_counter()
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
@@ -105,3 +115,30 @@ def plan(cfg: PlanConfig, problem: Problem, options: RelaxedOptions, seed: int,
         "final_non_integrality": np.asarray(candidates.non_integrality[:, -1]).tolist(),
     }
     return best, report
+
+
+def stack_trees(trees):
+    return jax.tree.map(lambda *leaves: np.stack([np.asarray(leaf) for leaf in leaves]), *trees)
+
+
+def plan_tasks(tasks: list[tuple[PlanConfig, Problem]], options: RelaxedOptions,
+               seed: int) -> tuple[list[Certified | None], dict]:
+    """Solve tasks of one structure in one compiled call (vmapped over tasks and starts); certify each."""
+    problems = [problem for _, problem in tasks]
+    keys = {structure_key(problem) for problem in problems}
+    if len(keys) != 1:
+        raise ValueError("plan_tasks needs tasks of one structure (grid, contact resolution, task kind, terrain)")
+    prepared = [prepare(problem, options, seed) for problem in problems]
+    pattern = constraint_pattern(problems[0], prepared[0].scale, prepared[0].starts[0])
+    settings = planner.settings_from_options(options)
+    args = (stack_trees(problems), stack_trees([p.scale for p in prepared]), stack_trees([p.box for p in prepared]),
+            np.stack([p.starts for p in prepared]))
+    compiled, compile_time = compiled_batch(planner.solve_tasks, keys.pop(), args, pattern, settings)
+    started = time.perf_counter()
+    candidates = jax.block_until_ready(compiled(*args))
+    batch_time = time.perf_counter() - started
+    results = []
+    for t, (cfg, _) in enumerate(tasks):
+        mine = jax.tree.map(lambda a: a[t], candidates)
+        results.append(certify(cfg, prepared[t], mine)[0])
+    return results, {"compile_time_s": compile_time, "batch_time_s": batch_time}

@@ -1,0 +1,130 @@
+"""The relaxed planner on the tiny instance (2 phases x 3 knots): homotopy, certification, batching,
+determinism, sensitivity, the Ipopt peer and the CLI. One compiled batch is shared by the module."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+from cheetah_jax import cli  # noqa: E402
+from cheetah_jax.config import ConfigError, load_plan_config, resolve_plan_config  # noqa: E402
+from cheetah_jax.plan import load_plan, make_plan  # noqa: E402
+from cheetah_jax.program import Problem  # noqa: E402
+from cheetah_jax.relaxed import planner, search, sensitivity  # noqa: E402
+from cheetah_jax.solvers import run_solver  # noqa: E402
+from cheetah_jax.status import Status  # noqa: E402
+from cheetah_jax.verify import verify  # noqa: E402
+
+CONFIG = "configs/tiny.toml"
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    cfg = resolve_plan_config(load_plan_config(CONFIG))
+    return cfg, Problem.from_config(cfg)
+
+
+@pytest.fixture(scope="module")
+def planned(tiny):
+    cfg, problem = tiny
+    return search.plan(cfg, problem, cfg.solver.relaxed, seed=0)
+
+
+def test_homotopy_makes_contacts_binary(planned):
+    _, report = planned
+    final = np.array(report["final_non_integrality"])
+    # sum c (1 - c) over the 4 contacts; 1e-6 means every contact within ~1e-6 of 0 or 1
+    assert final.min() <= 1e-6
+    assert np.all(final <= 1.0)
+
+
+def test_polished_plan_verifies(tiny, planned):
+    cfg, _ = tiny
+    best, report = planned
+    assert best is not None and report["certified"] >= 1
+    assert verify(make_plan(cfg, best.variables, "feasible", best.objective, {})).ok
+    assert set(np.unique(best.variables.contact)) <= {0.0, 1.0}
+    uncertified = [row for row in report["starts"] if not row["verified"]]
+    assert all(row["failed_groups"] for row in uncertified)
+
+
+def test_same_seed_gives_identical_plan(tiny, planned):
+    cfg, problem = tiny
+    again, _ = search.plan(cfg, problem, cfg.solver.relaxed, seed=0)
+    best, _ = planned
+    for a, b in zip(best.variables, again.variables):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_batched_equals_one_at_a_time(tiny, planned):
+    cfg, problem = tiny
+    options = cfg.solver.relaxed
+    prepared = search.prepare(problem, options, 0)
+    pattern = search.constraint_pattern(problem, prepared.scale, prepared.starts[0])
+    args = (problem, prepared.scale, prepared.box, jnp.asarray(prepared.starts))
+    batched = planner.solve_starts(*args, pattern=pattern, settings=planner.settings_from_options(options))
+    one_at_a_time = planner.solve_starts(
+        *args, pattern=pattern, settings=planner.settings_from_options(dataclasses.replace(options, vmap_width=1)))
+    np.testing.assert_allclose(batched.objective, one_at_a_time.objective, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(batched.u, one_at_a_time.u, rtol=1e-7, atol=1e-9)
+
+
+def test_sensitivity_matches_finite_differences(tiny, planned):
+    _, problem = tiny
+    best, _ = planned
+    solution, scale = sensitivity.solve_fixed_contacts(problem, best.variables)
+    assert float(solution.stats.violation) <= 1e-8
+    gradient = sensitivity.cost_gradient(problem, scale, solution)
+    for name in ("distance", "mass"):
+        step = 1e-3 * max(1.0, abs(getattr(problem, name)))
+        values = []
+        for sign in (1, -1):
+            moved = dataclasses.replace(problem, **{name: getattr(problem, name) + sign * step})
+            values.append(float(sensitivity.solve_fixed_contacts(moved, best.variables, solution)[0].objective))
+        finite_difference = (values[0] - values[1]) / (2 * step)
+        np.testing.assert_allclose(float(getattr(gradient, name)), finite_difference, rtol=2e-2, atol=1e-6)
+    assert abs(float(gradient.distance)) > 1e-2  # a real dependence, not two zeros agreeing
+
+
+def test_run_solver_relaxed_is_certified(tiny):
+    cfg, _ = tiny
+    plan = run_solver(cfg)
+    assert plan.status == Status.FEASIBLE.value
+    assert plan.solver["verification"]["ok"]
+
+
+def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
+    # Ipopt's homotopy lands every start of the tiny task on one relaxed point whose rounding is infeasible.
+    cfg, _ = tiny
+    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
+        cfg.solver, name="ipopt", relaxed=dataclasses.replace(cfg.solver.relaxed, starts=2)))
+    plan = run_solver(cfg)
+    assert plan.solver["starts_run"] == 2
+    if plan.status == Status.FEASIBLE.value:
+        assert plan.solver["verification"]["ok"]
+    else:
+        assert plan.status == Status.NO_SOLUTION.value and "none of 2 starts verified" in plan.solver["failure"]
+
+
+def test_ipopt_peer_certifies_translate():
+    cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1"])
+    plan = run_solver(cfg)
+    assert plan.status == Status.FEASIBLE.value and plan.solver["verification"]["ok"]
+
+
+def test_cli_plan_relaxed(tmp_path, tiny):
+    code = cli.main(["plan", CONFIG, "--solver", "relaxed", "--out", str(tmp_path)])
+    assert code == 0
+    plan = load_plan(tmp_path / "plan.json")
+    assert plan.status == "feasible" and verify(plan).ok
+
+
+def test_bad_relaxed_option_is_a_config_error():
+    with pytest.raises(ConfigError, match="solver.relaxed.starts"):
+        load_plan_config(CONFIG, ["solver.relaxed.starts=0"])
+    with pytest.raises(ConfigError, match="solver.relaxed.inner"):
+        load_plan_config(CONFIG, ["solver.relaxed.inner='newton'"])
