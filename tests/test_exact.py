@@ -52,7 +52,7 @@ def verified_costs(*plans) -> list[float]:
 def test_enumeration_tries_every_sequence_and_returns_the_best_verified_one(enumerated):
     table = enumerated.solver["table"]
     assert len(table) == 16 and len({row["sequence"] for row in table}) == 16
-    assert all(row["status"] != "skipped (time limit)" for row in table)
+    assert all(row["status"] != enumeration.SKIPPED for row in table) and enumerated.solver["n_errors"] == 0
     best = min(row["cost"] for row in table if row["verified"])
     assert enumerated.status == Status.FEASIBLE.value
     assert enumerated.objective == pytest.approx(best)

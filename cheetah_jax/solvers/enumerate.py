@@ -30,6 +30,9 @@ from cheetah_jax.status import Status
 
 GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
 
+SKIPPED = "skipped (time limit)"
+ERROR_PREFIX = "error: "
+
 #: One letter per phase: both feet down, front only, hind only, flight.
 _PHASE_LETTERS = {(1, 1): "D", (1, 0): "F", (0, 1): "H", (0, 0): "."}
 
@@ -74,32 +77,28 @@ def solve(problem: program.Problem, cfg, start=None):
                             "start": {"given": start is not None, "accepted": False,
                                       "reason": "every sequence starts from its deterministic initial guess"}}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
-    try:
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                    initargs=(config_to_dict(cfg), options)) as pool:
-            futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
-            for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate",
-                               unit="seq", leave=False):
-                index = futures[future]
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
+                                                initargs=(config_to_dict(cfg), options)) as pool:
+        futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
+        for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate", unit="seq",
+                           leave=False):
+            index = futures[future]
+            try:
                 rows[index], z = future.result()
-                if z is not None:
-                    solutions[index] = z
-    except Exception as exc:  # a dead worker: keep every finished row, mark the rest
-        info |= {"error": f"{type(exc).__name__}: {exc}"}
-    for index, row in enumerate(rows):
-        if row is None:
-            rows[index] = _row(schedules[index], "not run (worker error)")
+            except Exception as exc:  # one sequence's crash (or a dead worker) costs only its own rows
+                rows[index], z = _row(schedules[index], f"{ERROR_PREFIX}{type(exc).__name__}: {exc}"), None
+            if z is not None:
+                solutions[index] = z
     info["table"] = rows
     info |= _summary(rows)
-    verified = [i for i in solutions if rows[i]["verified"]]
-    if not verified:
-        status = _no_plan_status(rows, "error" in info)
+    if not solutions:
+        status = _no_plan_status(rows)
         if status is Status.INFEASIBLE:
             info["message"] = infeasibility_message(problem, local=True)
         return SolverOutput(None, status, None, info)
-    best = min(verified, key=lambda i: rows[i]["cost"])
+    best = min(solutions, key=lambda i: rows[i]["cost"])
     info |= {"best_sequence": rows[best]["sequence"], "best_index": best}
-    status = Status.FEASIBLE if info["n_skipped"] == 0 and "error" not in info else Status.TIME_LIMIT
+    status = Status.FEASIBLE if info["n_skipped"] == 0 else Status.TIME_LIMIT
     variables = program.Layout(problem).unflatten(solutions[best])
     return SolverOutput(variables, status, rows[best]["cost"], info)
 
@@ -113,11 +112,12 @@ def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, int]:
     return {"n_converged": sum(r["converged"] for r in rows), "n_verified": sum(r["verified"] for r in rows),
-            "n_skipped": sum(r["status"] == "skipped (time limit)" for r in rows)}
+            "n_skipped": sum(r["status"] == SKIPPED for r in rows),
+            "n_errors": sum(r["status"].startswith(ERROR_PREFIX) for r in rows)}
 
 
-def _no_plan_status(rows: list[dict[str, Any]], crashed: bool) -> Status:
-    if crashed:
+def _no_plan_status(rows: list[dict[str, Any]]) -> Status:
+    if any(r["status"].startswith(ERROR_PREFIX) for r in rows):
         return Status.ERROR
     if all(r["status"] == "Infeasible_Problem_Detected" for r in rows):
         return Status.INFEASIBLE  # Ipopt's local verdict on every sequence
@@ -149,7 +149,7 @@ def _solve_sequence(index: int, schedule: np.ndarray, deadline: float) -> tuple[
     from cheetah_jax.verify import verify
 
     if time.time() > deadline:
-        return _row(schedule, "skipped (time limit)"), None
+        return _row(schedule, SKIPPED), None
     problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
     lower, upper = program.with_fixed_contacts(*_WORKER["bounds"], schedule)
     layout = problem_nlp.layout
