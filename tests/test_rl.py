@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl import bc
-from cheetah_jax.rl.evaluate import load_policy, make_env, run_episodes
+from cheetah_jax.rl.evaluate import load_policy, make_env, render_rollout, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
 from cheetah_jax.rl.vecenv import BraxVecEnv, enable_compilation_cache
 
@@ -127,6 +127,9 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
     assert first == second and first["lengths"] == [50, 50]
     mujoco = run_episodes(model, make_env("mujoco", 2, max_episode_steps=50), stats, seed=7)
     assert mujoco["lengths"] == [50, 50] and np.isfinite(mujoco["mean_return"])
+    if algo == "ppo":
+        render_rollout(model, stats, tmp_path / "rollout.html", seed=7, max_episode_steps=5)
+        assert "<html" in (tmp_path / "rollout.html").read_text()
 
 
 def test_resuming_with_another_config_is_refused(tmp_path, demo_paths):

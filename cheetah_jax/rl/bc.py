@@ -78,38 +78,35 @@ def load_demos(paths: list[str | Path]) -> Demos:
     return Demos(*(np.concatenate(field) for field in zip(*parts)))
 
 
+def segments(ends: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` index ranges of the recorded segments (``ends`` marks each one's last step)."""
+    stops = np.flatnonzero(ends) + 1
+    return list(zip(np.concatenate([[0], stops[:-1]]).tolist(), stops.tolist()))
+
+
 def split_holdout(demos: Demos, fraction: float) -> tuple[Demos, Demos]:
     """Train/validation split keeping the last ``fraction`` of every segment for validation."""
-    starts = np.concatenate([[0], np.flatnonzero(demos.ends)[:-1] + 1])
-    stops = np.flatnonzero(demos.ends) + 1
     is_val = np.zeros(len(demos.rewards), dtype=bool)
-    for start, stop in zip(starts, stops):
+    for start, stop in segments(demos.ends):
         is_val[stop - int(round(fraction * (stop - start))) : stop] = True
-    train = Demos(*(field[~is_val] for field in demos))
-    val = Demos(*(field[is_val] for field in demos))
-    # a cut segment ends where it was cut
-    for part, mask in ((train, ~is_val), (val, is_val)):
+    parts = []
+    for mask in (~is_val, is_val):
         index = np.flatnonzero(mask)
-        part.ends[np.flatnonzero(np.diff(index) > 1)] = True
-        if len(index):
-            part.ends[-1] = True
-    return train, val
+        ends = np.zeros(len(index), dtype=bool)  # a cut segment ends where it was cut
+        ends[np.flatnonzero(np.diff(index) > 1)] = True
+        ends[-1:] = True
+        parts.append(Demos(*(field[mask] for field in demos[:-1]), ends | demos.ends[mask]))
+    return parts[0], parts[1]
 
 
 def discounted_returns(rewards: np.ndarray, ends: np.ndarray, gamma: float) -> np.ndarray:
     """``G_t = r_t + gamma G_{t+1}`` within segments, tail ``G_T = mean(r_segment) / (1 - gamma)``."""
-    returns = np.empty_like(rewards, dtype=np.float64)
-    tail = 0.0
-    segment_stop = len(rewards)
-    for t in range(len(rewards) - 1, -1, -1):
-        if ends[t]:
-            segment_stop = t + 1
-            segment_start = t
-            while segment_start > 0 and not ends[segment_start - 1]:
-                segment_start -= 1
-            tail = float(np.mean(rewards[segment_start:segment_stop])) / (1.0 - gamma)
-        tail = rewards[t] + gamma * tail
-        returns[t] = tail
+    returns = np.empty(len(rewards), dtype=np.float64)
+    for start, stop in segments(ends):
+        tail = float(np.mean(rewards[start:stop])) / (1.0 - gamma)
+        for t in range(stop - 1, start - 1, -1):
+            tail = rewards[t] + gamma * tail
+            returns[t] = tail
     return returns.astype(np.float32)
 
 
@@ -120,12 +117,11 @@ def init_normalization(vec_normalize: VecNormalize, demos: Demos, var_floor: flo
     vec_normalize.obs_rms.var = np.maximum(obs.var(axis=0), var_floor).astype(np.float64)
     vec_normalize.obs_rms.count = float(len(obs))
     running = np.zeros(len(demos.rewards))
-    ret = 0.0
-    for t, r in enumerate(demos.rewards):
-        ret = ret * vec_normalize.gamma + r
-        running[t] = ret
-        if demos.ends[t]:
-            ret = 0.0
+    for start, stop in segments(demos.ends):
+        ret = 0.0
+        for t in range(start, stop):
+            ret = ret * vec_normalize.gamma + demos.rewards[t]
+            running[t] = ret
     vec_normalize.ret_rms.mean = float(running.mean())
     vec_normalize.ret_rms.var = float(running.var())
     vec_normalize.ret_rms.count = float(len(running))

@@ -117,7 +117,7 @@ def render_rollout(model: BaseAlgorithm, stats: VecNormalize | None, out: str | 
         import imageio.v3 as iio
         from brax.io import image
 
-        frames = image.render_array(venv.env.sys, states[::2], height=240, width=320)
+        frames = image.render_array(venv.env.sys, states[::2], height=240, width=320, camera="track")
         buffer = io.BytesIO()
         iio.imwrite(buffer, np.stack(frames), extension=".gif", duration=1000 * 2 * float(venv.env.dt), loop=0)
         atomic_write_bytes(out, buffer.getvalue())
