@@ -76,13 +76,14 @@ def relative_gap(primal: float | None, dual: float | None) -> float | None:
 class IncumbentHistory(pyscipopt.Eventhdlr):
     """Records (time, primal bound, dual bound) at every new incumbent and every ``interval`` s of solving.
 
-    Samples are taken when an LP is solved (also during the long root node) or a node is finished. The dual
-    bound recorded is the larger of SCIP's and ``dual_floor`` (a valid bound SCIP does not know); when the
-    floor brings the gap within ``gap_limit``, the search is stopped (``stopped_at_gap``).
+    Samples are taken when an LP is solved, the dual bound improves (also inside the long root node) or a node
+    is finished. ``dual`` is the larger of SCIP's dual bound (``scip_dual``) and ``dual_floor``, a valid bound
+    SCIP does not know; when the floor brings the gap within ``gap_limit``, the search is stopped
+    (``stopped_at_gap``).
     """
 
     _EVENTS = (pyscipopt.SCIP_EVENTTYPE.BESTSOLFOUND, pyscipopt.SCIP_EVENTTYPE.NODESOLVED,
-               pyscipopt.SCIP_EVENTTYPE.LPSOLVED)
+               pyscipopt.SCIP_EVENTTYPE.LPSOLVED, pyscipopt.SCIP_EVENTTYPE.DUALBOUNDIMPROVED)
 
     def __init__(self, interval: float, dual_floor: float = -math.inf, gap_limit: float = 0.0):
         self.interval = interval
@@ -112,7 +113,8 @@ class IncumbentHistory(pyscipopt.Eventhdlr):
     def record(self, now: float, primal: float, dual: float, event: str) -> None:
         primal, scip_dual = finite_or_none(primal), finite_or_none(dual)
         dual = self.dual(dual)
-        self.rows.append({"time_s": round(now, 4), "primal": primal, "dual": dual, "event": event})
+        self.rows.append({"time_s": round(now, 4), "primal": primal, "dual": dual, "scip_dual": scip_dual,
+                          "event": event})
         self._last_sample = now
         gap = relative_gap(primal, dual)
         if event in ("incumbent", "sample") and gap is not None and gap <= self.gap_limit and dual != scip_dual:
