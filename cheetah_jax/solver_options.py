@@ -77,10 +77,12 @@ class RelaxedOptions:
     complementarity: float = 0.0  # extra weight on force x foot height and force x foot speed products
     outer_per_stage: int = 6  # augmented-Lagrangian outer iterations per homotopy stage
     inner_iters: int = 500  # inner iterations per outer iteration
-    polish_outer: int = 20  # outer iterations of the fixed-contact polish
-    polish_inner_iters: int = 400  # inner iterations per polish outer iteration
+    polish_outer: int = 10  # outer iterations of the fixed-contact augmented-Lagrangian polish
+    polish_inner_iters: int = 200  # inner iterations per polish outer iteration
     tolerance: float = 1e-7  # polish constraint tolerance (scaled residuals; the verifier checks 1e-5)
-    newton_steps: int = 6  # Gauss-Newton feasibility-projection steps after the polish (0 = none)
+    sqp_steps: int = 100  # SQP steps on the active rows after the polish (0 = none)
+    sqp_regularization: float = 1.0  # added to the cost's diagonal Hessian in the SQP metric (scaled units)
+    newton_steps: int = 4  # Gauss-Newton feasibility-projection steps at the end (0 = none)
     lbfgs_memory: int = 10  # stored pairs of L-BFGS
     adam_learning_rate: float = 0.01  # step size of Adam
 
@@ -91,12 +93,12 @@ class RelaxedOptions:
                      "polish_inner_iters", "lbfgs_memory"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 1")
-        for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate"):
+        for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate", "sqp_regularization"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be > 0")
         if self.penalty_end < self.penalty_start:
             raise ConfigError("solver.relaxed.penalty_end must be >= solver.relaxed.penalty_start (the weight rises)")
-        for name in ("start_noise", "complementarity", "newton_steps", "vmap_width"):
+        for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

@@ -1,7 +1,7 @@
 """One relaxed solve from one start, as a single traced function, and its batched forms.
 
-``solve_start``: homotopy (:mod:`homotopy`) -> round and polish (:mod:`polish`) -> Gauss-Newton projection
-onto the constraints. ``solve_starts`` maps it over a batch of starts of one task, ``solve_tasks`` over tasks
+``solve_start``: homotopy (:mod:`homotopy`) -> round and polish (:mod:`polish`: augmented Lagrangian, then SQP
+steps on the active rows, then a Gauss-Newton projection onto the constraints). ``solve_starts`` maps it over a batch of starts of one task, ``solve_tasks`` over tasks
 too, in one compiled call each. ``vmap_width`` chooses how: 0 vmaps the whole batch (every ``while_loop`` then
 runs until its slowest member stops), ``w > 0`` runs ``lax.map`` over chunks of ``w`` vmapped solves, which on
 a CPU is often faster per solve (task numbers are leaves of :class:`~cheetah_jax.program.Problem`, so a batch of tasks is a batched
@@ -32,7 +32,9 @@ class Settings(NamedTuple):
     polish: AlOptions
     weights: tuple[float, ...]
     complementarity: float
-    newton_steps: int
+    sqp_steps: int
+    sqp_regularization: float
+    projection_steps: int
     cg_iterations: int
     vmap_width: int  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
 
@@ -52,7 +54,9 @@ def settings_from_options(options: RelaxedOptions) -> Settings:
         polish=al(options.polish_outer, options.polish_inner_iters, options.tolerance, 1e-3),
         weights=tuple(float(w) for w in weights),
         complementarity=options.complementarity,
-        newton_steps=options.newton_steps,
+        sqp_steps=options.sqp_steps,
+        sqp_regularization=options.sqp_regularization,
+        projection_steps=options.newton_steps,
         cg_iterations=200,
         vmap_width=options.vmap_width,
     )
@@ -78,8 +82,9 @@ def solve_start(problem: Problem, scale: tr.Scaling, box: tr.Box, u0, pattern: s
     relaxed = homotopy.relax(problem, scale, box, u0, settings.weights, settings.complementarity, settings.stage)
     polished = polish.polish(problem, scale, box, relaxed.u, relaxed.multipliers, settings.polish)
     pinned = tr.pin_contacts(problem, scale, box, polish.rounded_contacts(problem, scale, relaxed.u))
-    u = polish.project_feasible(problem, scale, pinned, polished.value, pattern, settings.newton_steps,
-                                settings.cg_iterations)
+    u, _ = polish.newton_polish(problem, scale, pinned, polished.value, polished.state.inequality, pattern,
+                                settings.sqp_steps, settings.cg_iterations, regularization=settings.sqp_regularization)
+    u = polish.project_feasible(problem, scale, pinned, u, pattern, settings.projection_steps, settings.cg_iterations)
     return Candidate(
         u, relaxed.u, tr.objective(problem, scale, u), violation(problem, scale, u), relaxed.non_integrality,
         polished.status, relaxed.evaluations + polished.stats.evaluations,

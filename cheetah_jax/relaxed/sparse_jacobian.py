@@ -65,32 +65,28 @@ def jacobian_values(fun, x, pattern: Pattern):
     return probes[pattern.rows, pattern.colours[pattern.cols]]
 
 
-def least_squares_step(values, pattern: Pattern, r, damping: float, iterations: int):
-    """``argmin_d ||J d + r||^2 + damping ||d||^2`` by Jacobi-preconditioned CGLS (``iterations`` steps)."""
+def products(values, pattern: Pattern):
+    """``(d -> J d, w -> J^T w)`` for the sparse ``J`` with these nonzeros."""
     m, n = pattern.shape
-    rows, cols = pattern.rows, pattern.cols
 
     def jmul(d):
-        return jax.ops.segment_sum(values * d[cols], rows, num_segments=m)
+        return jax.ops.segment_sum(values * d[pattern.cols], pattern.rows, num_segments=m)
 
     def jtmul(w):
-        return jax.ops.segment_sum(values * w[rows], cols, num_segments=n)
+        return jax.ops.segment_sum(values * w[pattern.rows], pattern.cols, num_segments=n)
 
-    def normal(d):
-        return jtmul(jmul(d)) + damping * d
+    return jmul, jtmul
 
-    diag = jax.ops.segment_sum(values ** 2, cols, num_segments=n) + damping
-    precondition = 1.0 / diag
-    b = -jtmul(r)
-    d = jnp.zeros(n, r.dtype)
-    res = b
-    z = precondition * res
-    p = z
-    rz = jnp.dot(res, z)
+
+def conjugate_gradient(matvec, b, precondition, iterations: int):
+    """Preconditioned CG on an SPD ``matvec`` for a fixed number of ``iterations`` (from 0)."""
+    d = jnp.zeros_like(b)
+    z = precondition * b
+    rz = jnp.dot(b, z)
 
     def body(carry, _):
         d, res, p, rz = carry
-        q = normal(p)
+        q = matvec(p)
         pq = jnp.dot(p, q)
         alpha = jnp.where(pq > 0, rz / jnp.where(pq > 0, pq, 1.0), 0.0)
         d = d + alpha * p
@@ -100,5 +96,12 @@ def least_squares_step(values, pattern: Pattern, r, damping: float, iterations: 
         beta = jnp.where(rz > 0, rz_new / jnp.where(rz > 0, rz, 1.0), 0.0)
         return (d, res, z + beta * p, rz_new), None
 
-    (d, *_), _ = jax.lax.scan(body, (d, res, p, rz), None, length=iterations)
+    (d, *_), _ = jax.lax.scan(body, (d, b, z, rz), None, length=iterations)
     return d
+
+
+def least_squares_step(values, pattern: Pattern, r, damping: float, iterations: int):
+    """``argmin_d ||J d + r||^2 + damping ||d||^2`` by Jacobi-preconditioned CGLS (``iterations`` steps)."""
+    jmul, jtmul = products(values, pattern)
+    diag = jax.ops.segment_sum(values ** 2, pattern.cols, num_segments=pattern.shape[1]) + damping
+    return conjugate_gradient(lambda d: jtmul(jmul(d)) + damping * d, -jtmul(r), 1.0 / diag, iterations)
