@@ -77,14 +77,28 @@ def violation(problem: Problem, scale: tr.Scaling, u):
     return jnp.maximum(jnp.max(jnp.abs(eq)), jnp.max(jnp.maximum(ineq, 0.0)))
 
 
+def _better(problem: Problem, scale: tr.Scaling, a, b, feasible: float = 1e-7):
+    """The feasible one of lower cost, else the less violated one (the SQP steps are a gamble, not a given)."""
+    va, vb = violation(problem, scale, a), violation(problem, scale, b)
+    fa, fb = tr.objective(problem, scale, a), tr.objective(problem, scale, b)
+    take_b = jnp.where((va <= feasible) & (vb <= feasible), fb < fa, vb < va)
+    return jnp.where(take_b, b, a)
+
+
 def solve_start(problem: Problem, scale: tr.Scaling, box: tr.Box, u0, pattern: sj.Pattern,
                 settings: Settings) -> Candidate:
     relaxed = homotopy.relax(problem, scale, box, u0, settings.weights, settings.complementarity, settings.stage)
     polished = polish.polish(problem, scale, box, relaxed.u, relaxed.multipliers, settings.polish)
     pinned = tr.pin_contacts(problem, scale, box, polish.rounded_contacts(problem, scale, relaxed.u))
-    u, _ = polish.newton_polish(problem, scale, pinned, polished.value, polished.state.inequality, pattern,
-                                settings.sqp_steps, settings.cg_iterations, regularization=settings.sqp_regularization)
-    u = polish.project_feasible(problem, scale, pinned, u, pattern, settings.projection_steps, settings.cg_iterations)
+
+    def project(u):
+        return polish.project_feasible(problem, scale, pinned, u, pattern, settings.projection_steps,
+                                       settings.cg_iterations)
+
+    stepped, _ = polish.newton_polish(problem, scale, pinned, polished.value, polished.state.inequality, pattern,
+                                      settings.sqp_steps, settings.cg_iterations,
+                                      regularization=settings.sqp_regularization)
+    u = _better(problem, scale, project(polished.value), project(stepped))
     return Candidate(
         u, relaxed.u, tr.objective(problem, scale, u), violation(problem, scale, u), relaxed.non_integrality,
         polished.status, relaxed.evaluations + polished.stats.evaluations,
