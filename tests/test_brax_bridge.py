@@ -1,5 +1,8 @@
 """Plan -> Brax bridge: kinematics against MuJoCo, IK round trip, retargeting, real Brax transitions."""
 
+import json
+from pathlib import Path
+
 import jax
 import mujoco
 import numpy as np
@@ -12,6 +15,8 @@ from cheetah_jax.robot import brax_half_cheetah_xml
 MODEL = kin.load_model()
 STEPS = 60  # a short rollout: compile cost dominates
 DT = 0.05
+# made by: cheetah-jax plan configs/periodic.toml --solver relaxed --out <dir> (copied from results/demos/plans)
+PLAN_FILE = Path(__file__).parent / "data" / "periodic_v1.2_plan.json"
 
 
 def hand_made_bound(speed=1.5, period=0.5, knots=40, height=0.45, lift=0.08, duty=0.4) -> retarget.PlanTrajectory:
@@ -108,12 +113,14 @@ def test_retarget_conventions_and_periodic_repeat(reference):
 
 
 @pytest.fixture(scope="module")
-def episode(reference):
-    env = tracking.make_env()
-    gains = demos.ControllerOptions().gains()
-    state0 = tracking.initial_state(env, jax.random.PRNGKey(0))
-    out = tracking.make_tracker(env)(gains, tracking.targets(reference), state0)
-    return env, jax.tree.map(np.asarray, out)
+def recorder():
+    return demos.DemoRecorder(STEPS, seed=0, episodes=1, start="reference")
+
+
+@pytest.fixture(scope="module")
+def episode(recorder, reference):
+    out = recorder.record(reference, demos.ControllerOptions().gains())
+    return recorder.env, jax.tree.map(lambda a: np.asarray(a)[0], out)
 
 
 def test_short_demo_from_periodic_plan_moves_forward(episode, reference):
@@ -161,3 +168,31 @@ def test_demos_config_errors_name_the_key(tmp_path):
     bad.write_text('[demos]\nsteps = 10\n')
     with pytest.raises(ConfigError, match="plan"):
         demos.load_demos_config(bad)
+
+
+def _demos_config(tmp_path, plan_file):
+    path = tmp_path / "demos.toml"
+    path.write_text(f'[demos]\noutput = "{tmp_path / "out"}"\nsteps = {STEPS}\nepisodes = 1\ntune = false\n'
+                    'start = "reference"\n'
+                    f'[[plan]]\nname = "p"\nfile = "{plan_file}"\n')
+    return demos.load_demos_config(path)
+
+
+def test_demo_from_a_planner_plan_file(tmp_path, recorder):
+    cfg = _demos_config(tmp_path, PLAN_FILE)
+    meta = demos.make_demo(recorder, cfg.plans[0], cfg)
+    assert meta["plan"]["periodic"] and meta["falls"] == 0 and meta["mean_speed"] > 0.3
+    assert all(leg["unreachable_samples"] == 0 for leg in meta["reach"].values())
+    out = tmp_path / "out" / "p"
+    assert json.loads((out / "demo.json").read_text())["return"] == pytest.approx(meta["return"])
+    assert np.load(out / "demo.npz")["obs"].shape == (STEPS, 17) and (out / "tracking.png").is_file()
+
+
+def test_demo_refuses_a_plan_that_fails_the_verifier(tmp_path, recorder):
+    data = json.loads(PLAN_FILE.read_text())
+    data["body"]["x"][5] += 0.3
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps(data))
+    cfg = _demos_config(tmp_path, broken)
+    with pytest.raises(ConfigError, match="fails the verifier"):
+        demos.make_demo(recorder, cfg.plans[0], cfg)

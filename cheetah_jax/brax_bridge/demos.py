@@ -135,23 +135,21 @@ class DemoRecorder:
         self.env = tracking.make_env()
         self.dt = float(self.env.dt)
         self.steps, self.start = steps, start
-        self.keys = jnp.stack([jax.random.PRNGKey(seed + i) for i in range(episodes)])
+        self.seeds = [seed + i for i in range(episodes)]
+        self.keys = jnp.stack([jax.random.PRNGKey(s) for s in self.seeds])
         self.track = tracking.make_tracker(self.env)
         self._track_all = jax.jit(jax.vmap(self.track, in_axes=(None, None, 0)))
         self._open_loop_all = jax.jit(jax.vmap(tracking.make_open_loop(self.env)))
         self.model = kin.load_model()
 
-    def reference(self, plan_traj: retarget.PlanTrajectory) -> retarget.Reference:
-        return retarget.retarget(plan_traj, self.steps, self.dt, self.model)
+    def reference(self, plan_traj: retarget.PlanTrajectory, start_step: int = 0) -> retarget.Reference:
+        return retarget.retarget(plan_traj, self.steps, self.dt, self.model, start_step)
 
     def initial_states(self, ref: retarget.Reference | None = None):
         """Batched start states: seeded resets, or the reference's first state plus the same reset noise."""
         if self.start == "reference" and ref is not None:
             return jax.vmap(lambda k: tracking.initial_state(self.env, k, ref.qpos[0], ref.qvel[0]))(self.keys)
         return jax.vmap(lambda k: tracking.initial_state(self.env, k))(self.keys)
-
-    def first_state(self, ref: retarget.Reference):
-        return jax.tree.map(lambda a: a[0], self.initial_states(ref))
 
     def record(self, ref: retarget.Reference, gains: tracking.Gains) -> tracking.Rollout:
         return self._track_all(gains, tracking.targets(ref, self.model), self.initial_states(ref))
@@ -189,11 +187,18 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> d
     if not verify(plan).ok:
         raise ConfigError(f"plan '{source.file}' fails the verifier (status {plan.status}): make a feasible plan first")
     traj = retarget.trajectory_from_plan(plan)
-    ref = recorder.reference(traj)
-    gains = cfg.controller.gains()
+    gains, offset, tuning_summary = cfg.controller.gains(), 0, None
     if cfg.demos.tune:
-        tgt = tracking.targets(ref, recorder.model)
-        gains, _ = tuning.tune(recorder.track, gains, ref, tgt, recorder.first_state(ref), cfg.tuning, recorder.model)
+        # a reference start puts the robot on the reference: its phase is then not free
+        cycle = traj.cycle_steps(recorder.dt) if recorder.start == "reset" else 1
+        choice = tuning.tune(recorder.track, gains, lambda j: recorder.reference(traj, j), cycle,
+                             recorder.initial_states(recorder.reference(traj)), cfg.tuning, recorder.model)
+        gains, offset = choice.gains, choice.offset_steps
+        tuning_summary = {"options": dataclasses.asdict(cfg.tuning),
+                          "stage1_returns": [r["return"] for r in choice.stage1],
+                          "stage1_falls": sum(r["fell"] for r in choice.stage1),
+                          "finalists": [{k: f[k] for k in ("candidate", "offset_steps", "score")} for f in choice.stage2]}
+    ref = recorder.reference(traj, offset)
     out = recorder.record(ref, gains)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
@@ -204,11 +209,11 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> d
                  "objective": plan.objective, "solver": plan.solver.get("name"), "task": plan.config["task"],
                  "periodic": traj.periodic, "cycle_duration_s": traj.duration, "speed": traj.mean_speed},
         "env": {"name": tracking.ENV_NAME, "backend": tracking.BACKEND, "dt": recorder.dt, "steps": recorder.steps},
-        "seeds": [cfg.demos.seed + i for i in range(cfg.demos.episodes)],
-        "start": cfg.demos.start,
+        "seeds": recorder.seeds,
+        "start": recorder.start,
         "controller": gains.to_dict(),
-        "tuned": cfg.demos.tune,
-        "tuning": dataclasses.asdict(cfg.tuning) if cfg.demos.tune else None,
+        "reference_start_step": offset,
+        "tuning": tuning_summary,
         "reach": retarget.reach_report(ref),
         "fall_criterion": {"abs_pitch_above_rad": quality.FALL_PITCH, "torso_height_below_m": quality.FALL_HEIGHT},
         "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",

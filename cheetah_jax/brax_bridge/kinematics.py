@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -66,18 +65,15 @@ class Leg:
 
 @dataclasses.dataclass(frozen=True)
 class CheetahModel:
-    """Geometry and actuation of the half-cheetah, read from the MJCF."""
+    """Geometry and joint springs of the half-cheetah, read from the MJCF."""
 
     legs: tuple[Leg, Leg]  # in LEG_NAMES order
     torso_height: float  # z of the torso body at qpos = 0
     foot_radius: float  # capsule radius: contact point lies this far below the foot tip
     com_offset: np.ndarray  # (2,) composite centre of mass at q = 0 minus torso origin (x, z)
     total_mass: float
-    gear: np.ndarray  # (6,) actuator gears, action order
     stiffness: np.ndarray  # (6,) joint springs, action order
     damping: np.ndarray  # (6,) joint damping, action order
-    lower: np.ndarray  # (6,) joint limits, action order
-    upper: np.ndarray
 
     def leg(self, name: str) -> Leg:
         return self.legs[LEG_NAMES.index(name)]
@@ -85,7 +81,7 @@ class CheetahModel:
 
 @functools.cache
 def load_model(xml_path: str | None = None) -> CheetahModel:
-    """Read the leg chains, limits, springs and gears from the MJCF (CoM and mass: `cheetah_jax.robot`)."""
+    """Read the leg chains, limits and springs from the MJCF (CoM and mass: `cheetah_jax.robot`)."""
     m = mujoco.MjModel.from_xml_path(str(xml_path or brax_half_cheetah_xml()))
     geometry = mjcf_geometry(xml_path)
 
@@ -127,11 +123,8 @@ def load_model(xml_path: str | None = None) -> CheetahModel:
         foot_radius=radius,
         com_offset=np.asarray(geometry.com_offset),
         total_mass=geometry.mass,
-        gear=m.actuator_gear[:, 0].copy(),
         stiffness=m.jnt_stiffness[act_joints].copy(),
         damping=m.dof_damping[m.jnt_dofadr[act_joints]].copy(),
-        lower=m.jnt_range[act_joints, 0].copy(),
-        upper=m.jnt_range[act_joints, 1].copy(),
     )
 
 

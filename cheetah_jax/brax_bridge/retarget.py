@@ -51,6 +51,10 @@ class PlanTrajectory:
     def cycle_shift(self) -> float:
         return float(self.body[-1, 0] - self.body[0, 0])
 
+    def cycle_steps(self, dt: float) -> int:
+        """Env steps in one cycle (1 for a plan that does not repeat)."""
+        return max(1, int(self.duration // dt)) if self.periodic else 1
+
     @property
     def mean_speed(self) -> float:
         return self.cycle_shift / self.duration
@@ -92,12 +96,8 @@ class Reference:
     ik_error: np.ndarray  # (T+1, 2) tip distance from its target, m
     plan_speed: float
 
-    @property
-    def n_steps(self) -> int:
-        return self.qpos.shape[0] - 1
 
-
-def _hermite(t, times, p, v, tau):
+def _hermite(times, p, v, tau):
     """Cubic Hermite interpolant of positions p and velocities v (knots on axis 0) at tau."""
     k = np.clip(np.searchsorted(times, tau, side="right") - 1, 0, len(times) - 2)
     h = times[k + 1] - times[k]
@@ -116,10 +116,10 @@ def _sample(traj: PlanTrajectory, times: np.ndarray):
         cycles = np.zeros_like(times)
         tau = np.clip(times, 0.0, traj.duration)
     shift = cycles * traj.cycle_shift
-    pose = _hermite(traj.t, traj.t, traj.body[:, :3], traj.body[:, 3:], tau)
+    pose = _hermite(traj.t, traj.body[:, :3], traj.body[:, 3:], tau)
     pose[:, 0] += shift
     rates = np.stack([np.interp(tau, traj.t, traj.body[:, j]) for j in range(3, 6)], axis=-1)
-    feet = _hermite(traj.t, traj.t, traj.foot_pos, traj.foot_vel, tau)
+    feet = _hermite(traj.t, traj.foot_pos, traj.foot_vel, tau)
     feet[..., 0] += shift[:, None]
     k = np.clip(np.searchsorted(traj.t, tau, side="right") - 1, 0, len(traj.t) - 2)
     contact = traj.contact[k]
@@ -162,15 +162,16 @@ def _qpos(traj: PlanTrajectory, times: np.ndarray, model: kin.CheetahModel):
     return qpos, pose, rates, feet, force, contact, reachable, error
 
 
-def retarget(traj: PlanTrajectory, n_steps: int, dt: float, model: kin.CheetahModel | None = None) -> Reference:
-    """Sample the plan at k * dt, k = 0..n_steps, as Brax coordinates (see the module docstring)."""
+def retarget(traj: PlanTrajectory, n_steps: int, dt: float, model: kin.CheetahModel | None = None,
+             start_step: int = 0) -> Reference:
+    """Sample the plan at (start_step + k) dt, k = 0..n_steps, as Brax coordinates (module docstring)."""
     model = model or kin.load_model()
     if not np.allclose(traj.com_offset, model.com_offset, atol=1e-3):
         raise ValueError(
             f"plan robot.com_offset {traj.com_offset} differs from the MJCF's composite CoM {model.com_offset}: "
             "make the plan with the Brax cheetah's robot values"
         )
-    times = np.arange(n_steps + 1) * dt
+    times = (start_step + np.arange(n_steps + 1)) * dt
     qpos, pose, rates, feet, force, contact, reachable, error = _qpos(traj, times, model)
     ahead, behind = (_qpos(traj, times + s * dt / 2, model)[0] for s in (1.0, -1.0))
     qvel = (ahead - behind) / dt
