@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
+from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, load_train_config, train
 from cheetah_jax.rl.vecenv import enable_compilation_cache
@@ -61,7 +62,16 @@ def steps_to_reach(evaluations: list[dict], target: float) -> int | None:
     return next((e["timesteps"] for e in evaluations if e["mean_return"] >= target), None)
 
 
-def plot(algo: str, curves: dict, target: float, out: Path) -> None:
+def demo_return(runs: list[dict]) -> float | None:
+    """Mean episode return of the demonstrations the warm runs cloned (None without warm runs)."""
+    paths = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
+    if not paths:
+        return None
+    demos = bc.load_demos(paths)
+    return float(np.mean([demos.rewards[start:stop].sum() for start, stop in bc.segments(demos.ends)]))
+
+
+def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -73,6 +83,8 @@ def plot(algo: str, curves: dict, target: float, out: Path) -> None:
         line, = ax.plot(steps, mean, label=f"{condition} ({len(returns)} seeds)", lw=2)
         ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
     ax.axhline(target, color="grey", ls="--", lw=1, label=f"scratch final return {target:.0f}")
+    if demo is not None:
+        ax.axhline(demo, color="grey", ls=":", lw=1, label=f"demonstration return {demo:.0f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation return (1000 steps, deterministic)")
     ax.set_title(f"{algo.upper()} on the Brax half-cheetah: warm start vs scratch (mean ± std over seeds)")
@@ -102,7 +114,8 @@ def report(args: argparse.Namespace) -> None:
             log.warning("%s: no scratch runs yet, skipped", algo)
             continue
         target = float(curves["scratch"][1][:, -1].mean())
-        algo_summary = {"scratch_final_return": target, "conditions": {}}
+        demo = demo_return(by_condition.get("warm", []))
+        algo_summary = {"scratch_final_return": target, "demonstration_return": demo, "conditions": {}}
         for condition, condition_runs in by_condition.items():
             steps, returns = curves[condition]
             for s, mean, std in zip(steps, returns.mean(axis=0), returns.std(axis=0)):
@@ -137,7 +150,7 @@ def report(args: argparse.Namespace) -> None:
                    for sim in SIMULATORS},
             }
         summary[algo] = algo_summary
-        plot(algo, curves, target, args.results / f"curves_{algo}.png")
+        plot(algo, curves, target, demo, args.results / f"curves_{algo}.png")
     text = io.StringIO()
     csv.writer(text).writerows([["algo", "condition", "timesteps", "mean_return", "std_return", "seeds"], *rows])
     atomic_write_text(args.results / "curves.csv", text.getvalue())
@@ -162,7 +175,7 @@ def readme(summary: dict, notes: str) -> str:
         s = summary[algo]
         lines += [f"## {algo.upper()}", "", f"![curves](curves_{algo}.png)", "",
                   f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean of the scratch seeds' last "
-                  "evaluation).", "",
+                  f"evaluation); demonstrations' mean episode return: {_fmt(s['demonstration_return'])}.", "",
                   "| run | env steps | wall s | final eval return | steps to R* | Brax return (speed m/s) | "
                   "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|"]
