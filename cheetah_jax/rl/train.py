@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
