@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
 
 from cheetah_jax.config import ConfigError, load_plan_config, load_toml
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json
-from cheetah_jax.plan import save_plan
+from cheetah_jax.plan import load_plan, save_plan
 from cheetah_jax.solvers import run_solver, tightening
 
 KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "long_variants": list,
@@ -102,6 +103,10 @@ def markdown(rows: list[dict], bench: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plan_file(task_stem: str, variant: str, limit: float) -> str:
+    return f"plan-{task_stem}-{variant.strip('+').replace('=', '-')}-{limit:g}s.json"
+
+
 def plot(plans: dict, path: Path) -> None:
     import matplotlib
 
@@ -123,6 +128,7 @@ def plot(plans: dict, path: Path) -> None:
         if primal:
             ax.axhline(min(primal), color="k", lw=0.8, ls="--", label="best primal")
         ax.set(title=task, xlabel="SCIP time (s)", ylabel="dual bound", xscale="symlog")
+        ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
@@ -132,7 +138,10 @@ def plot(plans: dict, path: Path) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("config", help="benchmark config, e.g. configs/bench_tightening.toml")
+    parser.add_argument("--replot", metavar="RUN_DIR", help="only redraw table.md and the plot of a finished run")
     args = parser.parse_args(argv)
+    if args.replot:
+        return replot(Path(args.replot))
     try:
         bench = load_bench_config(args.config)
     except ConfigError as exc:
@@ -162,7 +171,7 @@ def main(argv=None) -> int:
         tic = time.perf_counter()
         plan = run_solver(cfg, start=start if start is not None and start.variables is not None else None)
         plans[(Path(task).stem, name, limit)] = plan
-        save_plan(run_dir / f"plan-{Path(task).stem}-{name.strip('+').replace('=', '-')}-{limit:g}s.json", plan)
+        save_plan(run_dir / plan_file(Path(task).stem, name, limit), plan)
         rows.append(row_of(task, name, limit, plan))
         print(f"[{i + 1}/{len(jobs)}] {task} {name} {limit:g}s: {plan.status} gap {percent(rows[-1]['gap'])} "
               f"dual {number(rows[-1]['dual'])} ({time.perf_counter() - tic:.0f} s)", flush=True)
@@ -170,6 +179,18 @@ def main(argv=None) -> int:
         atomic_write_text(run_dir / "table.md", markdown(rows, bench))
     plot(plans, run_dir / "dual_bound.png")
     print(f"wrote {run_dir}")
+    return 0
+
+
+def replot(run_dir: Path) -> int:
+    bench = json.loads((run_dir / "bench_config.json").read_text())
+    rows = json.loads((run_dir / "table.json").read_text())
+    plans = {(r["task"], r["variant"], r["time_limit_s"]): load_plan(run_dir / plan_file(r["task"], r["variant"],
+                                                                                         r["time_limit_s"]))
+             for r in rows}
+    atomic_write_text(run_dir / "table.md", markdown(rows, bench))
+    plot(plans, run_dir / "dual_bound.png")
+    print(f"redrew {run_dir}")
     return 0
 
 
