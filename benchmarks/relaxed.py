@@ -27,7 +27,7 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
-from cheetah_jax.config import ConfigError, load_plan_config, load_toml, resolve_plan_config  # noqa: E402
+from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config, resolve_plan_config  # noqa: E402
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json  # noqa: E402
 from cheetah_jax.plan import make_plan, save_plan  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
@@ -41,18 +41,7 @@ EXACT = ("scip", "enumerate")
 
 
 def load_bench_config(path: str) -> dict:
-    data = load_toml(path)
-    unknown, missing = sorted(set(data) - set(KEYS)), sorted(set(KEYS) - set(data))
-    if unknown:
-        raise ConfigError(f"{path}: unknown key '{unknown[0]}', known keys are {sorted(KEYS)}")
-    if missing:
-        raise ConfigError(f"{path}: missing key '{missing[0]}'")
-    for key, kind in KEYS.items():
-        if kind is float and isinstance(data[key], int):
-            data[key] = float(data[key])
-        if not isinstance(data[key], kind):
-            raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
-    return data
+    return load_flat_config(path, KEYS)
 
 
 def random_task_configs(base: str, count: int, distance, duration, seed: int):

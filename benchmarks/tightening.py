@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from cheetah_jax.config import ConfigError, load_plan_config, load_toml
+from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json
 from cheetah_jax.plan import load_plan, save_plan
 from cheetah_jax.solvers import run_solver, tightening
@@ -42,18 +42,7 @@ def variants() -> dict[str, dict]:
 
 
 def load_bench_config(path: str) -> dict:
-    data = load_toml(path)
-    unknown = sorted(set(data) - set(KEYS))
-    if unknown:
-        raise ConfigError(f"{path}: unknown key '{unknown[0]}', known keys are {sorted(KEYS)}")
-    missing = sorted(set(KEYS) - set(data))
-    if missing:
-        raise ConfigError(f"{path}: missing key '{missing[0]}'")
-    for key, kind in KEYS.items():
-        if kind is float and isinstance(data[key], int):
-            data[key] = float(data[key])
-        if not isinstance(data[key], kind):
-            raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
+    data = load_flat_config(path, KEYS)
     if data["start"] not in ("bonmin", "enumerate", "none"):
         raise ConfigError(f"{path}: start = '{data['start']}' must be 'bonmin', 'enumerate' or 'none'")
     for variant in data["long_variants"]:

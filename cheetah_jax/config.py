@@ -190,6 +190,22 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"config file '{path}' is not valid TOML: {exc}") from None
 
 
+def load_flat_config(path: str | Path, keys: Mapping[str, type]) -> dict[str, Any]:
+    """A benchmark's flat TOML config: exactly ``keys``, each of its type (an integer is accepted as a float)."""
+    data = load_toml(path)
+    unknown, missing = sorted(set(data) - set(keys)), sorted(set(keys) - set(data))
+    if unknown:
+        raise ConfigError(f"{path}: unknown key '{unknown[0]}', known keys are {sorted(keys)}")
+    if missing:
+        raise ConfigError(f"{path}: missing key '{missing[0]}'")
+    for key, kind in keys.items():
+        if kind is float and isinstance(data[key], int) and not isinstance(data[key], bool):
+            data[key] = float(data[key])
+        if not isinstance(data[key], kind):
+            raise ConfigError(f"{path}: '{key}' must be a {kind.__name__}")
+    return data
+
+
 def apply_overrides(data: Mapping[str, Any], overrides: typing.Iterable[str]) -> dict[str, Any]:
     """Apply ``section.key=value`` overrides (values parsed as TOML, else taken as strings) to a nested mapping."""
     result = _deep_copy(data)
