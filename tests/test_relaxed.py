@@ -60,17 +60,28 @@ def test_same_seed_gives_identical_plan(tiny, planned):
         np.testing.assert_array_equal(a, b)
 
 
-def test_batched_equals_one_at_a_time(tiny, planned):
+def test_batched_equals_one_at_a_time(tiny):
+    # vmap and a sequential map compile to different XLA programs, so their last bits differ; starts whose
+    # rounded schedule is infeasible then diverge chaotically in the polish. What must agree: the rounded
+    # schedules, which starts are certified, and the certified plans.
     cfg, problem = tiny
     options = cfg.solver.relaxed
     prepared = search.prepare(problem, options, 0)
     pattern = search.constraint_pattern(problem, prepared.scale, prepared.starts[0])
     args = (problem, prepared.scale, prepared.box, jnp.asarray(prepared.starts))
-    batched = planner.solve_starts(*args, pattern=pattern, settings=planner.settings_from_options(options))
-    one_at_a_time = planner.solve_starts(
-        *args, pattern=pattern, settings=planner.settings_from_options(dataclasses.replace(options, vmap_width=1)))
-    np.testing.assert_allclose(batched.objective, one_at_a_time.objective, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(batched.u, one_at_a_time.u, rtol=1e-7, atol=1e-9)
+    outcomes = []
+    for width in (0, 1):  # the whole batch vmapped; one start at a time
+        settings = planner.settings_from_options(dataclasses.replace(options, vmap_width=width))
+        candidates = planner.solve_starts(*args, pattern=pattern, settings=settings)
+        _, rows = search.certify(cfg, prepared, candidates)
+        outcomes.append(rows)
+    batched, single = outcomes
+    assert [r["contacts"] for r in batched] == [r["contacts"] for r in single]
+    assert [r["verified"] for r in batched] == [r["verified"] for r in single]
+    assert any(r["verified"] for r in batched)
+    for a, b in zip(batched, single):
+        if a["verified"]:
+            np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-8)
 
 
 def test_sensitivity_matches_finite_differences(tiny, planned):

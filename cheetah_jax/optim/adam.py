@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cheetah_jax.optim.box import project, projected_gradient, unbounded_like
+from cheetah_jax.optim.box import project, projected_gradient, resolve_box
 from cheetah_jax.optim.solution import Solution, Stats, Status
 
 
@@ -45,10 +45,7 @@ class _State(NamedTuple):
 def minimize(fun, x0, options: AdamOptions = AdamOptions(), lower=None, upper=None) -> Solution:
     """Minimise ``fun`` (flat array -> scalar) from ``x0`` on the box; jit- and vmap-able."""
     value_and_grad = jax.value_and_grad(fun)
-    default_low, default_high = unbounded_like(x0)
-    lower = default_low if lower is None else jnp.broadcast_to(lower, x0.shape)
-    upper = default_high if upper is None else jnp.broadcast_to(upper, x0.shape)
-    x0 = project(x0, lower, upper)
+    lower, upper, x0 = resolve_box(x0, lower, upper)
     f0, g0 = value_and_grad(x0)
     zeros = jnp.zeros_like(x0)
 

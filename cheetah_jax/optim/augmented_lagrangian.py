@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from cheetah_jax.optim import adam, lbfgs
-from cheetah_jax.optim.box import projected_gradient, unbounded_like
+from cheetah_jax.optim.box import projected_gradient, resolve_box
 from cheetah_jax.optim.solution import Solution, Stats, Status
 
 INNER_METHODS: dict[str, Callable] = {"lbfgs": lbfgs.minimize, "adam": adam.minimize}
@@ -167,9 +167,7 @@ def minimize(
 
 
 def _lagrangian_grad_norm(objective, equalities, inequalities, st: _State, lower, upper):
-    low, high = unbounded_like(st.z)
-    lower = low if lower is None else lower
-    upper = high if upper is None else upper
+    lower, upper, _ = resolve_box(st.z, lower, upper)
     lam, mu, _ = st.multipliers
 
     def lagrangian(z):

@@ -27,3 +27,11 @@ def free_mask(x, g, lower, upper):
 
 def unbounded_like(x):
     return jnp.full_like(x, -jnp.inf), jnp.full_like(x, jnp.inf)
+
+
+def resolve_box(x0, lower=None, upper=None):
+    """Bounds broadcast to ``x0`` (``None`` = unbounded) and ``x0`` projected into them."""
+    default_low, default_high = unbounded_like(x0)
+    lower = default_low if lower is None else jnp.broadcast_to(lower, x0.shape)
+    upper = default_high if upper is None else jnp.broadcast_to(upper, x0.shape)
+    return lower, upper, project(x0, lower, upper)
