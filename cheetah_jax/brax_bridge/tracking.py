@@ -53,10 +53,10 @@ class Gains(NamedTuple):
     @classmethod
     def make(cls, kp, kd, spring_ff=1.0, force_ff=1.0, kp_pitch=0.0, kd_pitch=0.0) -> "Gains":
         def vec(v):
-            return jnp.broadcast_to(jnp.asarray(v, jnp.float32), (6,))
+            return jnp.broadcast_to(jnp.asarray(v, float), (6,))
 
         def sca(v):
-            return jnp.asarray(v, jnp.float32)
+            return jnp.asarray(v, float)
 
         return cls(vec(kp), vec(kd), sca(spring_ff), sca(force_ff), sca(kp_pitch), sca(kd_pitch))
 
@@ -92,7 +92,7 @@ def targets(ref: Reference, model: kin.CheetahModel | None = None) -> Targets:
     tau_spring, tau_force = feedforward(ref, model)
     step = slice(1, None)
     return Targets(
-        *(jnp.asarray(a[step], jnp.float32) for a in (ref.qpos, ref.qvel, ref.contact, tau_spring, tau_force))
+        *(jnp.asarray(a[step], float) for a in (ref.qpos, ref.qvel, ref.contact, tau_spring, tau_force))
     )
 
 
@@ -127,7 +127,7 @@ def initial_state(env, key: jax.Array, ref_qpos0=None, ref_qvel0=None):
     state = env.reset(key)
     if ref_qpos0 is None:
         return state
-    pipeline_state = env.pipeline_init(jnp.asarray(ref_qpos0, jnp.float32), jnp.asarray(ref_qvel0, jnp.float32))
+    pipeline_state = env.pipeline_init(jnp.asarray(ref_qpos0, float), jnp.asarray(ref_qvel0, float))
     return state.replace(pipeline_state=pipeline_state, obs=env._get_obs(pipeline_state))
 
 
@@ -146,7 +146,7 @@ def _scan_actions(env, state, step_inputs, policy) -> Rollout:
 
 def make_tracker(env):
     """jit(rollout(gains, targets, state0) -> Rollout) tracking `targets` from `state0`."""
-    gear = jnp.asarray(env.sys.actuator.gear, jnp.float32)
+    gear = jnp.asarray(env.sys.actuator.gear, float)
 
     def rollout(gains: Gains, tgt: Targets, state0) -> Rollout:
         return _scan_actions(env, state0, tgt, lambda q, qd, t: control(gains, gear, q, qd, t))

@@ -74,7 +74,7 @@ def draw_candidates(base: Gains, options: TuningOptions, cycle_steps: int) -> tu
     kp = np.asarray(base.kp) * log_uniform(options.kp_scale)[:, None]
     kd = np.asarray(base.kd) * log_uniform(options.kd_scale)[:, None]
     drawn = [kp, kd] + [rng.uniform(*getattr(options, k), n) for k in ("spring_ff", "force_ff", "kp_pitch", "kd_pitch")]
-    gains = Gains(*(jnp.concatenate([jnp.asarray(b)[None], jnp.asarray(d, jnp.float32)]) for b, d in zip(base, drawn)))
+    gains = Gains(*(jnp.concatenate([jnp.asarray(b)[None], jnp.asarray(d, float)]) for b, d in zip(base, drawn)))
     offsets = rng.integers(0, cycle_steps, n) if options.phase_offset and cycle_steps > 1 else np.zeros(n, int)
     return gains, np.concatenate([[0], offsets]).astype(int)
 
