@@ -12,6 +12,7 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    call; a task succeeds when its best candidate passes the verifier.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
+    python benchmarks/relaxed.py --plot results/relaxed/<run id>   # success.png from a finished run
 """
 
 from __future__ import annotations
@@ -161,10 +162,45 @@ def markdown(standard, rates, success) -> str:
     return "\n".join(lines)
 
 
+def plot_success(run_dir: Path) -> Path:
+    """Random tasks in the (distance, duration) plane: certified ones coloured by cost, failures as crosses."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = json.loads((run_dir / "success.json").read_text())["per_task"]
+    ok = [r for r in rows if r["certified"]]
+    failed = [r for r in rows if not r["certified"]]
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    points = ax.scatter([r["distance"] for r in ok], [r["duration"] for r in ok], c=[r["objective"] for r in ok],
+                        cmap="viridis", s=36, label=f"certified ({len(ok)})")
+    ax.scatter([r["distance"] for r in failed], [r["duration"] for r in failed], marker="x", c="red", s=48,
+               label=f"no certified plan ({len(failed)})")
+    fig.colorbar(points, ax=ax, label="cost of the certified plan")
+    ax.set_xlabel("distance (m)")
+    ax.set_ylabel("duration (s)")
+    ax.set_title("Relaxed planner on random translate tasks")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    path = run_dir / "success.png"
+    fig.savefig(path.with_suffix(".tmp.png"))
+    plt.close(fig)
+    return path.with_suffix(".tmp.png").replace(path)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("config")
+    parser.add_argument("config", nargs="?", help="benchmark config (TOML)")
+    parser.add_argument("--plot", type=Path, metavar="RUN_DIR", help="only plot a finished run")
     args = parser.parse_args(argv)
+    if args.plot:
+        print(f"wrote {plot_success(args.plot)}")
+        return 0
+    if args.config is None:
+        parser.error("give a benchmark config, or --plot RUN_DIR")
     try:
         bench = load_bench_config(args.config)
     except ConfigError as exc:
@@ -180,6 +216,7 @@ def main(argv=None) -> int:
     success = success_rate(bench)
     write_json(run_dir / "success.json", success)
     atomic_write_text(run_dir / "table.md", markdown(standard, rates, success))
+    plot_success(run_dir)
     print(f"wrote {run_dir}")
     return 0
 
