@@ -177,9 +177,11 @@ def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: re
     }
 
 
-def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> dict:
-    """Retarget, tune, record and save one plan's demonstrations; returns their metadata."""
-    from cheetah_jax.io import provenance, write_json
+def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, provenance: dict | None = None) -> dict:
+    """Retarget, tune, record and save one plan's demonstrations; returns their metadata.
+    `provenance` (default: taken now) should be taken when the run starts, before the tree can change."""
+    from cheetah_jax.io import provenance as current_provenance
+    from cheetah_jax.io import write_json
     from cheetah_jax.plan import load_plan
     from cheetah_jax.verify import verify
 
@@ -219,7 +221,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> d
         "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",
         "config": dataclasses.asdict(cfg),
         **summarize(out, recorder.dt, recorder.model, ref),
-        "provenance": provenance(),
+        "provenance": provenance or current_provenance(),
     }
     write_json(out_dir / "demo.json", meta)
     return meta
@@ -282,10 +284,11 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     """Every demo of the config plus the baselines; writes the quality table."""
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
+    started = provenance()
     recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start)
     rows = []
     for source in cfg.plans:
-        meta = make_demo(recorder, source, cfg)
+        meta = make_demo(recorder, source, cfg, started)
         print(f"{source.name}: return {meta['return']:.1f} (min {meta['return_min']:.1f}), speed "
               f"{meta['mean_speed']:.2f} m/s (plan {meta['plan']['speed']:.2f}), falls {meta['falls']}", flush=True)
         rows.append({"name": source.name, "plan_speed": meta["plan"]["speed"],
@@ -295,6 +298,6 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
         rows.append({"name": name, **summarize(out, recorder.dt, recorder.model)})
     out_dir = Path(cfg.demos.output)
     write_json(out_dir / "quality.json", {"config_file": config_path, "config": dataclasses.asdict(cfg),
-                                          "rows": rows, "provenance": provenance()})
+                                          "rows": rows, "provenance": started})
     atomic_write_text(out_dir / "quality.md", quality_table(rows))
     return rows
