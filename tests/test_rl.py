@@ -75,7 +75,8 @@ def test_behaviour_cloning_lowers_held_out_action_error(venv, demo_paths, algori
     history = clone(model, env, train_part, cfg)
     after = bc.action_error(model, env, held_out)
     assert after < 0.3 * before, (before, after)
-    assert history["actor_nll"][-1] < history["actor_nll"][0]
+    loss = history["actor_nll" if algorithm is PPO else "actor_mse"]
+    assert loss[-1] < loss[0]
     if algorithm is PPO:
         assert history["critic_mse"][-1] < history["critic_mse"][0]
         np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -1.5)

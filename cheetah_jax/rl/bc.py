@@ -17,9 +17,12 @@ Critic (PPO). Regress ``V(z_t)`` on the demonstrations' discounted normalised re
 ``G_t = r~_t + gamma G_{t+1}``, with the tail after a segment's last step bootstrapped by
 ``G_T = mean(r~) / (1 - gamma)`` (the demonstrations are periodic gaits that would continue).
 
-Actor (SAC). The same likelihood under SAC's tanh-squashed Gaussian with ``log sigma`` fixed, plus a
-squared error pulling the state-dependent ``log sigma`` head to the chosen value; the replay buffer is
-prefilled with the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``).
+Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
+squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
+tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``; cloned
+that way the actor reached held-out MSE 0.006 (0.0005 by squared error) and a closed-loop return of -24 (1518) against
+the demonstrations' 1608.) The replay buffer is prefilled with the raw demonstration transitions (SB3
+normalises samples with ``VecNormalize``).
 """
 
 from __future__ import annotations
@@ -177,27 +180,25 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
 
 
 def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
-    """Behaviour-clone SAC's actor (squashed-Gaussian likelihood at fixed log sigma); returns a history dict."""
+    """Behaviour-clone SAC's actor (squashed mean regressed on the actions, log sigma head pulled to a value)."""
     actor = model.actor
     obs = th.as_tensor(vec_normalize.normalize_obs(demos.obs), dtype=th.float32)
     actions = th.as_tensor(demos.actions)
     optimizer = th.optim.Adam(actor.parameters(), lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
-    history = {"actor_nll": []}
+    history = {"actor_mse": []}
     actor.set_training_mode(True)
     for _ in range(cfg.epochs):
-        nll_sum = 0.0
+        mse_sum = 0.0
         for idx in _batches(len(obs), cfg.batch_size, rng):
             mean, log_std, _ = actor.get_action_dist_params(obs[idx])
-            fixed_log_std = th.full_like(mean, cfg.log_std)
-            log_prob = actor.action_dist.proba_distribution(mean, fixed_log_std).log_prob(actions[idx])
-            actor_loss = -log_prob.mean()
+            actor_loss = th.mean((th.tanh(mean) - actions[idx]) ** 2)
             loss = actor_loss + th.mean((log_std - cfg.log_std) ** 2)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            nll_sum += actor_loss.item() * len(idx)
-        history["actor_nll"].append(nll_sum / len(obs))
+            mse_sum += actor_loss.item() * len(idx)
+        history["actor_mse"].append(mse_sum / len(obs))
     actor.set_training_mode(False)
     return history
 
