@@ -19,10 +19,10 @@ Critic (PPO). Regress ``V(z_t)`` on the demonstrations' discounted normalised re
 
 Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
-tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``; cloned
-that way the actor reached held-out MSE 0.006 (0.0005 by squared error) and a closed-loop return of -24 (1518) against
-the demonstrations' 1608.) The replay buffer is prefilled with the raw demonstration transitions (SB3
-normalises samples with ``VecNormalize``).
+tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``: cloned
+that way, the actor reached a held-out MSE of 0.006 and a closed-loop return of -24; by squared error
+0.0005 and 1518, against the demonstrations' 1608.) The replay buffer is prefilled with the raw
+demonstration transitions (SB3 normalises samples with ``VecNormalize``).
 """
 
 from __future__ import annotations
