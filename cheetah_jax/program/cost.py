@@ -6,7 +6,10 @@
 with a the terrain angle and w_k the quadrature weights of the scheme on the *nominal* step hbar = T / N:
 rectangle rule for Euler (w_k = hbar for k < N, w_N = 0), trapezoid rule for the trapezoidal scheme (hbar / 2 at
 both ends). Using the nominal step keeps Q a fixed matrix (the cost stays a convex quadratic in the variables
-even though the true steps h_k are decision variables).
+even though the true steps h_k are decision variables). The price: a knot of a long phase costs the same as a knot
+of a short one, so optimal plans tend to push durations to their limits and let the long phase carry the impulse
+at low force (seen in SCIP's tiny-instance optimum, 0.5 s / 0.1 s). Weighting by the true h_k would make the cost
+cubic; that choice is open.
 """
 
 from __future__ import annotations
