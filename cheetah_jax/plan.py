@@ -34,7 +34,7 @@ class Plan:
     stored_times: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
     def plan_config(self) -> PlanConfig:
-        return plan_config_from_dict(self.config)
+        return plan_config_from_dict(upgrade_config(self.config))
 
     def problem(self) -> Problem:
         return Problem.from_config(self.plan_config())
@@ -93,6 +93,19 @@ class Plan:
         plan.stored_knot_contact = knot_contact
         plan.stored_times = np.asarray(data["t"], float) if "t" in data else None
         return plan
+
+
+def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
+    """Read configs written by earlier revisions of the same format.
+
+    ``solver.scip.objective_bound`` was a boolean until the impulse bound could be reported without being imposed:
+    false meant no bound ("off"), true imposed it inside SCIP ("impose").
+    """
+    scip = config.get("solver", {}).get("scip", {})
+    if isinstance(scip.get("objective_bound"), bool):
+        config = {**config, "solver": {**config["solver"], "scip": {
+            **scip, "objective_bound": "impose" if scip["objective_bound"] else "off"}}}
+    return config
 
 
 def knot_times(problem: Problem, durations: np.ndarray) -> np.ndarray:

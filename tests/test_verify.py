@@ -162,3 +162,12 @@ def test_run_solver_downgrades_a_claim_the_verifier_rejects(config_factory, monk
     assert plan.solver["claimed_status"] == "optimal"
     assert plan.solver["verification"]["ok"] is False
     assert plan.objective is not None
+
+
+def test_plans_written_before_the_scip_bound_option_changed_still_load(stand, tmp_path):
+    cfg, problem = stand
+    path = save_plan(tmp_path / "plan.json", plan_of(cfg, problem, standing_variables(problem)))
+    data = json.loads(path.read_text())
+    data["config"]["solver"]["scip"]["objective_bound"] = False
+    assert verify(Plan.from_dict(data)).ok
+    assert Plan.from_dict(data).plan_config().solver.scip.objective_bound == "off"
