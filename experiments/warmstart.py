@@ -32,6 +32,7 @@ from cheetah_jax.rl.vecenv import enable_compilation_cache
 
 RESULTS = Path("results/warmstart")
 CONDITIONS = ("scratch", "warm")
+THRESHOLDS = (1000, 2000, 3000, 4000, 5000)  # returns at which the mean curves are compared
 log = logging.getLogger("cheetah_jax.warmstart")
 
 
@@ -99,8 +100,16 @@ def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) 
 
 
 def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
+    """Both simulators' evaluation of the run's last checkpoint, cached in ``final_eval.json``."""
+    key = {"timesteps": json.loads((run_dir / PROGRESS_FILE).read_text())["timesteps"], "episodes": episodes,
+           "seed": seed}
+    cache = run_dir / "final_eval.json"
+    if cache.is_file() and json.loads(cache.read_text())["key"] == key:
+        return json.loads(cache.read_text())["results"]
     model, stats = load_policy(run_dir / POLICY_FILE)
-    return {sim: run_episodes(model, make_env(sim, episodes), stats, seed) for sim in SIMULATORS}
+    results = {sim: run_episodes(model, make_env(sim, episodes), stats, seed) for sim in SIMULATORS}
+    write_json(cache, {"key": key, "results": results})
+    return results
 
 
 def report(args: argparse.Namespace) -> None:
@@ -140,12 +149,12 @@ def report(args: argparse.Namespace) -> None:
                 data = (args.results / "runs" / best["run"] / source).read_bytes()
                 atomic_write_bytes(args.results / f"best_{algo}_{condition}{suffix}", data)
             finals = np.array([p["final_eval_return"] for p in per_run])
+            mean_curve = [{"timesteps": int(s), "mean_return": float(m)} for s, m in zip(steps, returns.mean(axis=0))]
             algo_summary["conditions"][condition] = {
                 "runs": per_run, "best_run": best["run"],
                 "final_return_mean": float(finals.mean()), "final_return_std": float(finals.std()),
-                "mean_curve_steps_to_scratch_final": steps_to_reach(
-                    [{"timesteps": int(s), "mean_return": float(m)} for s, m in zip(steps, returns.mean(axis=0))],
-                    target),
+                "mean_curve_steps_to_scratch_final": steps_to_reach(mean_curve, target),
+                "mean_curve_steps_to": {str(t): steps_to_reach(mean_curve, t) for t in THRESHOLDS},
                 **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
                    for sim in SIMULATORS},
             }
@@ -170,7 +179,7 @@ def readme(summary: dict, notes: str) -> str:
              "(trained with `python experiments/warmstart.py run ...` / `cheetah-jax train CONFIG`, "
              "configs in `configs/train_*.toml`). Learning-curve returns: deterministic policy, "
              f"4 parallel episodes of 1000 steps, fixed seed. Final evaluation: {summary['eval_episodes']} "
-             f"episodes per simulator, seed {summary['eval_seed']}.", "", notes]
+             f"episodes per simulator, seed {summary['eval_seed']}.", "", notes, ""]
     for algo in [k for k in summary if isinstance(summary[k], dict) and "conditions" in summary[k]]:
         s = summary[algo]
         lines += [f"## {algo.upper()}", "", f"![curves](curves_{algo}.png)", "",
@@ -182,7 +191,7 @@ def readme(summary: dict, notes: str) -> str:
         for condition, c in s["conditions"].items():
             for r in c["runs"]:
                 ws = r["warm_start"]
-                bc_text = (f"{ws['held_out_action_mse_before']:.3f} -> {ws['held_out_action_mse_after']:.3f}"
+                bc_text = (f"{ws['held_out_action_mse_before']:.4f} -> {ws['held_out_action_mse_after']:.4f}"
                            if ws else "-")
                 lines.append(
                     f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {r['final_eval_return']:.0f} | "
@@ -196,6 +205,12 @@ def readme(summary: dict, notes: str) -> str:
                          f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['brax_final_return_mean']:.0f} | "
                          f"{c['mujoco_final_return_mean']:.0f} | `{c['best_run']}` -> "
                          f"`best_{algo}_{condition}.zip/.pkl` |")
+        lines += ["", "Env steps at which the mean curve first reaches a return:", "",
+                  "| condition | " + " | ".join(str(t) for t in THRESHOLDS) + " |",
+                  "|---|" + "---:|" * len(THRESHOLDS)]
+        for condition, c in s["conditions"].items():
+            lines.append(f"| {condition} | " + " | ".join(_fmt(c["mean_curve_steps_to"][str(t)]) for t in THRESHOLDS)
+                         + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
 
