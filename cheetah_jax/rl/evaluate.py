@@ -9,6 +9,7 @@ in both simulators). With ``deterministic=True`` and a fixed seed the result is 
 
 from __future__ import annotations
 
+import io
 import json
 import pickle
 import zipfile
@@ -112,13 +113,13 @@ def render_rollout(model: BaseAlgorithm, stats: VecNormalize | None, out: str | 
 
         atomic_write_text(out, html.render(venv.env.sys, states))
     else:
-        import io
-
-        import imageio.v3 as iio
         from brax.io import image
+        from PIL import Image
 
-        frames = image.render_array(venv.env.sys, states[::2], height=240, width=320, camera="track")
+        frames = [Image.fromarray(frame) for frame in
+                  image.render_array(venv.env.sys, states[::2], height=240, width=320, camera="track")]
         buffer = io.BytesIO()
-        iio.imwrite(buffer, np.stack(frames), extension=".gif", duration=1000 * 2 * float(venv.env.dt), loop=0)
+        frames[0].save(buffer, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=round(1000 * 2 * float(venv.env.dt)), loop=0)
         atomic_write_bytes(out, buffer.getvalue())
     return result
