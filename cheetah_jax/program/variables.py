@@ -58,7 +58,7 @@ class Layout:
     def flatten(self, v: Variables, xp) -> object:
         return xp.concatenate([xp.asarray(part).reshape(-1) for part in v])
 
-    def unflatten(self, z, xp=None) -> Variables:
+    def unflatten(self, z) -> Variables:
         return Variables(*(z[self.slices[name]].reshape(shape) for name, shape in zip(Variables._fields, self.shapes)))
 
     def names(self) -> list[str]:

@@ -41,12 +41,12 @@ def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
         z = np.asarray(prepared.scale.to_z(u))
         iterations = 0
         for weight in weights:
-            stage = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z, program.NUMPY), penalty=float(weight))
+            stage = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z), penalty=float(weight))
             z, iterations = stage.z, iterations + stage.iterations
         relaxed_contacts = z[contact].copy()
         lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
         lbx[contact] = ubx[contact] = np.where(relaxed_contacts >= 0.5, 1.0, 0.0)
-        polished = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z, program.NUMPY), lbx=lbx, ubx=ubx)
+        polished = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z), lbx=lbx, ubx=ubx)
         check = verify(make_plan(cfg, polished.variables, "feasible", polished.objective, {}))
         rows.append({"start": i, "objective": polished.objective, "verified": check.ok,
                      "max_violation": check.max_violation, "ipopt_status": polished.return_status,

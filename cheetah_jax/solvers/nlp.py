@@ -101,7 +101,7 @@ def build_nlp(problem: program.Problem, lower: program.Variables | None = None,
         lower, upper = program.variable_bounds(problem)
     layout = program.Layout(problem)
     x, entries = symbols(layout.size)
-    v = layout.unflatten(entries, BACKEND)
+    v = layout.unflatten(entries)
     rows, lbg, ubg, group_rows = [], [], [], {}
     start = 0
     for group in program.CONSTRAINT_GROUPS:
@@ -144,7 +144,7 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
     z = np.asarray(out["x"], float).ravel()
     c = z[nlp.layout.slices["contact"]]
     return NlpResult(
-        variables=nlp.layout.unflatten(z, program.NUMPY), z=z,
+        variables=nlp.layout.unflatten(z), z=z,
         objective=float(out["f"]) - penalty * float(np.sum(c * (1 - c))),
         return_status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
         iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed)
