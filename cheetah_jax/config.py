@@ -18,7 +18,14 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
-from cheetah_jax.solver_options import BonminOptions, EnumerateOptions, IpoptOptions, RelaxedOptions, ScipOptions
+from cheetah_jax.solver_options import (
+    BonminOptions,
+    EnumerateOptions,
+    FixedScheduleOptions,
+    IpoptOptions,
+    RelaxedOptions,
+    ScipOptions,
+)
 
 
 class ConfigError(ValueError):
@@ -142,6 +149,7 @@ class SolverConfig:
     enumerate: EnumerateOptions = EnumerateOptions()
     relaxed: RelaxedOptions = RelaxedOptions()
     ipopt: IpoptOptions = IpoptOptions()
+    fixed_schedule: FixedScheduleOptions = FixedScheduleOptions()
 
     def validate(self) -> None:
         from cheetah_jax.solvers import SOLVERS
@@ -172,6 +180,12 @@ class PlanConfig:
             raise ConfigError(
                 f"task.duration = {task.duration} s is longer than grid.phases x grid.max_phase_duration = "
                 f"{grid.phases * grid.max_phase_duration:g} s: add phases or raise the maximum")
+        if self.solver.name == "fixed_schedule":
+            schedule = self.solver.fixed_schedule.schedule
+            if grid.contact_per != "phase" or len(schedule) != grid.phases:
+                raise ConfigError(
+                    f"solver.fixed_schedule.schedule = '{schedule}' needs one letter per phase: give {grid.phases} "
+                    "letters from D F H . with grid.contact_per = 'phase'")
         speed = {"stand": 0.0, "translate": task.distance / task.duration, "periodic": abs(task.speed)}[task.kind]
         if speed > self.robot.max_body_speed:
             raise ConfigError(

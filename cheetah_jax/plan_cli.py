@@ -1,4 +1,7 @@
-"""``cheetah-jax plan CONFIG [--solver NAME] [--set section.key=value ...] [--out DIR] [--start PLAN]``."""
+"""``cheetah-jax plan CONFIG [--solver NAME] [--set section.key=value ...] [--out DIR] [--start PLAN]``.
+
+Writes ``DIR/plan.json`` (the plan with its resolved config) and ``DIR/provenance.json`` (versions, git revision).
+"""
 
 from __future__ import annotations
 
@@ -20,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from cheetah_jax.io import provenance, write_json
     from cheetah_jax.plan import load_plan, save_plan
     from cheetah_jax.solvers import run_solver
 
@@ -30,6 +34,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"planning {args.config} with {cfg.solver.name} (time limit {cfg.solver.time_limit:g} s) ...", flush=True)
     plan = run_solver(cfg, start=start, tol=args.tol)
     path = save_plan(Path(out_dir) / "plan.json", plan)
+    write_json(Path(out_dir) / "provenance.json", provenance())  # the resolved config is in plan.json
     print(summarize(plan))
     print(f"wrote {path}")
     return 0 if plan.solver["verification"]["ok"] else 1

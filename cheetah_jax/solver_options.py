@@ -105,7 +105,7 @@ class RelaxedOptions:
 
 @dataclasses.dataclass(frozen=True)
 class IpoptOptions:
-    """The Ipopt peer: the relaxed program with the homotopy of ``[solver.relaxed]``, solved by Ipopt (CasADi)."""
+    """Ipopt for the Ipopt peer (the relaxed program with the homotopy of ``[solver.relaxed]``) and fixed_schedule."""
 
     tol: float = 1e-8  # Ipopt's optimality tolerance
     max_iter: int = 3000  # Ipopt iterations per homotopy stage or polish
@@ -116,3 +116,19 @@ class IpoptOptions:
 
         if self.tol <= 0 or self.max_iter < 1:
             raise ConfigError("solver.ipopt.tol must be > 0 and solver.ipopt.max_iter >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class FixedScheduleOptions:
+    """A hand-chosen contact schedule (:mod:`cheetah_jax.solvers.fixed_schedule`); Ipopt from ``[solver.ipopt]``."""
+
+    schedule: str = ""  # one letter per phase: D both feet, F front only, H hind only, . flight (e.g. "H.F." a bound)
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+        from cheetah_jax.program.schedule import parse_sequence
+
+        try:
+            parse_sequence(self.schedule)
+        except ValueError as exc:
+            raise ConfigError(f"solver.fixed_schedule.{exc}") from None

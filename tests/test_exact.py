@@ -7,12 +7,15 @@ of every verified plan of the instance, whoever found it.
 
 from __future__ import annotations
 
+import json
+import re
+
 import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config, resolve_plan_config
 from cheetah_jax.plan import load_plan, save_plan
-from cheetah_jax.program import NUMPY, Layout, Problem, Variables, variable_bounds
+from cheetah_jax.program import NUMPY, Layout, Problem, Variables, parse_sequence, sequence_label, variable_bounds
 from cheetah_jax.solver_options import ScipOptions
 from cheetah_jax.solvers import bonmin, enumerate as enumeration, run_solver, scip, tightening
 from cheetah_jax.status import Status
@@ -102,6 +105,27 @@ def test_tightened_bounds_and_objective_bound_hold_for_every_verified_plan(scip_
     assert 0 < bound <= min(verified_costs(*plans)) + 1e-9
 
 
+def test_a_fixed_schedule_reproduces_its_row_of_the_enumeration(enumerated):
+    table = enumerated.solver["table"]
+    verified_row = min((row for row in table if row["verified"]), key=lambda row: row["cost"])
+    failed_row = next(row for row in table if not row["converged"])
+    for row in (verified_row, failed_row):
+        plan = run_solver(tiny('solver.name="fixed_schedule"', f'solver.fixed_schedule.schedule="{row["sequence"]}"'))
+        assert plan.solver["return_status"] == row["status"]
+        if row["verified"]:
+            assert plan.status == Status.FEASIBLE.value and plan.solver["verification"]["ok"]
+            assert plan.objective == pytest.approx(row["cost"], rel=1e-6)
+            assert sequence_label(plan.variables.contact) == row["sequence"]
+        else:
+            assert plan.status == Status.NO_SOLUTION.value and plan.variables is None
+
+
+@pytest.mark.parametrize("schedule, message", [("H.F", "one letter per phase"), ("HX", "letters ['X']")])
+def test_a_fixed_schedule_of_the_wrong_length_or_letters_is_a_config_error(schedule, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        resolve_plan_config(tiny('solver.name="fixed_schedule"', f'solver.fixed_schedule.schedule="{schedule}"'))
+
+
 def test_a_start_plan_is_accepted_and_a_short_time_limit_keeps_it(enumerated, tmp_path):
     save_plan(tmp_path / "start.json", enumerated)
     start = load_plan(tmp_path / "start.json")
@@ -140,7 +164,8 @@ def test_status_maps():
     assert bonmin.map_status("SUCCESS", lambda: True) is Status.FEASIBLE
     assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is Status.NO_SOLUTION
     assert bonmin.map_status("MINLP_ERROR", lambda: True) is Status.ERROR
-    assert enumeration.sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
+    assert sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
+    assert sequence_label(parse_sequence("H.F.")) == "H.F." and parse_sequence("").shape == (0, 2)
     assert scip.relative_gap(1.1, 1.0) == pytest.approx(0.1) and scip.relative_gap(1.0, None) is None
     assert scip.relative_gap(1.0, -1.0) is None and scip.relative_gap(2.0, 2.0) == 0.0
 
@@ -201,3 +226,13 @@ def test_casadi_nlp_rows_and_penalty_match_the_program(problem_factory):
     penalty = 2.0 * np.sum(0.3 * 0.7 * np.ones(problem.contact_shape))
     assert float(f) == pytest.approx(float(objective(problem, v, NUMPY)) + penalty, rel=1e-10)
     assert sum(problem_nlp.discrete) == v.contact.size
+
+
+def test_cli_plans_the_committed_bound_and_writes_provenance(tmp_path):
+    from cheetah_jax import cli
+
+    assert cli.main(["plan", str(CONFIGS / "bound.toml"), "--out", str(tmp_path)]) == 0
+    plan = load_plan(tmp_path / "plan.json")
+    assert plan.status == Status.FEASIBLE.value and verify(plan).ok
+    assert sequence_label(plan.variables.contact) == "H.F."
+    assert {"git_revision", "versions"} <= set(json.loads((tmp_path / "provenance.json").read_text()))

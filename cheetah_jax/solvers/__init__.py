@@ -23,6 +23,7 @@ SOLVERS: dict[str, str] = {
     "scip": "cheetah_jax.solvers.scip:solve",  # global MINLP branch-and-bound (PySCIPOpt)
     "bonmin": "cheetah_jax.solvers.bonmin:solve",  # NLP branch-and-bound, Ipopt at the nodes (CasADi)
     "enumerate": "cheetah_jax.solvers.enumerate:solve",  # every contact sequence, one Ipopt NLP each
+    "fixed_schedule": "cheetah_jax.solvers.fixed_schedule:solve",  # one hand-chosen contact schedule, Ipopt
 }
 
 

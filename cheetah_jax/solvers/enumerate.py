@@ -33,15 +33,6 @@ GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
 SKIPPED = "skipped (time limit)"
 ERROR_PREFIX = "error: "
 
-#: One letter per phase: both feet down, front only, hind only, flight.
-_PHASE_LETTERS = {(1, 1): "D", (1, 0): "F", (0, 1): "H", (0, 0): "."}
-
-
-def sequence_label(schedule: np.ndarray) -> str:
-    """``[[1, 1], [0, 0], [1, 0]] -> "D.F"`` (rows are phases, columns the feet front, hind)."""
-    return "".join(_PHASE_LETTERS[(int(f), int(h))] for f, h in np.asarray(schedule))
-
-
 def all_schedules(n_phases: int) -> list[np.ndarray]:
     """The ``4^P`` contact schedules, each a ``(P, 2)`` 0/1 array, in a fixed order."""
     return [np.array(bits, dtype=float).reshape(n_phases, 2) for bits in itertools.product((1, 0), repeat=2 * n_phases)]
@@ -104,7 +95,7 @@ def solve(problem: program.Problem, cfg, start=None):
 
 
 def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
-    row = {"sequence": sequence_label(schedule), "contact": np.asarray(schedule).tolist(), "status": status,
+    row = {"sequence": program.sequence_label(schedule), "contact": np.asarray(schedule).tolist(), "status": status,
            "converged": False, "cost": None, "time_s": 0.0, "iterations": 0, "verified": False,
            "max_violation": None}
     return row | values
@@ -151,10 +142,7 @@ def _solve_sequence(index: int, schedule: np.ndarray, deadline: float) -> tuple[
     if time.time() > deadline:
         return _row(schedule, SKIPPED), None
     problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
-    lower, upper = program.with_fixed_contacts(*_WORKER["bounds"], schedule)
-    layout = problem_nlp.layout
-    result = nlp.solve(_WORKER["solver"], problem_nlp, program.initial_guess(problem, schedule),
-                       lbx=layout.flatten(lower, program.NUMPY), ubx=layout.flatten(upper, program.NUMPY))
+    result = nlp.solve_fixed_contacts(_WORKER["solver"], problem_nlp, problem, _WORKER["bounds"], schedule)
     check = verify(make_plan(_WORKER["cfg"], result.variables, Status.FEASIBLE.value, result.objective, {}))
     row = _row(schedule, result.return_status, converged=result.success,
                cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),

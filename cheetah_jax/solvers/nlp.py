@@ -150,6 +150,14 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
         iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed)
 
 
+def solve_fixed_contacts(solver: casadi.Function, nlp: CasadiNlp, problem: program.Problem,
+                         bounds: tuple[program.Variables, program.Variables], schedule) -> NlpResult:
+    """Solve with the contact entries pinned to the 0/1 ``schedule``, from ``initial_guess(problem, schedule)``."""
+    lower, upper = program.with_fixed_contacts(*bounds, schedule)
+    return solve(solver, nlp, program.initial_guess(problem, schedule),
+                 lbx=nlp.layout.flatten(lower, program.NUMPY), ubx=nlp.layout.flatten(upper, program.NUMPY))
+
+
 def verified(problem: program.Problem, cfg, result: NlpResult) -> bool:
     """Whether the verifier accepts ``result`` as a plan of ``cfg`` (binary contacts included)."""
     from cheetah_jax.plan import make_plan

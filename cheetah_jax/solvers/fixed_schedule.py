@@ -1,0 +1,39 @@
+"""A hand-chosen contact schedule ("fixed_schedule"): the program with its contact bits pinned, solved by Ipopt.
+
+With ``s`` the schedule ``[solver.fixed_schedule] schedule`` (letters per phase, :mod:`cheetah_jax.program.schedule`)
+the solver solves the continuous program
+
+    min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
+
+from ``initial_guess(problem, s)``: one row of the enumeration's table. It answers what a given gait costs, and
+makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
+the plan is optimal only among nearby plans with the same schedule. Ipopt stops at ``solver.time_limit``.
+"""
+
+from __future__ import annotations
+
+from cheetah_jax import program
+from cheetah_jax.solvers import SolverOutput
+from cheetah_jax.solvers import nlp as casadi_nlp
+from cheetah_jax.status import Status
+
+GUARANTEE = "local (Ipopt) for the fixed contact schedule; no claim about other schedules"
+
+
+def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
+    options, label = cfg.solver.ipopt, cfg.solver.fixed_schedule.schedule
+    nlp = casadi_nlp.build_nlp(problem)
+    solver = casadi_nlp.ipopt(nlp, {"ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
+                                    "ipopt.linear_solver": options.linear_solver,
+                                    "ipopt.max_wall_time": cfg.solver.time_limit})
+    result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem),
+                                             program.parse_sequence(label))
+    info = {"guarantee": GUARANTEE, "schedule": label, "return_status": result.return_status,
+            "iterations": result.iterations,
+            "start": {"given": start is not None, "accepted": False,
+                      "reason": "the solve starts from the schedule's deterministic initial guess"}}
+    if not result.success:
+        info["failure"] = (f"Ipopt: {result.return_status} for schedule '{label}': the schedule may not fit the task "
+                           "(try another schedule, or solver enumerate to see which schedules are feasible)")
+        return SolverOutput(None, Status.NO_SOLUTION, None, info)
+    return SolverOutput(result.variables, Status.FEASIBLE, result.objective, info)
