@@ -32,7 +32,7 @@ from cheetah_jax.rl.vecenv import enable_compilation_cache
 
 RESULTS = Path("results/warmstart")
 CONDITIONS = ("scratch", "warm")
-THRESHOLDS = (1000, 2000, 3000, 4000, 5000)  # returns at which the mean curves are compared
+FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 log = logging.getLogger("cheetah_jax.warmstart")
 
 
@@ -154,10 +154,12 @@ def report(args: argparse.Namespace) -> None:
                 "runs": per_run, "best_run": best["run"],
                 "final_return_mean": float(finals.mean()), "final_return_std": float(finals.std()),
                 "mean_curve_steps_to_scratch_final": steps_to_reach(mean_curve, target),
-                "mean_curve_steps_to": {str(t): steps_to_reach(mean_curve, t) for t in THRESHOLDS},
+                "mean_curve_steps_to": {f"{f:g}": steps_to_reach(mean_curve, f * target) for f in FRACTIONS},
                 **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
                    for sim in SIMULATORS},
             }
+        if "warm" in algo_summary["conditions"]:
+            algo_summary["goal"] = goal(algo_summary["conditions"], int(curves["scratch"][0][-1]))
         summary[algo] = algo_summary
         plot(algo, curves, target, demo, args.results / f"curves_{algo}.png")
     text = io.StringIO()
@@ -166,6 +168,22 @@ def report(args: argparse.Namespace) -> None:
     write_json(args.results / "summary.json", summary)
     notes = args.results / "notes.md"
     atomic_write_text(args.results / "README.md", readme(summary, notes.read_text() if notes.is_file() else ""))
+
+
+def goal(conditions: dict, budget: int) -> dict:
+    """The issue's goal: the warm mean curve reaches R* within a fifth of the scratch budget, and ends higher."""
+    warm, scratch = conditions["warm"], conditions["scratch"]
+    steps = warm["mean_curve_steps_to_scratch_final"]
+    fast = steps is not None and steps <= budget / 5
+    higher = warm["final_return_mean"] > scratch["final_return_mean"]
+    return {"budget": budget, "fifth_of_budget": budget / 5, "warm_steps_to_scratch_final": steps,
+            "reached_in_a_fifth": fast, "ends_higher": higher, "met": fast and higher}
+
+
+def goal_line(g: dict) -> str:
+    return (f"Goal (the warm mean curve reaches R* within {g['fifth_of_budget']:.0f} steps, a fifth of {g['budget']}, "
+            f"and ends higher): **{'met' if g['met'] else 'missed'}**. The warm mean curve reaches R* at "
+            f"{_fmt(g['warm_steps_to_scratch_final'])} steps; it ends higher: {'yes' if g['ends_higher'] else 'no'}.")
 
 
 def _fmt(value, spec=".0f") -> str:
@@ -184,8 +202,10 @@ def readme(summary: dict, notes: str) -> str:
         s = summary[algo]
         lines += [f"## {algo.upper()}", "", f"![curves](curves_{algo}.png)", "",
                   f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean of the scratch seeds' last "
-                  f"evaluation); demonstrations' mean episode return: {_fmt(s['demonstration_return'])}.", "",
-                  "| run | env steps | wall s | final eval return | steps to R* | Brax return (speed m/s) | "
+                  f"evaluation); demonstrations' mean episode return: {_fmt(s['demonstration_return'])}.", ""]
+        if "goal" in s:
+            lines += [goal_line(s["goal"]), ""]
+        lines += ["| run | env steps | wall s | final eval return | steps to R* | Brax return (speed m/s) | "
                   "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for condition, c in s["conditions"].items():
@@ -205,11 +225,11 @@ def readme(summary: dict, notes: str) -> str:
                          f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['brax_final_return_mean']:.0f} | "
                          f"{c['mujoco_final_return_mean']:.0f} | `{c['best_run']}` -> "
                          f"`best_{algo}_{condition}.zip/.pkl` |")
-        lines += ["", "Env steps at which the mean curve first reaches a return:", "",
-                  "| condition | " + " | ".join(str(t) for t in THRESHOLDS) + " |",
-                  "|---|" + "---:|" * len(THRESHOLDS)]
+        lines += ["", "Env steps at which the mean curve first reaches a fraction of R*:", "",
+                  "| condition | " + " | ".join(f"{f:.0%} ({f * s['scratch_final_return']:.0f})" for f in FRACTIONS)
+                  + " |", "|---|" + "---:|" * len(FRACTIONS)]
         for condition, c in s["conditions"].items():
-            lines.append(f"| {condition} | " + " | ".join(_fmt(c["mean_curve_steps_to"][str(t)]) for t in THRESHOLDS)
+            lines.append(f"| {condition} | " + " | ".join(_fmt(c["mean_curve_steps_to"][f"{f:g}"]) for f in FRACTIONS)
                          + " |")
         lines.append("")
     return "\n".join(lines) + "\n"

@@ -145,3 +145,19 @@ def test_missing_demos_is_a_config_error(tmp_path):
     cfg = tiny_config(tmp_path, [str(tmp_path / "none*.npz")], 128)
     with pytest.raises(ConfigError, match="matches no file"):
         train(cfg)
+
+
+def test_the_study_report_judges_the_goal_from_the_mean_curves():
+    from cheetah_jax.experiment_cli import load_experiment_module
+
+    study = load_experiment_module("warmstart")
+    evaluations = [{"timesteps": s, "mean_return": r} for s, r in ((0, 10.0), (100, 50.0), (200, 90.0))]
+    assert study.steps_to_reach(evaluations, 50.0) == 100 and study.steps_to_reach(evaluations, 91.0) is None
+    scratch = {"final_return_mean": 100.0, "mean_curve_steps_to_scratch_final": 1000}
+    fast_and_higher = {"final_return_mean": 120.0, "mean_curve_steps_to_scratch_final": 200}
+    assert study.goal({"scratch": scratch, "warm": fast_and_higher}, budget=1000)["met"]
+    slow = {**fast_and_higher, "mean_curve_steps_to_scratch_final": 400}
+    lower = {**fast_and_higher, "final_return_mean": 90.0}
+    never = {**fast_and_higher, "mean_curve_steps_to_scratch_final": None}
+    for warm in (slow, lower, never):
+        assert not study.goal({"scratch": scratch, "warm": warm}, budget=1000)["met"]
