@@ -166,10 +166,9 @@ def plot_success(run_dir: Path) -> Path:
     """Random tasks in the (distance, duration) plane: certified ones coloured by cost, failures as crosses."""
     import json
 
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from cheetah_jax.plots import save_figure
 
     rows = json.loads((run_dir / "success.json").read_text())["per_task"]
     ok = [r for r in rows if r["certified"]]
@@ -185,10 +184,7 @@ def plot_success(run_dir: Path) -> Path:
     ax.set_title("Relaxed planner on random translate tasks")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    path = run_dir / "success.png"
-    fig.savefig(path.with_suffix(".tmp.png"))
-    plt.close(fig)
-    return path.with_suffix(".tmp.png").replace(path)
+    return save_figure(fig, run_dir / "success.png")
 
 
 def main(argv=None) -> int:

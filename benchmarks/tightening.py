@@ -97,10 +97,9 @@ def plan_file(task_stem: str, variant: str, limit: float) -> str:
 
 
 def plot(plans: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from cheetah_jax.plots import save_figure
 
     tasks = sorted({task for task, _, _ in plans})
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.2), squeeze=False)
@@ -121,16 +120,18 @@ def plot(plans: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("config", help="benchmark config, e.g. configs/bench_tightening.toml")
+    parser.add_argument("config", nargs="?", help="benchmark config, e.g. configs/bench_tightening.toml")
     parser.add_argument("--replot", metavar="RUN_DIR", help="only redraw table.md and the plot of a finished run")
     args = parser.parse_args(argv)
     if args.replot:
         return replot(Path(args.replot))
+    if args.config is None:
+        parser.error("give a benchmark config, or --replot RUN_DIR")
     try:
         bench = load_bench_config(args.config)
     except ConfigError as exc:

@@ -22,7 +22,8 @@ from cheetah_jax.program import FEET, contact_per_knot  # noqa: E402
 FOOT_COLORS = {"front": "tab:red", "hind": "tab:blue"}
 
 
-def _save(fig, path: str | Path, **kwargs) -> Path:
+def save_figure(fig, path: str | Path, **kwargs) -> Path:
+    """Write ``fig`` atomically (format from the suffix, tight bounding box) and close it."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", bbox_inches="tight", **kwargs)
     plt.close(fig)
@@ -89,7 +90,7 @@ def plot_plan(plan: Plan, path: str | Path, title: str | None = None) -> Path:
             ax.axvline(boundary, color="0.7", lw=0.8, zorder=0)
     cost = "-" if plan.objective is None else f"{plan.objective:.4g}"
     fig.suptitle(title or f"{plan.solver.get('name', '?')}: {plan.status}, cost {cost}")
-    return _save(fig, path, dpi=110)
+    return save_figure(fig, path, dpi=110)
 
 
 def stick_figure(problem, body_state, feet) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -170,7 +171,7 @@ def plot_bounds(panels: Sequence[dict], path: str | Path) -> Path:
     for ax in axes.ravel()[len(panels):]:
         ax.axis("off")
     fig.tight_layout()
-    return _save(fig, path, dpi=110)
+    return save_figure(fig, path, dpi=110)
 
 
 def plot_overlay(plans: Sequence[Plan], labels: Sequence[str], path: str | Path) -> Path:
@@ -195,4 +196,4 @@ def plot_overlay(plans: Sequence[Plan], labels: Sequence[str], path: str | Path)
     for ax in axes[:3]:
         ax.legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path, dpi=110)
+    return save_figure(fig, path, dpi=110)

@@ -73,10 +73,9 @@ def demo_return(runs: list[dict]) -> float | None:
 
 
 def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from cheetah_jax.plots import save_figure
 
     fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
     for condition, (steps, returns) in curves.items():
@@ -93,10 +92,7 @@ def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) 
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    atomic_write_bytes(out, buffer.getvalue())
+    save_figure(fig, out)
 
 
 def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
@@ -104,8 +100,9 @@ def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
     key = {"timesteps": json.loads((run_dir / PROGRESS_FILE).read_text())["timesteps"], "episodes": episodes,
            "seed": seed}
     cache = run_dir / "final_eval.json"
-    if cache.is_file() and json.loads(cache.read_text())["key"] == key:
-        return json.loads(cache.read_text())["results"]
+    cached = json.loads(cache.read_text()) if cache.is_file() else None
+    if cached is not None and cached["key"] == key:
+        return cached["results"]
     model, stats = load_policy(run_dir / POLICY_FILE)
     results = {sim: run_episodes(model, make_env(sim, episodes), stats, seed) for sim in SIMULATORS}
     write_json(cache, {"key": key, "results": results})

@@ -229,12 +229,9 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
 
 def plot_tracking(path: Path, out: tracking.Rollout, ref: retarget.Reference, title: str) -> Path:
     """Joint angles, torso height and pitch of the first episode against the reference (first 3 cycles' worth)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cheetah_jax.io import atomic_write_bytes
+    from cheetah_jax.plots import save_figure
 
     qpos = np.asarray(out.qpos[0])
     shown = min(len(qpos), 60)
@@ -253,10 +250,7 @@ def plot_tracking(path: Path, out: tracking.Rollout, ref: retarget.Reference, ti
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{title}: tracking, episode 0 (first {shown} steps)")
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
-    return atomic_write_bytes(path, buffer.getvalue())
+    return save_figure(fig, path, dpi=90)
 
 
 def quality_table(rows: list[dict]) -> str:
