@@ -28,12 +28,16 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
-from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config, resolve_plan_config  # noqa: E402
+from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config  # noqa: E402
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json  # noqa: E402
 from cheetah_jax.plan import make_plan, save_plan  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
 from cheetah_jax.relaxed import planner, search  # noqa: E402
-from cheetah_jax.solvers import run_solver  # noqa: E402
+from cheetah_jax.robot import resolve_plan_config  # noqa: E402
+from cheetah_jax.solvers.output import SolverReport  # noqa: E402
+from cheetah_jax.solvers.run import run_solver  # noqa: E402
+from cheetah_jax.solvers import relaxed as relaxed_solver  # noqa: E402
+from cheetah_jax.verify import DEFAULT_TOL  # noqa: E402
 
 KEYS = {"tasks": list, "peers": list, "peer_time_limit": float, "throughput_task": str, "throughput_batches": list,
         "random_tasks": int, "random_starts": int, "random_distance": list, "random_duration": list, "seed": int,
@@ -62,17 +66,19 @@ def standard_tasks(bench: dict, run_dir: Path) -> list[dict]:
         cfg = resolve_plan_config(load_plan_config(task, [f"solver.seed={bench['seed']}"]))
         problem = Problem.from_config(cfg)
         started = time.perf_counter()
-        best, report = search.plan(cfg, problem, cfg.solver.relaxed, bench["seed"])
+        out = relaxed_solver.solve(problem, cfg.solver, None, DEFAULT_TOL)
         wall = time.perf_counter() - started
-        row = {"task": name, "solver": "relaxed", "status": "feasible" if best else "no_solution",
-               "objective": None if best is None else best.objective, "compile_time_s": report["compile_time_s"],
-               "time_to_certified_s": report["batch_time_s"] + report["verify_time_s"],
-               "batch_time_s": report["batch_time_s"], "wall_time_s": wall,
-               "certified_starts": f"{report['certified']}/{len(report['starts'])}"}
+        details = out.details
+        row = {"task": name, "solver": "relaxed", "status": out.status.value,
+               "objective": out.objective, "compile_time_s": out.compile_time_s,
+               "time_to_certified_s": details["batch_time_s"] + details["verify_time_s"],
+               "batch_time_s": details["batch_time_s"], "wall_time_s": wall,
+               "certified_starts": f"{details['certified']}/{len(details['starts'])}"}
         rows.append(row)
-        if best is not None:
+        if out.variables is not None:
             save_plan(run_dir / "plans" / f"{name}__relaxed.json",
-                      make_plan(cfg, best.variables, "feasible", best.objective, {"name": "relaxed", **report}))
+                      make_plan(cfg, out.variables, out.status.value, out.objective,
+                                SolverReport.of("relaxed", wall, out)))
         print(f"{name} relaxed: {row}", flush=True)
         for peer in bench["peers"]:
             peer_cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
@@ -80,10 +86,10 @@ def standard_tasks(bench: dict, run_dir: Path) -> list[dict]:
             plan = run_solver(peer_cfg)
             save_plan(run_dir / "plans" / f"{name}__{peer}.json", plan)
             rows.append({"task": name, "solver": peer, "status": plan.status, "objective": plan.objective,
-                         "compile_time_s": None, "time_to_certified_s": plan.solver["solve_time_s"],
-                         "verified": plan.solver["verification"]["ok"], "gap": plan.solver.get("gap"),
-                         "certified_starts": (f"{plan.solver['certified']}/{plan.solver['starts_run']}"
-                                              if "certified" in plan.solver else None)})
+                         "compile_time_s": None, "time_to_certified_s": plan.solver.solve_time_s,
+                         "verified": plan.solver.verification.ok, "gap": plan.solver.gap,
+                         "certified_starts": (f"{plan.solver.details['certified']}/{plan.solver.details['starts_run']}"
+                                              if "certified" in plan.solver.details else None)})
             print(f"{name} {peer}: {rows[-1]}", flush=True)
         exact = [r["objective"] for r in rows if r["task"] == name and r["solver"] in EXACT and r.get("verified")]
         for r in rows:
@@ -113,8 +119,8 @@ def throughput(bench: dict) -> list[dict]:
         started = time.perf_counter()
         candidates = jax.block_until_ready(compiled(*args))
         certified = sum(
-            search.certify(cfg, prepared[t], jax.tree.map(lambda a: a[t], candidates))[0] is not None
-            for t, (cfg, _) in enumerate(mine))
+            search.certify(task, jax.tree.map(lambda a: a[t], candidates))[0] is not None
+            for t, task in enumerate(prepared))
         elapsed = time.perf_counter() - started
         rows.append({"batch": batch, "compile_time_s": compile_time, "time_s": elapsed, "certified": certified,
                      "certified_per_s": certified / elapsed, "solves_per_s": batch / elapsed})
@@ -127,7 +133,7 @@ def success_rate(bench: dict) -> dict:
                                 bench["random_duration"], bench["seed"] + 2)
     options = dataclasses.replace(tasks[0][0].solver.relaxed, starts=bench["random_starts"])
     started = time.perf_counter()
-    results, report = search.plan_tasks(tasks, options, bench["seed"])
+    results, report = search.plan_tasks([problem for _, problem in tasks], options, bench["seed"])
     elapsed = time.perf_counter() - started
     per_task = [{"distance": cfg.task.distance, "duration": cfg.task.duration,
                  "certified": best is not None, "objective": None if best is None else best.objective}

@@ -24,7 +24,8 @@ from pathlib import Path
 from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json
 from cheetah_jax.plan import load_plan, save_plan
-from cheetah_jax.solvers import run_solver, tightening
+from cheetah_jax.solvers import tightening
+from cheetah_jax.solvers.run import run_solver
 
 KEYS = {"tasks": list, "time_limit": float, "long_time_limit": float, "long_tasks": list, "long_variants": list,
         "start": str,
@@ -55,12 +56,13 @@ def load_bench_config(path: str) -> dict:
 
 
 def row_of(task: str, variant: str, time_limit: float, plan) -> dict:
-    info = plan.solver
-    incumbents = [h["time_s"] for h in info.get("history", []) if h["event"] == "incumbent"]
+    report = plan.solver
+    incumbents = [h.time_s for h in report.history if h.event == "incumbent"]
     return {"task": Path(task).stem, "variant": variant, "time_limit_s": time_limit, "status": plan.status,
-            "primal": info.get("primal_bound"), "dual": info.get("dual_bound"), "gap": info.get("gap"),
-            "nodes": info.get("nodes"), "first_incumbent_s": incumbents[0] if incumbents else None,
-            "start_accepted": info.get("start", {}).get("accepted"), "verified": info["verification"]["ok"]}
+            "primal": report.details.get("primal_bound"), "dual": report.dual_bound, "gap": report.gap,
+            "nodes": report.details.get("nodes"), "first_incumbent_s": incumbents[0] if incumbents else None,
+            "start_accepted": None if report.start is None else report.start.accepted,
+            "verified": report.verification.ok}
 
 
 def percent(value) -> str:
@@ -105,13 +107,13 @@ def plot(plans: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.2), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         for (t, variant, limit), plan in sorted(plans.items()):
-            history = [h for h in plan.solver.get("history", []) if h["dual"] is not None]
+            history = [h for h in plan.solver.history if h.dual is not None]
             if t != task or not history:
                 continue
             style = "-" if limit == min(lim for tt, _, lim in plans if tt == t) else ":"
-            ax.step([h["time_s"] for h in history], [h["dual"] for h in history], style, where="post",
+            ax.step([h.time_s for h in history], [h.dual for h in history], style, where="post",
                     marker=".", markersize=3, label=f"{variant} ({limit:g} s)")
-        primal = [p.solver.get("primal_bound") for (t, _, _), p in plans.items() if t == task]
+        primal = [p.solver.details.get("primal_bound") for (t, _, _), p in plans.items() if t == task]
         primal = [p for p in primal if p is not None]
         if primal:
             ax.axhline(min(primal), color="k", lw=0.8, ls="--", label="best primal")

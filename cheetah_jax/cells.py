@@ -14,7 +14,7 @@ def solve_plan_cell(run_dir: Path, cell: Cell) -> dict[str, Any]:
     from cheetah_jax.compare import contact_schedule
     from cheetah_jax.config import plan_config_from_dict
     from cheetah_jax.plan import load_plan, save_plan
-    from cheetah_jax.solvers import run_solver
+    from cheetah_jax.solvers.run import run_solver
 
     payload = cell.payload
     cfg = plan_config_from_dict(payload["config"])
@@ -30,24 +30,24 @@ def solve_plan_cell(run_dir: Path, cell: Cell) -> dict[str, Any]:
         title = f"{payload['task']} / {payload['solver']}: {plan.status}"
         plot_plan(plan, plan_path.with_suffix(".png"), title=title)
         animate_plan(plan, plan_path.with_suffix(".gif"), repeats=2 if cfg.task.kind == "periodic" else 1)
-    verification = plan.solver["verification"]
+    report = plan.solver
     return {
         "task": payload["task"],
         "solver": payload["solver"],
         "solver_name": cfg.solver.name,
         "status": plan.status,
         "objective": plan.objective,
-        "max_violation": verification["max_violation"],
-        "verified": verification["ok"],
-        "failed_groups": verification["failed_groups"],
-        "solve_time_s": plan.solver.get("solve_time_s"),
-        "compile_time_s": plan.solver.get("compile_time_s"),
-        "gap": plan.solver.get("gap"),
-        "dual_bound": plan.solver.get("dual_bound"),
-        "history": plan.solver.get("history"),
-        "guarantee": plan.solver.get("guarantee"),
-        "start": plan.solver.get("start"),
+        "max_violation": report.verification.max_violation,
+        "verified": report.verification.ok,
+        "failed_groups": list(report.verification.failed_groups),
+        "solve_time_s": report.solve_time_s,
+        "compile_time_s": report.compile_time_s,
+        "gap": report.gap,
+        "dual_bound": report.dual_bound,
+        "history": [sample.to_dict() for sample in report.history] or None,
+        "guarantee": report.guarantee or None,
+        "start": None if report.start is None else report.start.to_dict(),
         "contact_schedule": contact_schedule(plan),
-        "error": plan.solver.get("error"),
+        "error": report.error,
         "plan": str(plan_path.relative_to(run_dir)),
     }

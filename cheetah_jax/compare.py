@@ -1,14 +1,12 @@
-"""Compare plans: cost, constraint violations, contact schedules, timings; ``cheetah-jax compare A B``."""
+"""Compare plans: cost, constraint violations, contact schedules, timings (``cheetah-jax compare A B``)."""
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cheetah_jax.plan import Plan, load_plan
+from cheetah_jax.plan import Plan
 from cheetah_jax.program import FEET
 from cheetah_jax.verify import verify
 
@@ -38,12 +36,12 @@ def relative_gap(cost: float | None, reference: float | None) -> float | None:
 def describe(plan: Plan) -> dict[str, Any]:
     check = verify(plan)
     return {
-        "solver": plan.solver.get("name"),
+        "solver": plan.solver.name,
         "status": plan.status,
         "objective": plan.objective,
-        "solve_time_s": plan.solver.get("solve_time_s"),
-        "gap": plan.solver.get("gap"),
-        "dual_bound": plan.solver.get("dual_bound"),
+        "solve_time_s": plan.solver.solve_time_s,
+        "gap": plan.solver.gap,
+        "dual_bound": plan.solver.dual_bound,
         "verified": check.ok,
         "max_violation": check.max_violation,
         "violations": {name: c.max_violation for name, c in check.groups.items()},
@@ -84,22 +82,3 @@ def format_comparison(result: dict[str, Any], names: tuple[str, str]) -> str:
                  f"contact entries that differ: {fmt(result['hamming'])}   "
                  f"speed-up of B over A: {fmt(result['speedup_b_vs_a'], '.3g')}")
     return "\n".join(lines)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("plan_a", type=Path)
-    parser.add_argument("plan_b", type=Path)
-    parser.add_argument("--out", type=Path, help="overlay figure (default: comparison.png beside PLAN_B)")
-
-
-def main(args: argparse.Namespace) -> int:
-    from cheetah_jax.plots import plot_overlay
-
-    a, b = load_plan(args.plan_a), load_plan(args.plan_b)
-    print(format_comparison(compare_plans(a, b), (str(args.plan_a), str(args.plan_b))))
-    drawable = [(p, str(n)) for p, n in ((a, "A"), (b, "B")) if p.variables is not None]
-    if drawable:
-        out = args.out or args.plan_b.parent / "comparison.png"
-        plot_overlay([p for p, _ in drawable], [n for _, n in drawable], out)
-        print(f"wrote {out}")
-    return 0

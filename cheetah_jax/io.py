@@ -1,12 +1,14 @@
-"""Atomic file writes, run directories and provenance (versions, git revision) for every result."""
+"""Atomic file writes, run directories, provenance (versions, git revision) and silenced C-level output."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import os
 import platform
 import subprocess
+import sys
 import tempfile
 from importlib import metadata
 from pathlib import Path
@@ -102,3 +104,26 @@ def new_run_dir(root: str | os.PathLike, experiment: str) -> Path:
         except FileExistsError:
             continue
     raise RuntimeError(f"could not create a new run directory under {base}")
+
+
+@contextlib.contextmanager
+def silence_fd(fd: int, enabled: bool = True):
+    """Send file descriptor ``fd`` (1 stdout, 2 stderr) to the null device for the block, C libraries included.
+
+    Python's ``sys.stdout``/``sys.stderr`` are flushed first so that nothing written before the block is lost;
+    with ``enabled`` false the block runs unchanged.
+    """
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)

@@ -3,6 +3,7 @@
 A plan file holds everything needed to check it: the fully resolved config (every robot number included),
 the knot times, phase durations, body and foot trajectories and per-knot contacts. :func:`load_plan` rebuilds
 the same :class:`~cheetah_jax.program.Variables`; per-phase contacts are read back from each phase's first knot.
+The ``solver`` object is the :class:`~cheetah_jax.solvers.output.SolverReport` of the solve.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ import numpy as np
 
 from cheetah_jax.config import ConfigError, PlanConfig, config_to_dict, plan_config_from_dict
 from cheetah_jax.io import atomic_write_text
-from cheetah_jax.program import FEET, Problem, Variables, contact_per_knot
+from cheetah_jax.program import BODY_STATES, FEET, Problem, Variables, contact_per_knot
+from cheetah_jax.solvers.output import SolverReport
 
 FORMAT = "cheetah-plan/1"
-_BODY_KEYS = ("x", "y", "theta", "vx", "vy", "omega")
 
 
 @dataclasses.dataclass
@@ -28,7 +29,7 @@ class Plan:
     variables: Variables | None
     status: str
     objective: float | None
-    solver: dict[str, Any]
+    solver: SolverReport
     # As stored in the file, so the verifier can check them against what the variables imply:
     stored_knot_contact: np.ndarray | None = dataclasses.field(default=None, repr=False)
     stored_times: np.ndarray | None = dataclasses.field(default=None, repr=False)
@@ -44,7 +45,7 @@ class Plan:
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"format": FORMAT, "config": self.config, "status": self.status,
-                               "objective": self.objective, "solver": self.solver}
+                               "objective": self.objective, "solver": self.solver.to_dict()}
         if self.variables is None:
             return out
         problem = self.problem()
@@ -52,7 +53,7 @@ class Plan:
         contact = contact_per_knot(problem, v.contact)
         out["t"] = knot_times(problem, v.durations).tolist()
         out["phase_durations"] = v.durations.tolist()
-        out["body"] = {key: v.body[:, i].tolist() for i, key in enumerate(_BODY_KEYS)}
+        out["body"] = {key: v.body[:, i].tolist() for i, key in enumerate(BODY_STATES)}
         for i, foot in enumerate(FEET):
             out[foot] = {"px": v.foot_pos[:, i, 0].tolist(), "py": v.foot_pos[:, i, 1].tolist(),
                          "vx": v.foot_vel[:, i, 0].tolist(), "vy": v.foot_vel[:, i, 1].tolist(),
@@ -62,18 +63,21 @@ class Plan:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "plan") -> "Plan":
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: holds a JSON {type(data).__name__}, not a plan (an object with format "
+                              f"'{FORMAT}')")
         if data.get("format") != FORMAT:
             raise ConfigError(f"{source}: format is {data.get('format')!r}, expected '{FORMAT}'")
         for key in ("config", "status", "solver"):
             if key not in data:
                 raise ConfigError(f"{source}: missing key '{key}'")
         plan = cls(config=data["config"], variables=None, status=data["status"], objective=data.get("objective"),
-                   solver=data["solver"])
+                   solver=SolverReport.from_dict(data["solver"]))
         if "body" not in data:
             return plan
         problem = plan.problem()
         try:
-            body = np.stack([np.asarray(data["body"][k], float) for k in _BODY_KEYS], axis=1)
+            body = np.stack([np.asarray(data["body"][k], float) for k in BODY_STATES], axis=1)
             feet = [data[foot] for foot in FEET]
             foot_pos = np.stack([np.stack([f["px"], f["py"]], axis=-1) for f in feet], axis=1).astype(float)
             foot_vel = np.stack([np.stack([f["vx"], f["vy"]], axis=-1) for f in feet], axis=1).astype(float)
@@ -99,8 +103,11 @@ def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     """Read configs written by earlier revisions of the same format.
 
     ``solver.scip.objective_bound`` was a boolean until the impulse bound could be reported without being imposed:
-    false meant no bound ("off"), true imposed it inside SCIP ("impose").
+    false meant no bound ("off"), true imposed it inside SCIP ("impose"). ``solver.threads`` was read by no solver
+    and is gone, so it is dropped.
     """
+    if "threads" in config.get("solver", {}):
+        config = {**config, "solver": {key: value for key, value in config["solver"].items() if key != "threads"}}
     scip = config.get("solver", {}).get("scip", {})
     if isinstance(scip.get("objective_bound"), bool):
         config = {**config, "solver": {**config["solver"], "scip": {
@@ -114,7 +121,7 @@ def knot_times(problem: Problem, durations: np.ndarray) -> np.ndarray:
 
 
 def make_plan(cfg: PlanConfig, variables: Variables | None, status: str, objective: float | None,
-              solver: dict[str, Any]) -> Plan:
+              solver: SolverReport) -> Plan:
     return Plan(config=config_to_dict(cfg), variables=variables, status=status, objective=objective, solver=solver)
 
 
@@ -128,6 +135,6 @@ def load_plan(path: str | Path) -> Plan:
         raise ConfigError(f"plan file '{path}' does not exist: pass the plan.json written by `cheetah-jax plan`")
     try:
         data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"plan file '{path}' is not valid JSON: {exc}") from None
     return Plan.from_dict(data, source=str(path))

@@ -5,6 +5,7 @@ All functions write a file and return its path; they use matplotlib's non-intera
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from pathlib import Path
 from typing import Sequence
@@ -18,6 +19,7 @@ import numpy as np  # noqa: E402
 from cheetah_jax.io import atomic_write_bytes  # noqa: E402
 from cheetah_jax.plan import Plan  # noqa: E402
 from cheetah_jax.program import FEET, contact_per_knot  # noqa: E402
+from cheetah_jax.solvers.output import BoundSample  # noqa: E402
 
 FOOT_COLORS = {"front": "tab:red", "hind": "tab:blue"}
 
@@ -89,7 +91,7 @@ def plot_plan(plan: Plan, path: str | Path, title: str | None = None) -> Path:
         for ax in axes:
             ax.axvline(boundary, color="0.7", lw=0.8, zorder=0)
     cost = "-" if plan.objective is None else f"{plan.objective:.4g}"
-    fig.suptitle(title or f"{plan.solver.get('name', '?')}: {plan.status}, cost {cost}")
+    fig.suptitle(title or f"{plan.solver.name}: {plan.status}, cost {cost}")
     return save_figure(fig, path, dpi=110)
 
 
@@ -146,27 +148,45 @@ def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) 
     return atomic_write_bytes(path, out.getvalue())
 
 
-def plot_bounds(panels: Sequence[dict], path: str | Path) -> Path:
-    """SCIP's primal and dual bounds over time, one panel per task, with relaxed plans marked.
+@dataclasses.dataclass(frozen=True)
+class BoundsPanel:
+    """One panel of :func:`plot_bounds`: the bound histories of one task's searches, by solver label, and plans
+    (label, time s, cost) to mark."""
 
-    Each panel: {"title", "history": [(time, primal, dual), ...], "marks": [(label, time, cost), ...]}.
-    """
+    title: str
+    histories: tuple[tuple[str, tuple[BoundSample, ...]], ...]
+    marks: tuple[tuple[str, float | None, float | None], ...] = ()
+
+    def series(self, label: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Time, primal and dual bound of ``label``'s search as float arrays (NaN where a bound is not known)."""
+        history = dict(self.histories)[label]
+
+        def floats(values):
+            return np.array([np.nan if x is None else x for x in values], dtype=float)
+
+        return (floats(s.time_s for s in history), floats(s.primal for s in history),
+                floats(s.dual for s in history))
+
+
+def plot_bounds(panels: Sequence[BoundsPanel], path: str | Path) -> Path:
+    """Primal and dual bounds over time (steps, each sample a dot), one panel per task, relaxed plans starred."""
     cols = min(3, max(1, len(panels)))
     rows = int(np.ceil(len(panels) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
+    styles = ["-", "--", ":", "-."]
     for ax, panel in zip(axes.ravel(), panels):
-        history = np.array([[np.nan if x is None else x for x in row] for row in panel.get("history", [])],
-                           dtype=float).reshape(-1, 3)
-        if len(history):
-            ax.step(history[:, 0], history[:, 1], where="post", color="tab:red", label="SCIP primal (incumbent)")
-            ax.step(history[:, 0], history[:, 2], where="post", color="tab:blue", label="SCIP dual bound")
-        for label, time_s, cost in panel.get("marks", []):
-            if cost is not None and time_s is not None:
-                ax.plot(time_s, cost, "*", ms=12, label=f"{label} ({time_s:.2g} s)")
+        for j, (label, _) in enumerate(panel.histories):
+            time_s, primal, dual = panel.series(label)
+            for values, color, what in ((primal, "tab:red", "primal"), (dual, "tab:blue", "dual")):
+                ax.step(time_s, values, styles[j % len(styles)], where="post", color=color, marker="o", ms=3,
+                        label=f"{label} {what}")
+        for label, mark_time, cost in panel.marks:
+            if cost is not None and mark_time is not None:
+                ax.plot(mark_time, cost, "*", ms=12, label=f"{label} ({mark_time:.2g} s)")
         ax.set_xscale("symlog", linthresh=0.1)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("cost")
-        ax.set_title(panel["title"], fontsize=10)
+        ax.set_title(panel.title, fontsize=10)
         ax.legend(fontsize=7)
     for ax in axes.ravel()[len(panels):]:
         ax.axis("off")

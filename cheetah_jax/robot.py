@@ -16,16 +16,15 @@ Positions are planar (x forward, y up); body-frame values are relative to r.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import importlib.util
-import os
 from pathlib import Path
 
 import numpy as np
 
-from cheetah_jax.config import ConfigError, RobotConfig
+from cheetah_jax.config import ConfigError, PlanConfig, RobotConfig
+from cheetah_jax.io import silence_fd
 
 _FEET = {"front": ("fthigh", "ffoot"), "hind": ("bthigh", "bfoot")}
 
@@ -56,7 +55,7 @@ def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
     import mujoco
 
     xml = Path(path) if path else brax_half_cheetah_xml()
-    with _quiet_stderr():  # the MJCF's deprecated `settotalmass` makes MuJoCo print a warning at compile time
+    with silence_fd(2):  # the MJCF's deprecated `settotalmass` makes MuJoCo print a warning at compile time
         model = mujoco.MjModel.from_xml_path(str(xml))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -92,18 +91,6 @@ def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
     )
 
 
-@contextlib.contextmanager
-def _quiet_stderr():
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "wb") as devnull:
-            os.dup2(devnull.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 def resolve_robot(cfg: RobotConfig) -> RobotConfig:
     """Return ``cfg`` with every ``None`` replaced by the value derived from the MJCF."""
     geo = mjcf_geometry(cfg.mjcf)
@@ -126,6 +113,14 @@ def resolve_robot(cfg: RobotConfig) -> RobotConfig:
     filled = {k: (v if getattr(cfg, k) is None else getattr(cfg, k)) for k, v in values.items()}
     filled = {k: tuple(float(x) for x in v) if isinstance(v, tuple) else float(v) for k, v in filled.items()}
     return dataclasses.replace(cfg, **filled)
+
+
+def resolve_plan_config(cfg: PlanConfig) -> PlanConfig:
+    """``cfg`` with every derived robot value filled from the MJCF, re-checked (validity and reach of the box)."""
+    resolved = dataclasses.replace(cfg, robot=resolve_robot(cfg.robot))
+    resolved.robot.validate()
+    check_box_reachable(resolved.robot)
+    return resolved
 
 
 def check_box_reachable(robot: RobotConfig) -> None:

@@ -1,11 +1,14 @@
 """The independent verifier: a float64 NumPy check of every constraint group against binary contacts.
 
-It reads nothing but a plan (file): the resolved config in it rebuilds the :class:`~cheetah_jax.program.Problem`,
-and every group of ``CONSTRAINT_GROUPS`` is evaluated on the stored trajectory. A group's violation is |r| for
-equalities and max(r, 0) for inequalities; the largest one is reported with where it happens (knot, foot).
-Beyond the program, the verifier checks what a solver could get wrong in the file itself: contacts must be 0
-or 1 (a relaxed value fails ``contact``), the per-knot contacts must match the phases they expand, and the knot
-times must match the phase durations (``timing``). Solver status strings play no part.
+:func:`verify_variables` checks variables against a :class:`~cheetah_jax.program.Problem`: every group of
+``CONSTRAINT_GROUPS`` is evaluated, a group's violation is |r| for equalities and max(r, 0) for inequalities, the
+largest one is reported with where it happens (knot, foot), and contacts must be 0 or 1 (a relaxed value fails
+``contact``). Every solver certifies its candidates with it, at the tolerance the run was given.
+
+:func:`verify` reads nothing but a plan (file): the resolved config in it rebuilds the problem, the stored
+trajectory gets :func:`verify_variables`, and what a solver could get wrong in the file itself is checked too: the
+per-knot contacts must match the phases they expand, and the knot times must match the phase durations
+(``timing``). Solver status strings play no part.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from cheetah_jax.plan import Plan, knot_times
-from cheetah_jax.program import CONSTRAINT_GROUPS, FEET, NUMPY, Kind, Variables, contact_per_knot
+from cheetah_jax.program import CONSTRAINT_GROUPS, FEET, NUMPY, Kind, Problem, Variables, contact_per_knot
 
 DEFAULT_TOL = 1e-5
 
@@ -72,22 +75,34 @@ def _merge(a: GroupCheck, b: GroupCheck) -> GroupCheck:
     return a if a.max_violation >= b.max_violation else b
 
 
-def verify(plan: Plan, tol: float = DEFAULT_TOL) -> Verification:
-    if plan.variables is None:
-        return Verification(False, tol, {}, reason="FAILED: the plan holds no trajectory (the solver found none)")
-    problem = plan.problem()
-    v = Variables(*(np.asarray(part, dtype=np.float64) for part in plan.variables))
+def verify_variables(problem: Problem, variables: Variables, tol: float = DEFAULT_TOL) -> Verification:
+    """Check ``variables`` against ``problem``: every constraint group, and contacts exactly 0 or 1.
+
+    This is the certificate every solver applies to its candidates (it needs no plan file); :func:`verify` adds
+    the checks of what a file stores beside the variables.
+    """
+    v = Variables(*(np.asarray(part, dtype=np.float64) for part in variables))
     groups: dict[str, GroupCheck] = {}
     for group in CONSTRAINT_GROUPS:
         residual = np.asarray(group.residual(problem, v, NUMPY), dtype=np.float64)
         violation = np.abs(residual) if group.kind is Kind.EQUALITY else np.maximum(residual, 0.0)
         groups[group.name] = _worst(violation, group.per, problem.knots_per_phase)
-
     knot_contact = contact_per_knot(problem, v.contact)
     not_binary = np.minimum(np.abs(knot_contact), np.abs(1.0 - knot_contact))[:, :, None]
     groups["contact"] = _merge(groups["contact"], _worst(not_binary, "knot", problem.knots_per_phase))
+    return _verdict(groups, tol)
+
+
+def verify(plan: Plan, tol: float = DEFAULT_TOL) -> Verification:
+    """Check a plan (file): :func:`verify_variables` on the problem its config rebuilds, and the stored per-knot
+    contacts and knot times against what its variables imply."""
+    if plan.variables is None:
+        return Verification(False, tol, {}, reason="FAILED: the plan holds no trajectory (the solver found none)")
+    problem = plan.problem()
+    v = Variables(*(np.asarray(part, dtype=np.float64) for part in plan.variables))
+    groups = dict(verify_variables(problem, v, tol).groups)
     if plan.stored_knot_contact is not None:
-        mismatch = np.abs(plan.stored_knot_contact - knot_contact)[:, :, None]
+        mismatch = np.abs(plan.stored_knot_contact - contact_per_knot(problem, v.contact))[:, :, None]
         groups["contact"] = _merge(groups["contact"], _worst(mismatch, "knot", problem.knots_per_phase))
     if plan.stored_times is not None:
         times = knot_times(problem, v.durations)
@@ -96,8 +111,11 @@ def verify(plan: Plan, tol: float = DEFAULT_TOL) -> Verification:
         else:
             drift = np.abs(plan.stored_times - times)[:, None, None]
             groups["timing"] = _merge(groups["timing"], _worst(drift, "knot", problem.knots_per_phase))
-    ok = all(check.max_violation <= tol for check in groups.values())
-    return Verification(ok, tol, groups)
+    return _verdict(groups, tol)
+
+
+def _verdict(groups: dict[str, GroupCheck], tol: float) -> Verification:
+    return Verification(all(check.max_violation <= tol for check in groups.values()), tol, groups)
 
 
 def format_report(result: Verification) -> str:

@@ -15,15 +15,20 @@ Outputs in the run directory: ``plans/`` (plan files, figures, GIFs), ``cells/``
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any, Literal
 
 from cheetah_jax.cells import solve_plan_cell
 from cheetah_jax.compare import hamming, relative_gap
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, plan_config_from_dict
-from cheetah_jax.config import resolve_plan_config
+from cheetah_jax.robot import resolve_plan_config
 from cheetah_jax.io import atomic_write_text, write_json
+from cheetah_jax.plots import BoundsPanel
 from cheetah_jax.runner import Cell, run_cells
+from cheetah_jax.solvers.output import BoundSample
+
+REPORT_FILE = "summary.md"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,25 +201,29 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
     return "\n".join(lines) + "\n"
 
 
-def bounds_panels(cfg: CompareConfig, results: dict[str, dict]) -> list[dict]:
+def bounds_panels(cfg: CompareConfig, results: dict[str, dict]) -> list[BoundsPanel]:
+    """Per task with a bound history: every solver's history (by label) and the verified relaxed plans."""
     panels = []
     for task in cfg.tasks:
-        histories = [results[k] for k in (cell_key(task.name, s.label) for s in cfg.solvers)
-                     if k in results and results[k].get("history")]
+        histories = tuple((s.label, tuple(BoundSample.from_dict(row) for row in results[k]["history"]))
+                          for s in cfg.solvers for k in [cell_key(task.name, s.label)]
+                          if k in results and results[k].get("history"))
         if not histories:
             continue
-        marks = [(s.label, results[k].get("solve_time_s"), results[k].get("objective"))
-                 for s in cfg.solvers if not s.exact
-                 for k in [cell_key(task.name, s.label)] if k in results and results[k].get("verified")]
-        panels.append({"title": f"{task.name} ({histories[0]['solver']})",
-                       "history": [_history_row(h) for h in histories[0]["history"]], "marks": marks})
+        marks = tuple((s.label, results[k].get("solve_time_s"), results[k].get("objective"))
+                      for s in cfg.solvers if not s.exact
+                      for k in [cell_key(task.name, s.label)] if k in results and results[k].get("verified"))
+        panels.append(BoundsPanel(task.name, histories, marks))
     return panels
 
 
-def _history_row(entry) -> tuple:
-    if isinstance(entry, dict):
-        return entry.get("time"), entry.get("primal"), entry.get("dual")
-    return tuple(entry[:3])
+def replot_bounds(run_dir: Path) -> Path | None:
+    """Redraw ``scip_bounds.png`` of a finished run from its ``config.json`` and ``metrics.json`` alone."""
+    from cheetah_jax.plots import plot_bounds
+
+    cfg = load_section(CompareConfig, json.loads((run_dir / "config.json").read_text())["config"], "config")
+    panels = bounds_panels(cfg, json.loads((run_dir / "metrics.json").read_text())["cells"])
+    return plot_bounds(panels, run_dir / "scip_bounds.png") if panels else None
 
 
 def run(cfg: CompareConfig, run_dir: Path) -> int:

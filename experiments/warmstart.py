@@ -1,45 +1,127 @@
 """The warm-start study: RL from scratch against RL warm-started from planned demonstrations.
 
-    python experiments/warmstart.py run --config configs/train_ppo.toml --condition scratch --seeds 0 1 2
-    python experiments/warmstart.py run --config configs/train_ppo.toml --condition warm --seeds 0 1 2
-    python experiments/warmstart.py report
+    cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
+    cheetah-jax run configs/warmstart.toml --resume RUN_DIR       # continue it (finished runs are kept)
 
-``run`` trains one run per seed, one after another (``cheetah_jax.rl.train``; runs resume from their
-checkpoints). ``report`` reads every ``results/warmstart/runs/*/progress.json`` and writes, per algorithm:
+:func:`run` trains every ``[[studies]]`` entry (a training config) for each of its conditions and seeds, one run
+after another, into ``RUN_DIR/runs/`` (:func:`cheetah_jax.rl.train.train`; a run resumes from its checkpoint, a
+finished one is skipped), then :func:`report` reads every ``RUN_DIR/runs/*/progress.json`` and writes, per algorithm:
 learning curves (mean and std over seeds of the deterministic evaluation return against env steps) as
 ``curves_<algo>.png`` and ``curves.csv``; the scratch final return ``R*`` (mean over scratch seeds of the
 last evaluation); for every run the first evaluated step with return >= ``R*``; final returns; both
 conditions' final policies evaluated again in Brax and in Gymnasium MuJoCo ``HalfCheetah-v5``; the best
-run of each condition copied to ``best_<algo>_<condition>.zip`` / ``.pkl``; all in ``summary.json``.
+run of each condition copied to ``best_<algo>_<condition>.zip`` / ``.pkl``; all in ``summary.json``, with the
+tables in ``README.md``.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
+import dataclasses
 import io
 import json
 import logging
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
+from cheetah_jax.config import ConfigError, load_section
 from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
-from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, load_train_config, train
+from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, TrainConfig, load_train_config, train
 from cheetah_jax.rl.vecenv import enable_compilation_cache
 
-RESULTS = Path("results/warmstart")
+REPORT_FILE = "README.md"
 CONDITIONS = ("scratch", "warm")
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 log = logging.getLogger("cheetah_jax.warmstart")
 
 
-def run(args: argparse.Namespace) -> None:
-    for seed in args.seeds:
-        overrides = [*args.overrides, f"run.seed={seed}", f"warmstart.enabled={str(args.condition == 'warm').lower()}"]
-        train(load_train_config(args.config, overrides))
+@dataclasses.dataclass(frozen=True)
+class ExperimentSection:
+    kind: str = "warmstart"
+    name: str = "warmstart"  # results/<name>/<run-id>/
+
+
+@dataclasses.dataclass(frozen=True)
+class StudySpec:
+    config: str  # a training config, e.g. configs/train_ppo.toml
+    conditions: tuple[Literal["scratch", "warm"], ...] = CONDITIONS
+    seeds: tuple[int, ...] = (0, 1, 2)
+    set: tuple[str, ...] = ()  # overrides of the training config
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportSpec:
+    episodes: int = 10  # final evaluation episodes per simulator
+    seed: int = 2024  # final evaluation seed
+
+
+@dataclasses.dataclass(frozen=True)
+class QuickSpec:
+    set: tuple[str, ...] = ()  # overrides applied to every run by --quick (tiny budgets)
+    seeds: tuple[int, ...] = (0,)  # the seeds --quick keeps
+    episodes: int = 1  # final evaluation episodes with --quick
+
+
+@dataclasses.dataclass(frozen=True)
+class WarmstartConfig:
+    experiment: ExperimentSection = ExperimentSection()
+    studies: tuple[StudySpec, ...] = ()
+    report: ReportSpec = ReportSpec()
+    quick: QuickSpec = QuickSpec()
+
+    def validate(self) -> None:
+        if not self.studies:
+            raise ConfigError("a warm-start study needs at least one [[studies]] entry (a training config)")
+        if self.report.episodes < 1:
+            raise ConfigError(f"report.episodes = {self.report.episodes} is impossible: it must be >= 1")
+
+
+def load(raw: dict, quick: bool) -> WarmstartConfig:
+    cfg = load_section(WarmstartConfig, raw, "config")
+    if quick:
+        cfg = dataclasses.replace(
+            cfg, report=dataclasses.replace(cfg.report, episodes=cfg.quick.episodes),
+            studies=tuple(dataclasses.replace(s, seeds=cfg.quick.seeds, set=(*s.set, *cfg.quick.set))
+                          for s in cfg.studies))
+    train_configs(cfg, Path("RUN_DIR"))  # every training config is checked before anything runs
+    return cfg
+
+
+def train_configs(cfg: WarmstartConfig, run_dir: Path) -> list[TrainConfig]:
+    """Every run of the study: each study's config for each condition and seed, trained into ``run_dir/runs``."""
+    configs = []
+    for study in cfg.studies:
+        for condition in study.conditions:
+            for seed in study.seeds:
+                overrides = [*study.set, f"run.seed={seed}", f"warmstart.enabled={str(condition == 'warm').lower()}",
+                             f"run.out_dir='{run_dir / 'runs'}'"]
+                try:
+                    configs.append(load_train_config(study.config, overrides))
+                except ConfigError as exc:
+                    raise ConfigError(f"studies '{study.config}' ({condition}, seed {seed}): {exc}") from None
+    return configs
+
+
+def finished(train_cfg: TrainConfig) -> bool:
+    progress = train_cfg.run_dir / PROGRESS_FILE
+    return progress.is_file() and json.loads(progress.read_text())["timesteps"] >= train_cfg.run.total_timesteps
+
+
+def run(cfg: WarmstartConfig, run_dir: Path) -> int:
+    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
+    enable_compilation_cache()
+    for train_cfg in train_configs(cfg, run_dir):
+        if finished(train_cfg):
+            log.info("%s: finished, kept", train_cfg.run_dir.name)
+            continue
+        train(train_cfg)
+    report(run_dir, cfg.report.episodes, cfg.report.seed)
+    return 0
 
 
 def load_runs(runs_dir: Path) -> list[dict]:
@@ -109,9 +191,10 @@ def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
     return results
 
 
-def report(args: argparse.Namespace) -> None:
-    runs = load_runs(args.results / "runs")
-    summary, rows = {"provenance": provenance(), "eval_episodes": args.episodes, "eval_seed": args.seed}, []
+def report(results: Path, episodes: int, seed: int) -> None:
+    """Curves, steps-to-target, final returns and the best policies of the runs in ``results/runs``."""
+    runs = load_runs(results / "runs")
+    summary, rows = {"provenance": provenance(), "eval_episodes": episodes, "eval_seed": seed}, []
     for algo in sorted({r["algo"] for r in runs}):
         by_condition = {c: [r for r in runs if r["algo"] == algo and r["condition"] == c] for c in CONDITIONS}
         by_condition = {c: rs for c, rs in by_condition.items() if rs}
@@ -129,7 +212,7 @@ def report(args: argparse.Namespace) -> None:
             per_run = []
             for r in condition_runs:
                 evaluations = r["progress"]["evaluations"]
-                final = evaluate_final(r["dir"], args.episodes, args.seed)
+                final = evaluate_final(r["dir"], episodes, seed)
                 log.info("%s: brax %.1f, mujoco %.1f", r["dir"].name, final["brax"]["mean_return"],
                              final["mujoco"]["mean_return"])
                 per_run.append({
@@ -143,8 +226,8 @@ def report(args: argparse.Namespace) -> None:
                 })
             best = max(per_run, key=lambda p: p["final_eval_return"])
             for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
-                data = (args.results / "runs" / best["run"] / source).read_bytes()
-                atomic_write_bytes(args.results / f"best_{algo}_{condition}{suffix}", data)
+                data = (results / "runs" / best["run"] / source).read_bytes()
+                atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}", data)
             finals = np.array([p["final_eval_return"] for p in per_run])
             mean_curve = [{"timesteps": int(s), "mean_return": float(m)} for s, m in zip(steps, returns.mean(axis=0))]
             algo_summary["conditions"][condition] = {
@@ -158,13 +241,13 @@ def report(args: argparse.Namespace) -> None:
         if "warm" in algo_summary["conditions"]:
             algo_summary["goal"] = goal(algo_summary["conditions"], int(curves["scratch"][0][-1]))
         summary[algo] = algo_summary
-        plot(algo, curves, target, demo, args.results / f"curves_{algo}.png")
+        plot(algo, curves, target, demo, results / f"curves_{algo}.png")
     text = io.StringIO()
     csv.writer(text).writerows([["algo", "condition", "timesteps", "mean_return", "std_return", "seeds"], *rows])
-    atomic_write_text(args.results / "curves.csv", text.getvalue())
-    write_json(args.results / "summary.json", summary)
-    notes = args.results / "notes.md"
-    atomic_write_text(args.results / "README.md", readme(summary, notes.read_text() if notes.is_file() else ""))
+    atomic_write_text(results / "curves.csv", text.getvalue())
+    write_json(results / "summary.json", summary)
+    notes = results / "notes.md"
+    atomic_write_text(results / "README.md", readme(summary, notes.read_text() if notes.is_file() else ""))
 
 
 def goal(conditions: dict, budget: int) -> dict:
@@ -190,9 +273,8 @@ def _fmt(value, spec=".0f") -> str:
 def readme(summary: dict, notes: str) -> str:
     """The study's results as Markdown tables (every number from summary.json), after the hand-written notes."""
     lines = ["# Warm start from planned demonstrations vs RL from scratch (Brax half-cheetah)", "",
-             "Generated by `python experiments/warmstart.py report` from the runs in `runs/` "
-             "(trained with `python experiments/warmstart.py run ...` / `cheetah-jax train CONFIG`, "
-             "configs in `configs/train_*.toml`). Learning-curve returns: deterministic policy, "
+             "Generated by `cheetah-jax run configs/warmstart.toml` (its report step) from the runs in `runs/` "
+             "(training configs in `configs/train_*.toml`). Learning-curve returns: deterministic policy, "
              f"4 parallel episodes of 1000 steps, fixed seed. Final evaluation: {summary['eval_episodes']} "
              f"episodes per simulator, seed {summary['eval_seed']}.", "", notes, ""]
     for algo in [k for k in summary if isinstance(summary[k], dict) and "conditions" in summary[k]]:
@@ -230,26 +312,3 @@ def readme(summary: dict, notes: str) -> str:
                          + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    run_parser = sub.add_parser("run", help="train one run per seed of one condition")
-    run_parser.add_argument("--config", required=True)
-    run_parser.add_argument("--condition", choices=CONDITIONS, required=True)
-    run_parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    run_parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    report_parser = sub.add_parser("report", help="curves, steps-to-target, final returns, best policies")
-    report_parser.add_argument("--results", type=Path, default=RESULTS)
-    report_parser.add_argument("--episodes", type=int, default=10, help="final evaluation episodes per simulator")
-    report_parser.add_argument("--seed", type=int, default=2024, help="final evaluation seed")
-    args = parser.parse_args()
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
-    enable_compilation_cache()
-    {"run": run, "report": report}[args.command](args)
-
-
-if __name__ == "__main__":
-    main()

@@ -18,7 +18,8 @@ CONFIGS = ROOT / "configs"
 @functools.lru_cache(maxsize=None)
 def make_config(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", terrain="flat",
                 angle_deg=0.0, duration=0.6, distance=0.2, speed=0.5):
-    from cheetah_jax.config import GridConfig, PlanConfig, TaskConfig, TerrainConfig, resolve_plan_config
+    from cheetah_jax.config import GridConfig, PlanConfig, TaskConfig, TerrainConfig
+    from cheetah_jax.robot import resolve_plan_config
 
     cfg = PlanConfig(
         task=TaskConfig(kind=task, duration=duration, distance=distance, speed=speed),

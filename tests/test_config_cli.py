@@ -14,8 +14,8 @@ from cheetah_jax.config import (
     config_to_dict,
     load_plan_config,
     plan_config_from_dict,
-    resolve_plan_config,
 )
+from cheetah_jax.robot import resolve_plan_config
 from conftest import CONFIGS
 
 PLAN_CONFIGS = ["stand", "translate", "periodic", "tiny"]

@@ -13,13 +13,14 @@ import re
 import numpy as np
 import pytest
 
-from cheetah_jax.config import ConfigError, load_plan_config, resolve_plan_config
+from cheetah_jax.config import ConfigError, ScipOptions, load_plan_config
 from cheetah_jax.plan import load_plan, save_plan
 from cheetah_jax.program import NUMPY, Layout, Problem, Variables, parse_sequence, sequence_label, variable_bounds
-from cheetah_jax.solver_options import ScipOptions
-from cheetah_jax.solvers import bonmin, enumerate as enumeration, run_solver, scip, tightening
-from cheetah_jax.status import Status
-from cheetah_jax.verify import verify
+from cheetah_jax.solvers import bonmin, enumerate as enumeration, scip, tightening
+from cheetah_jax.solvers.run import run_solver
+from cheetah_jax.robot import resolve_plan_config
+from cheetah_jax.solvers.status import PlanStatus
+from cheetah_jax.verify import verify, verify_variables
 
 from conftest import CONFIGS
 
@@ -48,28 +49,28 @@ def bonmin_plan():
 def verified_costs(*plans) -> list[float]:
     costs = [p.objective for p in plans if p.status in ("optimal", "feasible", "time_limit")]
     for p in plans:
-        costs += [row["cost"] for row in p.solver.get("table", []) if row["verified"]]
+        costs += [row["cost"] for row in p.solver.details.get("table", []) if row["verified"]]
     return costs
 
 
 def test_enumeration_tries_every_sequence_and_returns_the_best_verified_one(enumerated):
-    table = enumerated.solver["table"]
+    table = enumerated.solver.details["table"]
     assert len(table) == 16 and len({row["sequence"] for row in table}) == 16
-    assert all(row["status"] != enumeration.SKIPPED for row in table) and enumerated.solver["n_errors"] == 0
+    assert all(row["status"] != enumeration.SKIPPED for row in table) and enumerated.solver.details["n_errors"] == 0
     best = min(row["cost"] for row in table if row["verified"])
-    assert enumerated.status == Status.FEASIBLE.value
+    assert enumerated.status == PlanStatus.FEASIBLE.value
     assert enumerated.objective == pytest.approx(best)
-    assert "local" in enumerated.solver["guarantee"]
+    assert "local" in enumerated.solver.guarantee
 
 
 def test_scip_optimum_is_no_worse_than_the_best_enumerated_cost(scip_plan, enumerated):
-    assert scip_plan.status == Status.OPTIMAL.value, scip_plan.solver.get("scip_status")
-    assert scip_plan.solver["gap"] <= GAP
+    assert scip_plan.status == PlanStatus.OPTIMAL.value, scip_plan.solver.details["scip_status"]
+    assert scip_plan.solver.gap <= GAP
     assert scip_plan.objective <= enumerated.objective * (1 + GAP) + 1e-6
 
 
 def test_scip_dual_bound_is_below_every_verified_plan(scip_plan, enumerated, bonmin_plan):
-    dual = scip_plan.solver["dual_bound"]
+    dual = scip_plan.solver.dual_bound
     costs = verified_costs(scip_plan, enumerated, bonmin_plan)
     assert len(costs) >= 4
     assert all(dual <= cost + 1e-7 for cost in costs)
@@ -77,19 +78,19 @@ def test_scip_dual_bound_is_below_every_verified_plan(scip_plan, enumerated, bon
 
 def test_every_returned_plan_passes_the_verifier(scip_plan, enumerated, bonmin_plan):
     for plan in (scip_plan, enumerated, bonmin_plan):
-        assert plan.solver["verification"]["ok"], (plan.solver["name"], plan.solver["verification"])
+        assert plan.solver.verification.ok, (plan.solver.name, plan.solver.verification)
         assert verify(plan).ok
-    assert "local" in bonmin_plan.solver["guarantee"]
-    assert bonmin_plan.status == Status.FEASIBLE.value
+    assert "local" in bonmin_plan.solver.guarantee
+    assert bonmin_plan.status == PlanStatus.FEASIBLE.value
 
 
 def test_incumbent_history_is_ordered_and_bounds_are_consistent(scip_plan):
-    history = scip_plan.solver["history"]
-    times = [row["time_s"] for row in history]
-    assert times == sorted(times) and history[-1]["event"] == "final"
-    incumbents = [row["primal"] for row in history if row["event"] == "incumbent"]
+    history = scip_plan.solver.history
+    times = [row.time_s for row in history]
+    assert times == sorted(times) and history[-1].event == "final"
+    incumbents = [row.primal for row in history if row.event == "incumbent"]
     assert incumbents and all(a >= b - 1e-9 for a, b in zip(incumbents, incumbents[1:]))
-    assert all(row["dual"] <= row["primal"] + 1e-9 for row in history if None not in (row["dual"], row["primal"]))
+    assert all(row.dual <= row.primal + 1e-9 for row in history if None not in (row.dual, row.primal))
 
 
 def test_tightened_bounds_and_objective_bound_hold_for_every_verified_plan(scip_plan, enumerated, bonmin_plan):
@@ -100,24 +101,24 @@ def test_tightened_bounds_and_objective_bound_hold_for_every_verified_plan(scip_
     plans = [scip_plan, enumerated, bonmin_plan]
     for plan in plans:
         z = layout.flatten(Variables(*plan.variables), NUMPY)
-        assert np.all(z >= lower - 1e-7) and np.all(z <= upper + 1e-7), plan.solver["name"]
+        assert np.all(z >= lower - 1e-7) and np.all(z <= upper + 1e-7), plan.solver.name
     bound = tightening.objective_lower_bound(problem, ScipOptions(objective_bound="report"))
     assert 0 < bound <= min(verified_costs(*plans)) + 1e-9
 
 
 def test_a_fixed_schedule_reproduces_its_row_of_the_enumeration(enumerated):
-    table = enumerated.solver["table"]
+    table = enumerated.solver.details["table"]
     verified_row = min((row for row in table if row["verified"]), key=lambda row: row["cost"])
     failed_row = next(row for row in table if not row["converged"])
     for row in (verified_row, failed_row):
         plan = run_solver(tiny('solver.name="fixed_schedule"', f'solver.fixed_schedule.schedule="{row["sequence"]}"'))
-        assert plan.solver["return_status"] == row["status"]
+        assert plan.solver.details["return_status"] == row["status"]
         if row["verified"]:
-            assert plan.status == Status.FEASIBLE.value and plan.solver["verification"]["ok"]
+            assert plan.status == PlanStatus.FEASIBLE.value and plan.solver.verification.ok
             assert plan.objective == pytest.approx(row["cost"], rel=1e-6)
             assert sequence_label(plan.variables.contact) == row["sequence"]
         else:
-            assert plan.status == Status.NO_SOLUTION.value and plan.variables is None
+            assert plan.status == PlanStatus.NO_SOLUTION.value and plan.variables is None
 
 
 @pytest.mark.parametrize("schedule, message", [("H.F", "one letter per phase"), ("HX", "letters ['X']")])
@@ -130,40 +131,38 @@ def test_a_start_plan_is_accepted_and_a_short_time_limit_keeps_it(enumerated, tm
     save_plan(tmp_path / "start.json", enumerated)
     start = load_plan(tmp_path / "start.json")
     plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=1", "solver.gap_limit=0"), start=start)
-    assert plan.solver["start"]["accepted"] is True
-    assert plan.status == Status.TIME_LIMIT.value
+    assert plan.solver.start.accepted is True
+    assert plan.status == PlanStatus.TIME_LIMIT.value
     assert plan.objective <= enumerated.objective + 1e-9
-    assert plan.solver["verification"]["ok"]
+    assert plan.solver.verification.ok
     save_plan(tmp_path / "plan.json", plan)
-    assert load_plan(tmp_path / "plan.json").solver["history"] == plan.solver["history"]
+    assert load_plan(tmp_path / "plan.json").solver.history == plan.solver.history
 
 
 def test_a_task_beyond_reach_is_proven_infeasible_and_reach_is_named():
     plan = run_solver(tiny('solver.name="scip"', "task.distance=1.5", "solver.time_limit=30"))
-    assert plan.status == Status.INFEASIBLE.value
-    assert "reach" in plan.solver["message"]
+    assert plan.status == PlanStatus.INFEASIBLE.value
+    assert "reach" in plan.solver.message
     assert plan.variables is None
 
 
 def test_enumeration_refuses_per_knot_contacts_and_too_many_phases():
-    problem = Problem.from_config(resolve_plan_config(tiny('grid.contact_per="knot"')))
     with pytest.raises(ConfigError, match="contact_per"):
-        enumeration.check_enumerable(problem, 4096)
-    problem = Problem.from_config(resolve_plan_config(tiny("grid.phases=7", "task.duration=1.4")))
+        tiny('solver.name="enumerate"', 'grid.contact_per="knot"')
     with pytest.raises(ConfigError, match="16384 contact sequences"):
-        enumeration.check_enumerable(problem, 4096)
+        tiny('solver.name="enumerate"', "grid.phases=7", "task.duration=1.4")
 
 
 def test_status_maps():
-    assert scip.map_status("gaplimit", True) is Status.OPTIMAL
-    assert scip.map_status("timelimit", True) is Status.TIME_LIMIT
-    assert scip.map_status("timelimit", False) is Status.NO_SOLUTION
-    assert scip.map_status("nodelimit", True) is Status.TIME_LIMIT
-    assert scip.map_status("infeasible", False) is Status.INFEASIBLE
-    assert scip.map_status("unbounded", False) is Status.ERROR
-    assert bonmin.map_status("SUCCESS", lambda: True) is Status.FEASIBLE
-    assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is Status.NO_SOLUTION
-    assert bonmin.map_status("MINLP_ERROR", lambda: True) is Status.ERROR
+    assert scip.map_status("gaplimit", True) is PlanStatus.OPTIMAL
+    assert scip.map_status("timelimit", True) is PlanStatus.TIME_LIMIT
+    assert scip.map_status("timelimit", False) is PlanStatus.NO_SOLUTION
+    assert scip.map_status("nodelimit", True) is PlanStatus.TIME_LIMIT
+    assert scip.map_status("infeasible", False) is PlanStatus.INFEASIBLE
+    assert scip.map_status("unbounded", False) is PlanStatus.ERROR
+    assert bonmin.map_status("SUCCESS", lambda: True) is PlanStatus.FEASIBLE
+    assert bonmin.map_status("LIMIT_EXCEEDED", lambda: False) is PlanStatus.NO_SOLUTION
+    assert bonmin.map_status("MINLP_ERROR", lambda: True) is PlanStatus.ERROR
     assert sequence_label(np.array([[1, 1], [0, 0], [1, 0], [0, 1]])) == "D.FH"
     assert sequence_label(parse_sequence("H.F.")) == "H.F." and parse_sequence("").shape == (0, 2)
     assert scip.relative_gap(1.1, 1.0) == pytest.approx(0.1) and scip.relative_gap(1.0, None) is None
@@ -172,14 +171,13 @@ def test_status_maps():
 
 @pytest.mark.parametrize("case", [dict(task="translate", distance=0.2), dict(task="stand", scheme="trapezoidal"),
                                   dict(task="translate", terrain="slope", angle_deg=10.0, distance=0.2)])
-def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(case, config_factory, problem_factory):
+def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(case, problem_factory):
     """Tightening must cut no plan: fixed-contact optima found without it satisfy it."""
-    from cheetah_jax.plan import make_plan
     from cheetah_jax.program import initial_guess, with_fixed_contacts
     from cheetah_jax.program.bounds import physical_bounds, tighten_bounds
     from cheetah_jax.solvers import nlp
 
-    cfg, problem = config_factory(**case), problem_factory(**case)
+    problem = problem_factory(**case)
     lower, upper = physical_bounds(problem)
     problem_nlp = nlp.build_nlp(problem, lower, upper)
     solver = nlp.ipopt(problem_nlp)
@@ -191,7 +189,7 @@ def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(cas
         lo, hi = with_fixed_contacts(lower, upper, schedule)
         result = nlp.solve(solver, problem_nlp, initial_guess(problem, np.array(schedule, float)),
                            lbx=layout.flatten(lo, NUMPY), ubx=layout.flatten(hi, NUMPY))
-        if not (result.success and verify(make_plan(cfg, result.variables, "feasible", result.objective, {})).ok):
+        if not (result.success and verify_variables(problem, result.variables).ok):
             continue
         checked += 1
         assert np.all(result.z >= tight_lo - 1e-7) and np.all(result.z <= tight_hi + 1e-7)
@@ -205,9 +203,9 @@ def test_a_solver_crash_is_reported_as_an_error_and_the_plan_still_saves(monkeyp
 
     monkeypatch.setattr(scip.ScipProgram, "add_rows", crash)
     plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=5"))
-    assert plan.status == Status.ERROR.value and "planted crash" in plan.solver["error"]
+    assert plan.status == PlanStatus.ERROR.value and "planted crash" in plan.solver.error
     save_plan(tmp_path / "plan.json", plan)
-    assert load_plan(tmp_path / "plan.json").status == Status.ERROR.value
+    assert load_plan(tmp_path / "plan.json").status == PlanStatus.ERROR.value
 
 
 def test_casadi_nlp_rows_and_penalty_match_the_program(problem_factory):
@@ -233,6 +231,6 @@ def test_cli_plans_the_committed_bound_and_writes_provenance(tmp_path):
 
     assert cli.main(["plan", str(CONFIGS / "bound.toml"), "--out", str(tmp_path)]) == 0
     plan = load_plan(tmp_path / "plan.json")
-    assert plan.status == Status.FEASIBLE.value and verify(plan).ok
+    assert plan.status == PlanStatus.FEASIBLE.value and verify(plan).ok
     assert sequence_label(plan.variables.contact) == "H.F."
     assert {"git_revision", "versions"} <= set(json.loads((tmp_path / "provenance.json").read_text()))

@@ -10,11 +10,11 @@ import pytest
 
 from cheetah_jax.cli import main as cli_main
 from cheetah_jax.config import ConfigError
-from cheetah_jax.experiment_cli import load_experiment_module
+from cheetah_jax.experiments import load_experiment
 from cheetah_jax.io import new_run_dir
 from conftest import CONFIGS
 
-compare = load_experiment_module("compare_solvers")
+compare = load_experiment("compare_solvers")
 
 
 def raw_compare() -> dict:
@@ -53,7 +53,8 @@ def test_run_verb_rejects_an_unknown_experiment_kind(tmp_path, capsys):
     config = tmp_path / "x.toml"
     config.write_text('[experiment]\nkind = "no_such_experiment"\n')
     assert cli_main(["run", str(config)]) == 2
-    assert "no experiments/no_such_experiment.py" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "experiment.kind = 'no_such_experiment' is unknown" in err and "compare_solvers" in err and "warmstart" in err
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-from cheetah_jax.optim import AdamOptions, AlOptions, LbfgsOptions, Status  # noqa: E402
+from cheetah_jax.optim import AdamOptions, AlOptions, LbfgsOptions, OptimStatus  # noqa: E402
 from cheetah_jax.optim import adam, augmented_lagrangian, lbfgs  # noqa: E402
 
 
@@ -22,7 +22,7 @@ def lbfgs_rosenbrock():
 
 def test_lbfgs_rosenbrock(lbfgs_rosenbrock):
     sol = lbfgs_rosenbrock(jnp.array([-1.2, 1.0, -1.2, 1.0, 0.5]))
-    assert Status(int(sol.status)) is Status.CONVERGED
+    assert OptimStatus(int(sol.status)) is OptimStatus.CONVERGED
     np.testing.assert_allclose(sol.value, np.ones(5), atol=1e-7)
     assert float(sol.stats.grad_norm) <= 1e-9
 
@@ -39,20 +39,20 @@ def test_lbfgs_vmap_equals_one_at_a_time(lbfgs_rosenbrock):
 def test_lbfgs_box_bound_is_active_and_kkt():
     # min Rosenbrock with x0 <= 0.5: the optimum is (0.5, 0.25) with the bound active.
     sol = lbfgs.minimize(rosenbrock, jnp.array([-1.2, 1.0]), LbfgsOptions(gtol=1e-10), upper=jnp.array([0.5, jnp.inf]))
-    assert Status(int(sol.status)) is Status.CONVERGED
+    assert OptimStatus(int(sol.status)) is OptimStatus.CONVERGED
     np.testing.assert_allclose(sol.value, [0.5, 0.25], atol=1e-8)
 
 
 def test_lbfgs_iteration_limit_is_reported():
     sol = lbfgs.minimize(rosenbrock, jnp.array([-1.2, 1.0]), LbfgsOptions(max_iters=3))
-    assert Status(int(sol.status)) is Status.MAX_ITERATIONS
+    assert OptimStatus(int(sol.status)) is OptimStatus.MAX_ITERATIONS
     assert int(sol.stats.iterations) == 3
 
 
 def test_nonfinite_is_reported():
     sol = lbfgs.minimize(lambda x: jnp.sum(jnp.log(x)), jnp.array([-1.0, 2.0]))
-    assert Status(int(sol.status)) is Status.NONFINITE
-    assert "NaN" in Status.NONFINITE.message
+    assert OptimStatus(int(sol.status)) is OptimStatus.NONFINITE
+    assert "NaN" in OptimStatus.NONFINITE.message
 
 
 def test_adam_rosenbrock():
@@ -91,7 +91,7 @@ def test_augmented_lagrangian_constrained_quadratic(inner):
     np.testing.assert_allclose(sol.state.equality, [LAM_STAR], atol=100 * atol)
     np.testing.assert_allclose(sol.state.inequality, [MU_STAR], atol=100 * atol)
     if inner == "lbfgs":
-        assert Status(int(sol.status)) is Status.CONVERGED
+        assert OptimStatus(int(sol.status)) is OptimStatus.CONVERGED
         assert float(sol.stats.violation) <= 1e-8
 
 
@@ -104,5 +104,5 @@ def test_augmented_lagrangian_reports_infeasible():
         jnp.zeros(2),
         AlOptions(max_outer=8),
     )
-    assert Status(int(sol.status)) is Status.CONSTRAINTS_VIOLATED
+    assert OptimStatus(int(sol.status)) is OptimStatus.CONSTRAINTS_VIOLATED
     assert float(sol.stats.violation) > 0.4

@@ -11,13 +11,14 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax import cli  # noqa: E402
-from cheetah_jax.config import ConfigError, load_plan_config, resolve_plan_config  # noqa: E402
-from cheetah_jax.plan import load_plan, make_plan  # noqa: E402
+from cheetah_jax.config import ConfigError, load_plan_config  # noqa: E402
+from cheetah_jax.plan import load_plan  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
 from cheetah_jax.relaxed import planner, search, sensitivity  # noqa: E402
-from cheetah_jax.solvers import run_solver  # noqa: E402
-from cheetah_jax.status import Status  # noqa: E402
-from cheetah_jax.verify import verify  # noqa: E402
+from cheetah_jax.robot import resolve_plan_config  # noqa: E402
+from cheetah_jax.solvers.run import run_solver  # noqa: E402
+from cheetah_jax.solvers.status import PlanStatus  # noqa: E402
+from cheetah_jax.verify import verify, verify_variables  # noqa: E402
 
 CONFIG = "configs/tiny.toml"
 
@@ -31,7 +32,7 @@ def tiny():
 @pytest.fixture(scope="module")
 def planned(tiny):
     cfg, problem = tiny
-    return search.plan(cfg, problem, cfg.solver.relaxed, seed=0)
+    return search.plan(problem, cfg.solver.relaxed, seed=0)
 
 
 def test_homotopy_makes_contacts_binary(planned):
@@ -43,10 +44,10 @@ def test_homotopy_makes_contacts_binary(planned):
 
 
 def test_polished_plan_verifies(tiny, planned):
-    cfg, _ = tiny
+    _, problem = tiny
     best, report = planned
     assert best is not None and report["certified"] >= 1
-    assert verify(make_plan(cfg, best.variables, "feasible", best.objective, {})).ok
+    assert verify_variables(problem, best.variables).ok
     assert set(np.unique(best.variables.contact)) <= {0.0, 1.0}
     uncertified = [row for row in report["starts"] if not row["verified"]]
     assert all(row["failed_groups"] for row in uncertified)
@@ -54,7 +55,7 @@ def test_polished_plan_verifies(tiny, planned):
 
 def test_same_seed_gives_identical_plan(tiny, planned):
     cfg, problem = tiny
-    again, _ = search.plan(cfg, problem, cfg.solver.relaxed, seed=0)
+    again, _ = search.plan(problem, cfg.solver.relaxed, seed=0)
     best, _ = planned
     for a, b in zip(best.variables, again.variables):
         np.testing.assert_array_equal(a, b)
@@ -73,7 +74,7 @@ def test_batched_equals_one_at_a_time(tiny):
     for width in (0, 1):  # the whole batch vmapped; one start at a time
         settings = planner.settings_from_options(dataclasses.replace(options, vmap_width=width))
         candidates = planner.solve_starts(*args, pattern=pattern, settings=settings)
-        _, rows = search.certify(cfg, prepared, candidates)
+        _, rows = search.certify(prepared, candidates)
         outcomes.append(rows)
     batched, single = outcomes
     assert [r["contacts"] for r in batched] == [r["contacts"] for r in single]
@@ -104,8 +105,8 @@ def test_sensitivity_matches_finite_differences(tiny, planned):
 def test_run_solver_relaxed_is_certified(tiny):
     cfg, _ = tiny
     plan = run_solver(cfg)
-    assert plan.status == Status.FEASIBLE.value
-    assert plan.solver["verification"]["ok"]
+    assert plan.status == PlanStatus.FEASIBLE.value
+    assert plan.solver.verification.ok
 
 
 def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
@@ -114,17 +115,17 @@ def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
     cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
         cfg.solver, name="ipopt", relaxed=dataclasses.replace(cfg.solver.relaxed, starts=2)))
     plan = run_solver(cfg)
-    assert plan.solver["starts_run"] == 2
-    if plan.status == Status.FEASIBLE.value:
-        assert plan.solver["verification"]["ok"]
+    assert plan.solver.details["starts_run"] == 2
+    if plan.status == PlanStatus.FEASIBLE.value:
+        assert plan.solver.verification.ok
     else:
-        assert plan.status == Status.NO_SOLUTION.value and "none of 2 starts verified" in plan.solver["failure"]
+        assert plan.status == PlanStatus.NO_SOLUTION.value and "none of 2 starts verified" in plan.solver.message
 
 
 def test_ipopt_peer_certifies_translate():
     cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1"])
     plan = run_solver(cfg)
-    assert plan.status == Status.FEASIBLE.value and plan.solver["verification"]["ok"]
+    assert plan.status == PlanStatus.FEASIBLE.value and plan.solver.verification.ok
 
 
 def test_cli_plan_relaxed(tmp_path, tiny):

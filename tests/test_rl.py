@@ -148,9 +148,9 @@ def test_missing_demos_is_a_config_error(tmp_path):
 
 
 def test_the_study_report_judges_the_goal_from_the_mean_curves():
-    from cheetah_jax.experiment_cli import load_experiment_module
+    from cheetah_jax.experiments import load_experiment
 
-    study = load_experiment_module("warmstart")
+    study = load_experiment("warmstart")
     evaluations = [{"timesteps": s, "mean_return": r} for s, r in ((0, 10.0), (100, 50.0), (200, 90.0))]
     assert study.steps_to_reach(evaluations, 50.0) == 100 and study.steps_to_reach(evaluations, 91.0) is None
     scratch = {"final_return_mean": 100.0, "mean_curve_steps_to_scratch_final": 1000}

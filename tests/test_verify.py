@@ -10,7 +10,8 @@ import pytest
 from cheetah_jax.cli import main as cli_main
 from cheetah_jax.plan import Plan, load_plan, make_plan, save_plan
 from cheetah_jax.program import NUMPY, Variables, objective, torque
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import SolverReport
+from cheetah_jax.solvers.status import PlanStatus
 from cheetah_jax.verify import verify
 
 FRONT, HIND = 0, 1
@@ -38,7 +39,7 @@ def stand(config_factory, problem_factory):
 
 
 def plan_of(cfg, problem, v):
-    return make_plan(cfg, v, Status.FEASIBLE.value, float(objective(problem, v, NUMPY)), {"name": "test"})
+    return make_plan(cfg, v, PlanStatus.FEASIBLE.value, float(objective(problem, v, NUMPY)), SolverReport("test"))
 
 
 def test_standing_on_both_feet_with_half_the_weight_each_satisfies_everything(stand):
@@ -145,22 +146,19 @@ def test_a_tampered_time_axis_fails_timing(stand, tmp_path):
 
 
 def test_run_solver_downgrades_a_claim_the_verifier_rejects(config_factory, monkeypatch):
-    import dataclasses
-
-    from cheetah_jax import solvers
+    from cheetah_jax.solvers import run as solvers
     from cheetah_jax.program import initial_guess
 
-    def overconfident(problem, cfg, start=None):
-        return solvers.SolverOutput(initial_guess(problem), Status.OPTIMAL, None, {"note": "claims too much"})
+    def overconfident(problem, options, start, tol):
+        return solvers.SolverOutput(initial_guess(problem), PlanStatus.OPTIMAL, None,
+                                    start=solvers.StartUse(False), details={"note": "claims too much"})
 
-    monkeypatch.setitem(solvers.SOLVERS, "overconfident", "tests:overconfident")
-    monkeypatch.setattr(solvers, "get_solver", lambda name: overconfident)
+    monkeypatch.setattr(solvers, "get_solver", lambda name: overconfident)  # in place of the config's solver
     cfg = config_factory()
-    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, name="overconfident"))
     plan = solvers.run_solver(cfg)
-    assert plan.status == Status.FAILED_VERIFICATION.value
-    assert plan.solver["claimed_status"] == "optimal"
-    assert plan.solver["verification"]["ok"] is False
+    assert plan.status == PlanStatus.FAILED_VERIFICATION.value
+    assert plan.solver.claimed_status == "optimal"
+    assert plan.solver.verification.ok is False
     assert plan.objective is not None
 
 
@@ -171,3 +169,23 @@ def test_plans_written_before_the_scip_bound_option_changed_still_load(stand, tm
     data["config"]["solver"]["scip"]["objective_bound"] = False
     assert verify(Plan.from_dict(data)).ok
     assert Plan.from_dict(data).plan_config().solver.scip.objective_bound == "off"
+
+
+def test_run_solver_gives_the_solver_its_tolerance_and_zero_means_zero(stand, monkeypatch):
+    from cheetah_jax.solvers import run as solvers
+    from cheetah_jax.verify import verify_variables
+
+    seen = []
+
+    def recording(problem, options, start, tol):
+        seen.append(tol)
+        v = standing_variables(problem)
+        assert verify_variables(problem, v, tol).ok  # standing still satisfies every row exactly
+        return solvers.SolverOutput(v, PlanStatus.FEASIBLE, None, start=solvers.StartUse(False))
+
+    monkeypatch.setattr(solvers, "get_solver", lambda name: recording)  # in place of the config's solver
+    cfg, _ = stand
+    for tol, expected in ((None, 1e-5), (0.0, 0.0), (1e-3, 1e-3)):
+        plan = solvers.run_solver(cfg, tol=tol)
+        assert seen[-1] == expected and plan.solver.verification.tol == expected
+    assert plan.status == PlanStatus.FEASIBLE.value

@@ -208,7 +208,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
     meta = {
         "name": source.name,
         "plan": {"file": source.file, "made_by": source.made_by, "status": plan.status,
-                 "objective": plan.objective, "solver": plan.solver.get("name"), "task": plan.config["task"],
+                 "objective": plan.objective, "solver": plan.solver.name, "task": plan.config["task"],
                  "periodic": traj.periodic, "cycle_duration_s": traj.duration, "speed": traj.mean_speed},
         "env": {"name": tracking.ENV_NAME, "backend": tracking.BACKEND, "dt": recorder.dt, "steps": recorder.steps},
         "seeds": recorder.seeds,

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from cheetah_jax.optim.box import project, projected_gradient, resolve_box
-from cheetah_jax.optim.solution import Solution, Stats, Status
+from cheetah_jax.optim.solution import OptimStatus, Solution, Stats
 
 
 class AdamOptions(NamedTuple):
@@ -53,7 +53,7 @@ def minimize(fun, x0, options: AdamOptions = AdamOptions(), lower=None, upper=No
         return jnp.max(jnp.abs(projected_gradient(x, g, lower, upper))) <= options.gtol
 
     def running(st):
-        return st.status == Status.MAX_ITERATIONS
+        return st.status == OptimStatus.MAX_ITERATIONS
 
     def step(st):
         t = st.iteration + 1
@@ -66,11 +66,11 @@ def minimize(fun, x0, options: AdamOptions = AdamOptions(), lower=None, upper=No
         f, g = value_and_grad(x)
         bad = ~(jnp.isfinite(f) & jnp.all(jnp.isfinite(g)))
         status = jnp.select(
-            [bad, stationary(x, g)], [Status.NONFINITE, Status.CONVERGED], Status.MAX_ITERATIONS
+            [bad, stationary(x, g)], [OptimStatus.NONFINITE, OptimStatus.CONVERGED], OptimStatus.MAX_ITERATIONS
         )
         return _State(x, f, g, m, v, t, jnp.int32(status))
 
-    first_status = jnp.where(stationary(x0, g0), Status.CONVERGED, Status.MAX_ITERATIONS)
+    first_status = jnp.where(stationary(x0, g0), OptimStatus.CONVERGED, OptimStatus.MAX_ITERATIONS)
     init = _State(x0, f0, g0, zeros, zeros, jnp.int32(0), jnp.int32(first_status))
     final = jax.lax.while_loop(lambda st: running(st) & (st.iteration < options.max_iters), step, init)
     pg = jnp.max(jnp.abs(projected_gradient(final.x, final.g, lower, upper)))

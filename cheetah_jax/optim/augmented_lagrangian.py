@@ -31,7 +31,7 @@ import jax.numpy as jnp
 
 from cheetah_jax.optim import adam, lbfgs
 from cheetah_jax.optim.box import projected_gradient, resolve_box
-from cheetah_jax.optim.solution import Solution, Stats, Status
+from cheetah_jax.optim.solution import OptimStatus, Solution, Stats
 
 INNER_METHODS: dict[str, Callable] = {"lbfgs": lbfgs.minimize, "adam": adam.minimize}
 
@@ -124,9 +124,10 @@ def minimize(
             penalty=jnp.where(stalled, jnp.minimum(rho * options.rho_growth, options.rho_max), rho)
         )
         at_final_tol = st.inner_gtol <= options.gtol
-        converged = (violation <= options.ctol) & (inner.status == Status.CONVERGED) & at_final_tol
-        nonfinite = inner.status == Status.NONFINITE
-        status = jnp.select([nonfinite, converged], [Status.NONFINITE, Status.CONVERGED], Status.MAX_ITERATIONS)
+        converged = (violation <= options.ctol) & (inner.status == OptimStatus.CONVERGED) & at_final_tol
+        nonfinite = inner.status == OptimStatus.NONFINITE
+        status = jnp.select([nonfinite, converged], [OptimStatus.NONFINITE, OptimStatus.CONVERGED],
+                            OptimStatus.MAX_ITERATIONS)
         return _State(
             z,
             updated,
@@ -148,17 +149,18 @@ def minimize(
         jnp.int32(0),
         jnp.int32(0),
         jnp.int32(0),
-        jnp.int32(Status.MAX_ITERATIONS),
-        jnp.int32(Status.MAX_ITERATIONS),
+        jnp.int32(OptimStatus.MAX_ITERATIONS),
+        jnp.int32(OptimStatus.MAX_ITERATIONS),
     )
     final = jax.lax.while_loop(
-        lambda st: (st.status == Status.MAX_ITERATIONS) & (st.outer < options.max_outer), outer_step, init
+        lambda st: (st.status == OptimStatus.MAX_ITERATIONS) & (st.outer < options.max_outer), outer_step, init
     )
     h, g = equalities(final.z), inequalities(final.z)
     feasibility = jnp.maximum(_norm_inf(h), _norm_inf(jnp.maximum(g, 0.0)))
     status = jnp.where(
-        (final.status == Status.MAX_ITERATIONS) & (final.inner_status == Status.CONVERGED) & (feasibility > options.ctol),
-        Status.CONSTRAINTS_VIOLATED,
+        (final.status == OptimStatus.MAX_ITERATIONS) & (final.inner_status == OptimStatus.CONVERGED)
+        & (feasibility > options.ctol),
+        OptimStatus.CONSTRAINTS_VIOLATED,
         final.status,
     )
     grad_norm = _lagrangian_grad_norm(objective, equalities, inequalities, final, lower, upper)

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from cheetah_jax.optim.box import free_mask, project, projected_gradient, resolve_box
-from cheetah_jax.optim.solution import Solution, Stats, Status
+from cheetah_jax.optim.solution import OptimStatus, Solution, Stats
 
 
 class LbfgsOptions(NamedTuple):
@@ -82,13 +82,14 @@ def minimize(fun, x0, options: LbfgsOptions = LbfgsOptions(), lower=None, upper=
     zeros = jnp.zeros((m, n), x0.dtype)
     init = _State(
         x0, f0, g0, zeros, zeros, jnp.zeros((m,), x0.dtype),
-        jnp.int32(0), jnp.int32(1), jnp.int32(Status.MAX_ITERATIONS), jnp.bool_(False),
+        jnp.int32(0), jnp.int32(1), jnp.int32(OptimStatus.MAX_ITERATIONS), jnp.bool_(False),
     )
 
     def first_check(state):
         pg = jnp.max(jnp.abs(projected_gradient(state.x, state.g, lower, upper)))
         bad = ~(jnp.isfinite(state.f) & jnp.all(jnp.isfinite(state.g)))
-        status = jnp.where(bad, Status.NONFINITE, jnp.where(pg <= options.gtol, Status.CONVERGED, state.status))
+        status = jnp.where(bad, OptimStatus.NONFINITE,
+                           jnp.where(pg <= options.gtol, OptimStatus.CONVERGED, state.status))
         return state._replace(status=jnp.int32(status), done=bad | (pg <= options.gtol))
 
     def step(state):
@@ -135,7 +136,7 @@ def minimize(fun, x0, options: LbfgsOptions = LbfgsOptions(), lower=None, upper=
         iteration = state.iteration + 1
         status = jnp.select(
             [nonfinite, converged, ~accepted, iteration >= options.max_iters],
-            [Status.NONFINITE, Status.CONVERGED, Status.LINE_SEARCH_FAILED, Status.MAX_ITERATIONS],
+            [OptimStatus.NONFINITE, OptimStatus.CONVERGED, OptimStatus.LINE_SEARCH_FAILED, OptimStatus.MAX_ITERATIONS],
             state.status,
         )
         done = nonfinite | converged | ~accepted

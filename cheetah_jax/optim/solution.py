@@ -1,8 +1,8 @@
 """What every optimiser in :mod:`cheetah_jax.optim` returns.
 
 A solve is a pure function ``x0 -> Solution``; it runs under ``jit`` and ``vmap``, so the
-status is an ``int32`` array holding a :class:`Status` code rather than a Python enum.
-Turn it back into words on the host with ``Status(int(solution.status)).message``.
+status is an ``int32`` array holding a :class:`OptimStatus` code rather than a Python enum.
+Turn it back into words on the host with ``OptimStatus(int(solution.status)).message``.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 
 
-class Status(enum.IntEnum):
+class OptimStatus(enum.IntEnum):
     CONVERGED = 0
     MAX_ITERATIONS = 1
     LINE_SEARCH_FAILED = 2
@@ -26,21 +26,21 @@ class Status(enum.IntEnum):
 
 
 _MESSAGES = {
-    Status.CONVERGED: "converged: the stopping tolerances were met",
-    Status.MAX_ITERATIONS: (
+    OptimStatus.CONVERGED: "converged: the stopping tolerances were met",
+    OptimStatus.MAX_ITERATIONS: (
         "iteration limit reached before the tolerances were met; raise the iteration limit, "
         "loosen the tolerance, or start from a better initial guess"
     ),
-    Status.LINE_SEARCH_FAILED: (
+    OptimStatus.LINE_SEARCH_FAILED: (
         "the line search found no decrease along the search direction; the function is "
         "probably not smooth at this point or the tolerance is below its numerical noise "
         "(loosen the gradient tolerance or rescale the variables)"
     ),
-    Status.NONFINITE: (
+    OptimStatus.NONFINITE: (
         "a function value or gradient became NaN or infinite; check the model for divisions "
         "by variables that can reach zero and tighten the bounds"
     ),
-    Status.CONSTRAINTS_VIOLATED: (
+    OptimStatus.CONSTRAINTS_VIOLATED: (
         "the inner solves converged but the constraint violation stayed above its tolerance; "
         "the constraints may be locally infeasible: try more outer iterations, a larger "
         "penalty growth, or other initial guesses"
@@ -60,7 +60,7 @@ class Solution(NamedTuple):
     objective: Any  # objective at ``value`` (for the augmented Lagrangian: f, not the merit)
     state: Any  # solver-specific state to warm-start a later solve (e.g. multipliers)
     stats: Stats
-    status: Any  # int32 Status code
+    status: Any  # int32 OptimStatus code
 
 
 def finite(*arrays) -> jnp.ndarray:

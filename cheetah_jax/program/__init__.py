@@ -9,21 +9,20 @@ from cheetah_jax.program.backend import JAX, NUMPY, Backend, object_backend
 from cheetah_jax.program.bounds import variable_bounds, with_fixed_contacts
 from cheetah_jax.program.constraints import (
     CONSTRAINT_GROUPS,
-    GROUPS_BY_NAME,
     ConstraintGroup,
     Kind,
     equality_residuals,
     inequality_residuals,
 )
-from cheetah_jax.program.cost import COST_TERMS, cost_terms, objective, quadrature_weights
+from cheetah_jax.program.cost import cost_terms, objective, quadrature_weights
 from cheetah_jax.program.dynamics import body_rates, torque
 from cheetah_jax.program.initial_guess import initial_guess
 from cheetah_jax.program.problem import FEET, Problem
-from cheetah_jax.program.schedule import parse_sequence, sequence_label
+from cheetah_jax.config.schedule import parse_sequence, sequence_label
 from cheetah_jax.program.variables import BODY_STATES, Layout, Variables, contact_per_knot, interval_steps
 
 __all__ = [
-    "BODY_STATES", "CONSTRAINT_GROUPS", "COST_TERMS", "FEET", "GROUPS_BY_NAME", "JAX", "NUMPY", "Backend",
+    "BODY_STATES", "CONSTRAINT_GROUPS", "FEET", "JAX", "NUMPY", "Backend",
     "ConstraintGroup", "Kind", "Layout", "Problem", "Variables", "body_rates", "contact_per_knot", "cost_terms",
     "equality_residuals", "inequality_residuals", "initial_guess", "interval_steps", "object_backend", "objective",
     "parse_sequence", "quadrature_weights", "sequence_label", "torque", "variable_bounds", "with_fixed_contacts",

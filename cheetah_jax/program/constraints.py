@@ -172,7 +172,6 @@ CONSTRAINT_GROUPS: tuple[ConstraintGroup, ...] = (
     ConstraintGroup("boundary", Kind.EQUALITY, "task", boundary),
     ConstraintGroup("timing", Kind.INEQUALITY, "phase", timing),
 )
-GROUPS_BY_NAME = {group.name: group for group in CONSTRAINT_GROUPS}
 
 
 def equality_residuals(problem: Problem, v: Variables, xp):

@@ -19,8 +19,6 @@ import numpy as np
 from cheetah_jax.program.problem import Problem
 from cheetah_jax.program.variables import Variables
 
-COST_TERMS = ("force", "foot_velocity", "pitch", "pitch_rate", "vertical_velocity")
-
 
 def quadrature_weights(problem: Problem) -> np.ndarray:
     w = np.ones(problem.n_knots)

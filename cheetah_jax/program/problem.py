@@ -19,7 +19,8 @@ from typing import Literal
 import jax
 import numpy as np
 
-from cheetah_jax.config import PlanConfig, resolve_plan_config
+from cheetah_jax.config import PlanConfig
+from cheetah_jax.robot import resolve_plan_config
 from cheetah_jax.terrain import Terrain, terrain_from_config
 
 FEET = ("front", "hind")

@@ -11,6 +11,6 @@ Pipeline of one start (:func:`planner.solve_start`, one traced function; jit- an
    (both on the sparse Jacobian of :mod:`sparse_jacobian`).
 
 :mod:`multistart` makes the seeded starts, :mod:`search` runs a batch (vmapped over starts, and over tasks by
-:func:`search.plan_tasks`), verifies every candidate with :func:`cheetah_jax.verify.verify` and keeps the best
+:func:`search.plan_tasks`), verifies every candidate with :func:`cheetah_jax.verify.verify_variables` and keeps the best
 certified one. :mod:`sensitivity` differentiates the optimal cost with respect to task and robot numbers.
 """

@@ -31,7 +31,6 @@ def penalty_schedule(start: float, end: float, stages: int) -> np.ndarray:
 class Homotopy(NamedTuple):
     u: jnp.ndarray
     multipliers: Multipliers
-    violation: jnp.ndarray  # (S,) constraint violation after each stage
     non_integrality: jnp.ndarray  # (S,) sum c (1 - c) after each stage
     evaluations: jnp.ndarray  # value-and-gradient evaluations, all stages
 
@@ -57,10 +56,10 @@ def relax(problem: Problem, scale: tr.Scaling, box: tr.Box, u0, weights, complem
 
         sol = augmented_lagrangian.minimize(objective, equalities, inequalities, u, options, box.lower, box.upper,
                                             multipliers)
-        report = (sol.stats.violation, tr.non_integrality(problem, scale, sol.value), sol.stats.evaluations)
+        report = (tr.non_integrality(problem, scale, sol.value), sol.stats.evaluations)
         return (sol.value, sol.state), report
 
     multipliers = augmented_lagrangian.initial_multipliers(equalities, inequalities, u0, options.rho0)
-    (u, multipliers), (violation, non_integrality, evaluations) = jax.lax.scan(
+    (u, multipliers), (non_integrality, evaluations) = jax.lax.scan(
         stage, (u0, multipliers), jnp.asarray(weights, u0.dtype))
-    return Homotopy(u, multipliers, violation, non_integrality, jnp.sum(evaluations))
+    return Homotopy(u, multipliers, non_integrality, jnp.sum(evaluations))

@@ -22,7 +22,7 @@ from cheetah_jax.program import Problem
 from cheetah_jax.relaxed import homotopy, polish
 from cheetah_jax.relaxed import sparse_jacobian as sj
 from cheetah_jax.relaxed import transcription as tr
-from cheetah_jax.solver_options import RelaxedOptions
+from cheetah_jax.config import RelaxedOptions
 
 
 class Settings(NamedTuple):
@@ -34,7 +34,7 @@ class Settings(NamedTuple):
     complementarity: float
     sqp_steps: int
     sqp_regularization: float
-    projection_steps: int
+    newton_steps: int  # Gauss-Newton feasibility-projection steps at the end (``RelaxedOptions.newton_steps``)
     cg_iterations: int
     vmap_width: int  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
 
@@ -56,23 +56,23 @@ def settings_from_options(options: RelaxedOptions) -> Settings:
         complementarity=options.complementarity,
         sqp_steps=options.sqp_steps,
         sqp_regularization=options.sqp_regularization,
-        projection_steps=options.newton_steps,
+        newton_steps=options.newton_steps,
         cg_iterations=200,
         vmap_width=options.vmap_width,
     )
 
 
 class Candidate(NamedTuple):
+    """What the host needs of one start's solve: the point to verify, its cost, and how the homotopy went."""
+
     u: jnp.ndarray  # scaled point after the projection
-    relaxed_u: jnp.ndarray  # scaled point at the end of the homotopy
     objective: jnp.ndarray
-    violation: jnp.ndarray  # largest scaled constraint violation (equalities |r|, inequalities max(r, 0))
     non_integrality: jnp.ndarray  # (S,) sum c (1 - c) after each homotopy stage
-    polish_status: jnp.ndarray  # optim.Status code of the polish
     evaluations: jnp.ndarray  # value-and-gradient evaluations, homotopy and polish
 
 
 def violation(problem: Problem, scale: tr.Scaling, u):
+    """Largest scaled constraint violation (equalities |r|, inequalities max(r, 0))."""
     eq, ineq = tr.equalities(problem, scale, u), tr.inequalities(problem, scale, u)
     return jnp.maximum(jnp.max(jnp.abs(eq)), jnp.max(jnp.maximum(ineq, 0.0)))
 
@@ -92,17 +92,15 @@ def solve_start(problem: Problem, scale: tr.Scaling, box: tr.Box, u0, pattern: s
     pinned = tr.pin_contacts(problem, scale, box, polish.rounded_contacts(problem, scale, relaxed.u))
 
     def project(u):
-        return polish.project_feasible(problem, scale, pinned, u, pattern, settings.projection_steps,
+        return polish.project_feasible(problem, scale, pinned, u, pattern, settings.newton_steps,
                                        settings.cg_iterations)
 
-    stepped, _ = polish.newton_polish(problem, scale, pinned, polished.value, polished.state.inequality, pattern,
-                                      settings.sqp_steps, settings.cg_iterations,
-                                      regularization=settings.sqp_regularization)
+    stepped, _ = polish.sqp_polish(problem, scale, pinned, polished.value, polished.state.inequality, pattern,
+                                   settings.sqp_steps, settings.cg_iterations,
+                                   regularization=settings.sqp_regularization)
     u = _better(problem, scale, project(polished.value), project(stepped))
-    return Candidate(
-        u, relaxed.u, tr.objective(problem, scale, u), violation(problem, scale, u), relaxed.non_integrality,
-        polished.status, relaxed.evaluations + polished.stats.evaluations,
-    )
+    return Candidate(u, tr.objective(problem, scale, u), relaxed.non_integrality,
+                     relaxed.evaluations + polished.stats.evaluations)
 
 
 def _over_starts(problem, scale, box, starts, pattern, settings):

@@ -2,7 +2,7 @@
 
 Rounding is ``c >= 1/2 -> 1``. The polish is the program itself (no penalty) with the contact entries pinned by
 their bounds, solved by the augmented Lagrangian to the planner's tight tolerance from the homotopy's point and
-multipliers, so a good relaxed solution needs few iterations; :func:`newton_polish` then takes SQP steps on its
+multipliers, so a good relaxed solution needs few iterations; :func:`sqp_polish` then takes SQP steps on its
 active rows (first-order methods converge slowly in the last digits of the cost) and :func:`project_feasible`
 removes the last violation. Whether the result is a plan is decided by the verifier afterwards, never here.
 """
@@ -68,9 +68,9 @@ def project_feasible(problem: Problem, scale: tr.Scaling, box: tr.Box, u, patter
     return u
 
 
-def newton_polish(problem: Problem, scale: tr.Scaling, box: tr.Box, u, inequality_multipliers, pattern: sj.Pattern,
-                  steps: int, cg_iterations: int = 200, active_tol: float = 1e-6, regularization: float = 1e-3,
-                  max_step: float = 0.1):
+def sqp_polish(problem: Problem, scale: tr.Scaling, box: tr.Box, u, inequality_multipliers, pattern: sj.Pattern,
+               steps: int, cg_iterations: int = 200, active_tol: float = 1e-6, regularization: float = 1e-3,
+               max_step: float = 0.1):
     """Equality-constrained SQP steps on the active rows, with the cost's own (diagonal) Hessian.
 
     The cost (:mod:`cheetah_jax.program.cost`) is a weighted sum of squares of single variables, so its Hessian

@@ -1,8 +1,8 @@
 """Host side of the relaxed planner: build the batch, run it, certify every candidate, keep the best.
 
-A candidate counts only if :func:`cheetah_jax.verify.verify` passes on the plan it makes (binary contacts,
-every group within the verifier's tolerance); among those the lowest objective wins, ties broken by start
-index, so the result is deterministic for a seed.
+A candidate counts only if :func:`cheetah_jax.verify.verify_variables` passes on it (binary contacts, every
+group within the run's verifier tolerance); among those the lowest objective wins, ties broken by start index,
+so the result is deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -14,14 +14,15 @@ from typing import Any
 import jax
 import numpy as np
 
-from cheetah_jax.config import PlanConfig
-from cheetah_jax.plan import make_plan
-from cheetah_jax.program import NUMPY, Problem, Variables
+from cheetah_jax.config import RelaxedOptions
+from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import multistart, planner, polish
 from cheetah_jax.relaxed import sparse_jacobian as sj
 from cheetah_jax.relaxed import transcription as tr
-from cheetah_jax.solver_options import RelaxedOptions
-from cheetah_jax.verify import DEFAULT_TOL, Verification, verify
+from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
+
+#: How a start plan enters the batch (:func:`~cheetah_jax.relaxed.multistart.initial_guesses`).
+START_MODE = "replaces start 0, its contacts softened"
 
 _PATTERNS: dict[tuple, sj.Pattern] = {}
 _COMPILED: dict[tuple, Any] = {}
@@ -75,14 +76,14 @@ class Certified:
     verification: Verification
 
 
-def certify(cfg: PlanConfig, prepared: Prepared, candidates: planner.Candidate, tol: float = DEFAULT_TOL):
-    """Verify each candidate of one task; return (best Certified | None, per-start summaries)."""
+def certify(prepared: Prepared, candidates: planner.Candidate, tol: float = DEFAULT_TOL):
+    """Verify each candidate of one task at ``tol``; return (best Certified | None, per-start summaries)."""
     best, rows = None, []
     for i in range(prepared.starts.shape[0]):
         u = np.asarray(candidates.u[i])
         variables = Variables(*(np.asarray(a, float) for a in tr.variables(prepared.problem, prepared.scale, u)))
         value = float(np.asarray(candidates.objective[i]))
-        check = verify(make_plan(cfg, variables, "feasible", value, {}), tol)
+        check = verify_variables(prepared.problem, variables, tol)
         rows.append({"start": i, "objective": value, "verified": check.ok,
                      "max_violation": check.max_violation, "failed_groups": check.failed_groups,
                      "contacts": np.asarray(variables.contact).T.astype(int).tolist()})
@@ -91,9 +92,9 @@ def certify(cfg: PlanConfig, prepared: Prepared, candidates: planner.Candidate, 
     return best, rows
 
 
-def plan(cfg: PlanConfig, problem: Problem, options: RelaxedOptions, seed: int,
-         start: Variables | None = None) -> tuple[Certified | None, dict]:
-    """Solve one task with a batch of starts; return the best certified candidate and a report."""
+def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
+         tol: float = DEFAULT_TOL) -> tuple[Certified | None, dict]:
+    """Solve one task with a batch of starts; return the best candidate certified at ``tol`` and a report."""
     prepared = prepare(problem, options, seed, start)
     pattern = constraint_pattern(problem, prepared.scale, prepared.starts[0])
     settings = planner.settings_from_options(options)
@@ -103,7 +104,7 @@ def plan(cfg: PlanConfig, problem: Problem, options: RelaxedOptions, seed: int,
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
     started = time.perf_counter()
-    best, rows = certify(cfg, prepared, candidates)
+    best, rows = certify(prepared, candidates, tol)
     report: dict[str, Any] = {
         "compile_time_s": compile_time,
         "batch_time_s": batch_time,
@@ -121,10 +122,9 @@ def stack_trees(trees):
     return jax.tree.map(lambda *leaves: np.stack([np.asarray(leaf) for leaf in leaves]), *trees)
 
 
-def plan_tasks(tasks: list[tuple[PlanConfig, Problem]], options: RelaxedOptions,
-               seed: int) -> tuple[list[Certified | None], dict]:
-    """Solve tasks of one structure in one compiled call (vmapped over tasks and starts); certify each."""
-    problems = [problem for _, problem in tasks]
+def plan_tasks(problems: list[Problem], options: RelaxedOptions, seed: int,
+               tol: float = DEFAULT_TOL) -> tuple[list[Certified | None], dict]:
+    """Solve tasks of one structure in one compiled call (vmapped over tasks and starts); certify each at ``tol``."""
     keys = {structure_key(problem) for problem in problems}
     if len(keys) != 1:
         raise ValueError("plan_tasks needs tasks of one structure (grid, contact resolution, task kind, terrain)")
@@ -138,7 +138,6 @@ def plan_tasks(tasks: list[tuple[PlanConfig, Problem]], options: RelaxedOptions,
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
     results = []
-    for t, (cfg, _) in enumerate(tasks):
-        mine = jax.tree.map(lambda a: a[t], candidates)
-        results.append(certify(cfg, prepared[t], mine)[0])
+    for t, task in enumerate(prepared):
+        results.append(certify(task, jax.tree.map(lambda a: a[t], candidates), tol)[0])
     return results, {"compile_time_s": compile_time, "batch_time_s": batch_time}

@@ -1,9 +1,11 @@
 """The shared program as flat, scaled functions for the gradient methods.
 
 The solvers work on ``u`` with ``z = center + half * u``, where ``center`` and ``half`` are the midpoint and
-half-width of each variable's physical bounds (:func:`cheetah_jax.program.variable_bounds`), so every free
-variable lies in ``[-1, 1]``: forces in newtons and positions in metres get gradients of one size. A variable
-pinned by its bounds (a fixed contact) keeps ``half = 1`` and a zero-width box.
+half-width of each variable's bounds: by default the program's bounds, :func:`cheetah_jax.program.variable_bounds`
+(the physical limits tightened per knot by what the dynamics imply), or any bounds given to :func:`scaled_bounds`
+(the sensitivity refine passes the untightened physical ones). So every free variable lies in ``[-1, 1]``: forces
+in newtons and positions in metres get gradients of one size. A variable pinned by its bounds (a fixed contact)
+keeps ``half = 1`` and a zero-width box.
 
 Residuals, objective and bounds are those of :mod:`cheetah_jax.program` evaluated with the JAX backend; this
 module only adds the two homotopy terms on the relaxed contacts ``c in [0, 1]``:
@@ -42,7 +44,8 @@ class Box(NamedTuple):
 
 def scaled_bounds(problem: Problem, lower: program.Variables | None = None,
                   upper: program.Variables | None = None) -> tuple[Scaling, Box]:
-    """Scaling from the physical bounds, and the box in scaled units (computed on the host)."""
+    """Scaling from ``lower``/``upper`` (default: the tightened :func:`~cheetah_jax.program.variable_bounds`), and
+    the box in scaled units (computed on the host)."""
     if lower is None or upper is None:
         lower, upper = program.variable_bounds(problem)
     layout = Layout(problem)

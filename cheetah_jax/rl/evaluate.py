@@ -76,8 +76,12 @@ def load_policy(path: str | Path) -> tuple[BaseAlgorithm, VecNormalize | None]:
     path = Path(path)
     if not path.is_file() or path.suffix != ".zip":
         raise ConfigError(f"policy '{path}' is not an existing SB3 .zip file: pass e.g. results/warmstart/*.zip")
-    with zipfile.ZipFile(path) as archive:
-        module = json.loads(archive.read("data"))["policy_class"]["__module__"]
+    try:
+        with zipfile.ZipFile(path) as archive:
+            module = json.loads(archive.read("data"))["policy_class"]["__module__"]
+    except (zipfile.BadZipFile, KeyError, TypeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"policy '{path}' is not an SB3 policy file ({type(exc).__name__}: {exc}): pass a .zip "
+                          "saved by `cheetah-jax train`") from None
     algorithm = SAC if ".sac." in module else PPO
     model = algorithm.load(path, device="cpu")
     stats_path = path.with_suffix(".pkl")

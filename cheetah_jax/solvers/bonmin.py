@@ -5,7 +5,7 @@ Bonmin's B-BB branches on fractional contacts and solves every node's continuous
 a local method and the program is nonconvex (bilinear rotation dynamics, trigonometric kinematics), so node
 bounds are not valid lower bounds: Bonmin's result is a feasible plan with no optimality proof, and its
 "infeasible" is a local verdict (the seed's notes record wrong infeasibility claims). Every report says so
-through ``info["guarantee"]``; a plan Bonmin calls optimal is reported as FEASIBLE.
+through its ``guarantee``; a plan Bonmin calls optimal is reported as FEASIBLE.
 """
 
 from __future__ import annotations
@@ -13,9 +13,12 @@ from __future__ import annotations
 import casadi
 
 from cheetah_jax import program
+from cheetah_jax.io import silence_fd
 from cheetah_jax.solvers import nlp
 from cheetah_jax.solvers.diagnose import infeasibility_message
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import SolverOutput, StartUse
+from cheetah_jax.solvers.status import PlanStatus
+from cheetah_jax.verify import verify_variables
 
 GUARANTEE = "local NLP B&B (Ipopt at nodes): no optimality proof on the nonconvex continuous part"
 
@@ -40,32 +43,31 @@ def bonmin_options(solver_cfg, options) -> dict:
     return {"bonmin": bonmin, "print_time": False}
 
 
-def solve(problem: program.Problem, cfg, start=None):
-    from cheetah_jax.solvers import SolverOutput
-
-    options = cfg.solver.bonmin
+def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
+    bonmin = options.bonmin
     problem_nlp = nlp.build_nlp(problem)
     solver = casadi.nlpsol("bonmin_plan", "bonmin", problem_nlp.problem(),
-                           {"discrete": problem_nlp.discrete, **bonmin_options(cfg.solver, options)})
-    guess = start.variables if start is not None and start.variables is not None else program.initial_guess(problem)
-    with nlp.quiet_stdout(not options.verbose):
+                           {"discrete": problem_nlp.discrete, **bonmin_options(options, bonmin)})
+    guess = start if start is not None else program.initial_guess(problem)
+    with silence_fd(1, enabled=not bonmin.verbose):  # Bonmin prints node logs whatever its print levels say
         result = nlp.solve(solver, problem_nlp, guess)
-    info = {"guarantee": GUARANTEE, "bonmin_status": result.return_status, "bonmin_time_s": result.solve_time_s,
-            "start": {"given": start is not None, "used_as": "initial point of the root NLP"}}
-    status = map_status(result.return_status, lambda: nlp.verified(problem, cfg, result))
-    if status is Status.INFEASIBLE:
-        info["message"] = infeasibility_message(problem, local=True)
-    if not status.has_plan:
-        return SolverOutput(None, status, None, info)
-    return SolverOutput(result.variables, status, result.objective, info)
+    status = map_status(result.return_status, lambda: verify_variables(problem, result.variables, tol).ok)
+    found = status.has_plan
+    return SolverOutput(
+        result.variables if found else None, status, result.objective if found else None,
+        start=StartUse(True, accepted=True, mode="initial point of the root NLP") if start is not None
+        else StartUse(False),
+        guarantee=GUARANTEE,
+        message=infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else None,
+        details={"bonmin_status": result.return_status, "bonmin_time_s": result.solve_time_s})
 
 
-def map_status(bonmin_status: str, has_verified_plan) -> Status:
+def map_status(bonmin_status: str, has_verified_plan) -> PlanStatus:
     """Our status for Bonmin's; ``has_verified_plan()`` decides whether a limit left an incumbent."""
     if bonmin_status == "SUCCESS":
-        return Status.FEASIBLE  # "optimal" only relative to Ipopt's local node solutions
+        return PlanStatus.FEASIBLE  # "optimal" only relative to Ipopt's local node solutions
     if bonmin_status == "INFEASIBLE":
-        return Status.INFEASIBLE
+        return PlanStatus.INFEASIBLE
     if bonmin_status in ("LIMIT_EXCEEDED", "USER_INTERRUPT"):
-        return Status.TIME_LIMIT if has_verified_plan() else Status.NO_SOLUTION
-    return Status.ERROR  # MINLP_ERROR, CONTINUOUS_UNBOUNDED
+        return PlanStatus.TIME_LIMIT if has_verified_plan() else PlanStatus.NO_SOLUTION
+    return PlanStatus.ERROR  # MINLP_ERROR, CONTINUOUS_UNBOUNDED

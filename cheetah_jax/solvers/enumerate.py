@@ -7,9 +7,9 @@ are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous progr
 
 is solved by Ipopt from the deterministic guess ``initial_guess(problem, s)``; every plan Ipopt calls converged is
 re-checked by the verifier. The best verified plan is exact over the discrete choices but only locally optimal
-over the continuous ones (Ipopt is a local method on a nonconvex program), which ``info["guarantee"]`` says.
-No sequence is skipped silently: every one has a row in ``info["table"]``, including those the time limit cut.
-Sequences run in parallel processes, each process building the NLP and its Ipopt solver once.
+over the continuous ones (Ipopt is a local method on a nonconvex program), which the ``guarantee`` says.
+No sequence is skipped silently: every one has a row in ``details["table"]``, including those the time limit cut.
+Sequences run in parallel processes; each gets the (picklable) problem and builds its NLP and Ipopt solver once.
 """
 
 from __future__ import annotations
@@ -24,52 +24,34 @@ from typing import Any
 import numpy as np
 
 from cheetah_jax import program
-from cheetah_jax.config import ConfigError
 from cheetah_jax.solvers.diagnose import infeasibility_message
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import SolverOutput, ignored_start
+from cheetah_jax.solvers.status import PlanStatus
 
 GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
 
 SKIPPED = "skipped (time limit)"
 ERROR_PREFIX = "error: "
 
+
 def all_schedules(n_phases: int) -> list[np.ndarray]:
     """The ``4^P`` contact schedules, each a ``(P, 2)`` 0/1 array, in a fixed order."""
     return [np.array(bits, dtype=float).reshape(n_phases, 2) for bits in itertools.product((1, 0), repeat=2 * n_phases)]
 
 
-def check_enumerable(problem: program.Problem, max_sequences: int) -> int:
-    """The number of sequences; a :class:`ConfigError` naming the fix when enumeration is not the tool."""
-    if problem.contact_per != "phase":
-        raise ConfigError(
-            "solver 'enumerate' needs grid.contact_per = 'phase': with per-knot contact bits there are "
-            f"4^{problem.n_knots} sequences; use solver scip or bonmin, or set grid.contact_per = 'phase'")
-    count = 4 ** problem.n_phases
-    if count > max_sequences:
-        raise ConfigError(
-            f"grid.phases = {problem.n_phases} gives {count} contact sequences, more than "
-            f"solver.enumerate.max_sequences = {max_sequences}: lower grid.phases or raise the limit")
-    return count
-
-
-def solve(problem: program.Problem, cfg, start=None):
-    from cheetah_jax.config import config_to_dict
-    from cheetah_jax.solvers import SolverOutput
+def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     from tqdm import tqdm
 
-    options = cfg.solver.enumerate
-    count = check_enumerable(problem, options.max_sequences)
+    enumerate_options = options.enumerate
+    count = 4 ** problem.n_phases  # the config refused per-knot contacts and more than max_sequences
     schedules = all_schedules(problem.n_phases)
-    workers = min(options.workers or os.cpu_count() or 1, count)
-    deadline = time.time() + cfg.solver.time_limit
+    workers = min(enumerate_options.workers or os.cpu_count() or 1, count)
+    deadline = time.time() + options.time_limit
     rows: list[dict[str, Any] | None] = [None] * count
     solutions: dict[int, np.ndarray] = {}
-    info: dict[str, Any] = {"guarantee": GUARANTEE, "n_sequences": count, "workers": workers,
-                            "start": {"given": start is not None, "accepted": False,
-                                      "reason": "every sequence starts from its deterministic initial guess"}}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                initargs=(config_to_dict(cfg), options)) as pool:
+                                                initargs=(problem, enumerate_options, tol)) as pool:
         futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
         for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate", unit="seq",
                            leave=False):
@@ -80,18 +62,19 @@ def solve(problem: program.Problem, cfg, start=None):
                 rows[index], z = _row(schedules[index], f"{ERROR_PREFIX}{type(exc).__name__}: {exc}"), None
             if z is not None:
                 solutions[index] = z
-    info["table"] = rows
-    info |= _summary(rows)
+    details: dict[str, Any] = {"n_sequences": count, "workers": workers, "table": rows, **_summary(rows)}
+    start_use = ignored_start(start is not None, "every sequence starts from its deterministic initial guess")
     if not solutions:
         status = _no_plan_status(rows)
-        if status is Status.INFEASIBLE:
-            info["message"] = infeasibility_message(problem, local=True)
-        return SolverOutput(None, status, None, info)
+        message = infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else None
+        return SolverOutput(None, status, None, start=start_use, guarantee=GUARANTEE, message=message,
+                            details=details)
     best = min(solutions, key=lambda i: rows[i]["cost"])
-    info |= {"best_sequence": rows[best]["sequence"], "best_index": best}
-    status = Status.FEASIBLE if info["n_skipped"] == 0 else Status.TIME_LIMIT
+    details |= {"best_sequence": rows[best]["sequence"], "best_index": best}
+    status = PlanStatus.FEASIBLE if details["n_skipped"] == 0 else PlanStatus.TIME_LIMIT
     variables = program.Layout(problem).unflatten(solutions[best])
-    return SolverOutput(variables, status, rows[best]["cost"], info)
+    return SolverOutput(variables, status, rows[best]["cost"], start=start_use, guarantee=GUARANTEE,
+                        details=details)
 
 
 def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
@@ -107,43 +90,37 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, int]:
             "n_errors": sum(r["status"].startswith(ERROR_PREFIX) for r in rows)}
 
 
-def _no_plan_status(rows: list[dict[str, Any]]) -> Status:
+def _no_plan_status(rows: list[dict[str, Any]]) -> PlanStatus:
     if any(r["status"].startswith(ERROR_PREFIX) for r in rows):
-        return Status.ERROR
+        return PlanStatus.ERROR
     if all(r["status"] == "Infeasible_Problem_Detected" for r in rows):
-        return Status.INFEASIBLE  # Ipopt's local verdict on every sequence
-    return Status.NO_SOLUTION
+        return PlanStatus.INFEASIBLE  # Ipopt's local verdict on every sequence
+    return PlanStatus.NO_SOLUTION
 
 
 # ------------------------------------------------------------------------------------------ worker processes
 _WORKER: dict[str, Any] = {}
 
 
-def _start_worker(config: dict[str, Any], options) -> None:
-    """Build the problem, its NLP and one Ipopt solver per process (reused for every sequence)."""
-    from cheetah_jax.config import plan_config_from_dict
+def _start_worker(problem: program.Problem, options, tol: float) -> None:
+    """Build the problem's NLP and one Ipopt solver per process (reused for every sequence)."""
     from cheetah_jax.solvers import nlp
 
-    cfg = plan_config_from_dict(config)
-    problem = program.Problem.from_config(cfg)
     problem_nlp = nlp.build_nlp(problem)
-    _WORKER.update(cfg=cfg, problem=problem, nlp=problem_nlp,
-                   solver=nlp.ipopt(problem_nlp, {"ipopt.max_iter": options.max_iter,
-                                                  "ipopt.max_wall_time": options.max_seconds}),
-                   bounds=program.variable_bounds(problem))
+    _WORKER.update(problem=problem, nlp=problem_nlp, tol=tol, bounds=program.variable_bounds(problem),
+                   solver=nlp.ipopt(problem_nlp, max_iter=options.max_iter, max_wall_time=options.max_seconds))
 
 
 def _solve_sequence(index: int, schedule: np.ndarray, deadline: float) -> tuple[dict[str, Any], np.ndarray | None]:
     """Solve one fixed-contact NLP and verify its result; returns the table row and the solution if verified."""
-    from cheetah_jax.plan import make_plan
     from cheetah_jax.solvers import nlp
-    from cheetah_jax.verify import verify
+    from cheetah_jax.verify import verify_variables
 
     if time.time() > deadline:
         return _row(schedule, SKIPPED), None
     problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
     result = nlp.solve_fixed_contacts(_WORKER["solver"], problem_nlp, problem, _WORKER["bounds"], schedule)
-    check = verify(make_plan(_WORKER["cfg"], result.variables, Status.FEASIBLE.value, result.objective, {}))
+    check = verify_variables(problem, result.variables, _WORKER["tol"])
     row = _row(schedule, result.return_status, converged=result.success,
                cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),
                iterations=result.iterations, verified=bool(result.success and check.ok),

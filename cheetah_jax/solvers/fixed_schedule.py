@@ -13,27 +13,26 @@ the plan is optimal only among nearby plans with the same schedule. Ipopt stops 
 from __future__ import annotations
 
 from cheetah_jax import program
-from cheetah_jax.solvers import SolverOutput
 from cheetah_jax.solvers import nlp as casadi_nlp
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import SolverOutput, ignored_start
+from cheetah_jax.solvers.status import PlanStatus
 
 GUARANTEE = "local (Ipopt) for the fixed contact schedule; no claim about other schedules"
 
 
-def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
-    options, label = cfg.solver.ipopt, cfg.solver.fixed_schedule.schedule
+def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
+    """One Ipopt solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
+    label = options.fixed_schedule.schedule
     nlp = casadi_nlp.build_nlp(problem)
-    solver = casadi_nlp.ipopt(nlp, {"ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
-                                    "ipopt.linear_solver": options.linear_solver,
-                                    "ipopt.max_wall_time": cfg.solver.time_limit})
+    solver = casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=options.time_limit)
     result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem),
                                              program.parse_sequence(label))
-    info = {"guarantee": GUARANTEE, "schedule": label, "return_status": result.return_status,
-            "iterations": result.iterations,
-            "start": {"given": start is not None, "accepted": False,
-                      "reason": "the solve starts from the schedule's deterministic initial guess"}}
+    start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
+    common = dict(start=start_use, guarantee=GUARANTEE,
+                  details={"schedule": label, "return_status": result.return_status, "iterations": result.iterations})
     if not result.success:
-        info["failure"] = (f"Ipopt: {result.return_status} for schedule '{label}': the schedule may not fit the task "
-                           "(try another schedule, or solver enumerate to see which schedules are feasible)")
-        return SolverOutput(None, Status.NO_SOLUTION, None, info)
-    return SolverOutput(result.variables, Status.FEASIBLE, result.objective, info)
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
+                            message=f"Ipopt: {result.return_status} for schedule '{label}': the schedule may not fit "
+                                    "the task (try another schedule, or solver enumerate to see which schedules are "
+                                    "feasible)")
+    return SolverOutput(result.variables, PlanStatus.FEASIBLE, result.objective, **common)

@@ -16,26 +16,26 @@ import time
 import numpy as np
 
 from cheetah_jax import program
-from cheetah_jax.plan import make_plan
 from cheetah_jax.relaxed import homotopy, search
-from cheetah_jax.solvers import SolverOutput
 from cheetah_jax.solvers import nlp as casadi_nlp
-from cheetah_jax.status import Status
-from cheetah_jax.verify import verify
+from cheetah_jax.solvers.output import SolverOutput, StartUse
+from cheetah_jax.solvers.status import PlanStatus
+from cheetah_jax.verify import verify_variables
+
+GUARANTEE = "local (Ipopt on the relaxation, then on the rounded program); certified by the verifier"
 
 
-def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
-    relaxed, options = cfg.solver.relaxed, cfg.solver.ipopt
+def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
+    relaxed = options.relaxed
     nlp = casadi_nlp.build_nlp(problem)
-    solver = casadi_nlp.ipopt(nlp, {"ipopt.tol": options.tol, "ipopt.max_iter": options.max_iter,
-                                    "ipopt.linear_solver": options.linear_solver})
-    prepared = search.prepare(problem, relaxed, cfg.solver.seed, None if start is None else start.variables)
+    solver = casadi_nlp.configured_ipopt(nlp, options.ipopt)
+    prepared = search.prepare(problem, relaxed, options.seed, start)
     weights = homotopy.penalty_schedule(relaxed.penalty_start, relaxed.penalty_end, relaxed.penalty_stages)
     contact = nlp.layout.slices["contact"]
     started = time.perf_counter()
     rows, best = [], None
     for i, u in enumerate(prepared.starts):
-        if time.perf_counter() - started > cfg.solver.time_limit:
+        if time.perf_counter() - started > options.time_limit:
             break
         tic = time.perf_counter()
         z = np.asarray(prepared.scale.to_z(u))
@@ -47,7 +47,7 @@ def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
         lbx, ubx = nlp.lbx.copy(), nlp.ubx.copy()
         lbx[contact] = ubx[contact] = np.where(relaxed_contacts >= 0.5, 1.0, 0.0)
         polished = casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z), lbx=lbx, ubx=ubx)
-        check = verify(make_plan(cfg, polished.variables, "feasible", polished.objective, {}))
+        check = verify_variables(problem, polished.variables, tol)
         rows.append({"start": i, "objective": polished.objective, "verified": check.ok,
                      "max_violation": check.max_violation, "ipopt_status": polished.return_status,
                      "iterations": iterations + polished.iterations, "time_s": time.perf_counter() - tic,
@@ -55,10 +55,11 @@ def solve(problem: program.Problem, cfg, start=None) -> SolverOutput:
                      "contacts": np.asarray(polished.variables.contact).T.astype(int).tolist()})
         if check.ok and (best is None or polished.objective < best.objective):
             best = polished
-    info = {"guarantee": "local (Ipopt on the relaxation, then on the rounded program); certified by the verifier",
-            "starts": rows, "certified": sum(r["verified"] for r in rows), "starts_run": len(rows)}
+    start_use = StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False)
+    common = dict(start=start_use, guarantee=GUARANTEE,
+                  details={"starts": rows, "certified": sum(r["verified"] for r in rows), "starts_run": len(rows)})
     if best is None:
-        info["failure"] = (f"none of {len(rows)} starts verified: try more starts (solver.relaxed.starts), "
-                           "another seed, or a longer solver.time_limit")
-        return SolverOutput(None, Status.NO_SOLUTION, None, info)
-    return SolverOutput(best.variables, Status.FEASIBLE, best.objective, info)
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
+                            message=f"none of {len(rows)} starts verified: try more starts (solver.relaxed.starts), "
+                                    "another seed, or a longer solver.time_limit")
+    return SolverOutput(best.variables, PlanStatus.FEASIBLE, best.objective, **common)

@@ -20,10 +20,7 @@ so the rows are exactly those the verifier checks.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
-import sys
 import time
 from typing import Any
 
@@ -126,9 +123,22 @@ def build_nlp(problem: program.Problem, lower: program.Variables | None = None,
         discrete=discrete, group_rows=group_rows)
 
 
-def ipopt(nlp: CasadiNlp, options: dict[str, Any] | None = None) -> casadi.Function:
-    """An Ipopt solver of ``nlp`` (built once, reusable with other bounds, starts and penalty weights)."""
-    return casadi.nlpsol("ipopt_plan", "ipopt", nlp.problem(), {**IPOPT_DEFAULTS, **(options or {})})
+def ipopt(nlp: CasadiNlp, *, tol: float | None = None, max_iter: int | None = None,
+          linear_solver: str | None = None, max_wall_time: float | None = None) -> casadi.Function:
+    """An Ipopt solver of ``nlp`` (built once, reusable with other bounds, starts and penalty weights).
+
+    :data:`IPOPT_DEFAULTS`, with each setting given here (not None) in place of its default.
+    """
+    given = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.linear_solver": linear_solver,
+             "ipopt.max_wall_time": max_wall_time}
+    options = IPOPT_DEFAULTS | {key: value for key, value in given.items() if value is not None}
+    return casadi.nlpsol("ipopt_plan", "ipopt", nlp.problem(), options)
+
+
+def configured_ipopt(nlp: CasadiNlp, options, max_wall_time: float | None = None) -> casadi.Function:
+    """:func:`ipopt` with the ``[solver.ipopt]`` settings ``options`` (tolerance, iterations, linear solver)."""
+    return ipopt(nlp, tol=options.tol, max_iter=options.max_iter, linear_solver=options.linear_solver,
+                 max_wall_time=max_wall_time)
 
 
 def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, lbx: np.ndarray | None = None,
@@ -156,29 +166,3 @@ def solve_fixed_contacts(solver: casadi.Function, nlp: CasadiNlp, problem: progr
     lower, upper = program.with_fixed_contacts(*bounds, schedule)
     return solve(solver, nlp, program.initial_guess(problem, schedule),
                  lbx=nlp.layout.flatten(lower, program.NUMPY), ubx=nlp.layout.flatten(upper, program.NUMPY))
-
-
-def verified(problem: program.Problem, cfg, result: NlpResult) -> bool:
-    """Whether the verifier accepts ``result`` as a plan of ``cfg`` (binary contacts included)."""
-    from cheetah_jax.plan import make_plan
-    from cheetah_jax.verify import verify
-
-    return verify(make_plan(cfg, result.variables, "feasible", result.objective, {})).ok
-
-
-@contextlib.contextmanager
-def quiet_stdout(enabled: bool = True):
-    """Silence C-level stdout (Bonmin prints node logs whatever its print levels say)."""
-    if not enabled:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)

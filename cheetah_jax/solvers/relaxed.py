@@ -8,23 +8,28 @@ from __future__ import annotations
 
 import jax
 
-from cheetah_jax.program import Problem
+from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import search
-from cheetah_jax.solvers import SolverOutput
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import SolverOutput, StartUse
+from cheetah_jax.solvers.status import PlanStatus
+
+GUARANTEE = "local (gradient methods on a relaxation); feasibility certified by the verifier"
 
 
-def solve(problem: Problem, cfg, start=None) -> SolverOutput:
-    options = cfg.solver.relaxed
+def solve(problem: Problem, options, start: Variables | None, tol: float) -> SolverOutput:
+    relaxed = options.relaxed
     with jax.enable_x64(True):
-        best, report = search.plan(cfg, problem, options, cfg.solver.seed,
-                                   None if start is None else start.variables)
-    info = {"guarantee": "local (gradient methods on a relaxation); feasibility certified by the verifier",
-            "options": {"inner": options.inner, "starts": options.starts}, **report}
+        best, report = search.plan(problem, relaxed, options.seed, start, tol)
+    compile_time = report.pop("compile_time_s")
+    common = dict(
+        start=StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False),
+        guarantee=GUARANTEE, compile_time_s=compile_time,
+        details={"options": {"inner": relaxed.inner, "starts": relaxed.starts}, **report})
     if best is None:
         closest = min(report["starts"], key=lambda r: r["max_violation"])
-        info["failure"] = (f"none of {options.starts} starts verified; the closest (start {closest['start']}) "
-                           f"violates {', '.join(closest['failed_groups'])} by up to {closest['max_violation']:.2e}: "
-                           "try more starts (solver.relaxed.starts), more iterations, or another seed")
-        return SolverOutput(None, Status.NO_SOLUTION, None, info)
-    return SolverOutput(best.variables, Status.FEASIBLE, best.objective, info)
+        return SolverOutput(
+            None, PlanStatus.NO_SOLUTION, None, **common,
+            message=f"none of {relaxed.starts} starts verified; the closest (start {closest['start']}) violates "
+                    f"{', '.join(closest['failed_groups'])} by up to {closest['max_violation']:.2e}: try more starts "
+                    "(solver.relaxed.starts), more iterations, or another seed")
+    return SolverOutput(best.variables, PlanStatus.FEASIBLE, best.objective, **common)

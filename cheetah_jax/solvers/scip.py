@@ -13,11 +13,11 @@ trigonometric kinematics ``R(theta)(p - r)``) by convex relaxations refined by s
 bound is a valid lower bound on the cost of every plan and ``gap = |primal - dual| / min(|primal|, |dual|)``
 (SCIP's definition) is a proof of quality, up to SCIP's feasibility tolerance (``solver.scip.feasibility_tol``).
 The bounds and extra rows SCIP gets are those of :mod:`cheetah_jax.solvers.tightening` (each switchable).
-SCIP's branch-and-bound runs on one thread; ``solver.threads`` does not apply.
+SCIP's branch-and-bound runs on one thread.
 
 A start plan (from any solver) is offered as a complete solution; when SCIP rejects it as infeasible at its
 tolerances, its contact bits are offered again as a partial solution, which SCIP's completion heuristic
-extends by solving the remaining continuous problem. ``info["start"]`` says which of the two happened.
+extends by solving the remaining continuous problem. The output's ``start`` says which of the two happened.
 """
 
 from __future__ import annotations
@@ -34,7 +34,8 @@ from cheetah_jax import program
 from cheetah_jax.program import Kind
 from cheetah_jax.solvers import tightening
 from cheetah_jax.solvers.diagnose import infeasibility_message
-from cheetah_jax.status import Status
+from cheetah_jax.solvers.output import BoundSample, SolverOutput, StartUse, ignored_start
+from cheetah_jax.solvers.status import PlanStatus
 
 GUARANTEE = "global (spatial branch-and-bound: the dual bound is proven, the gap is a certificate)"
 
@@ -46,15 +47,15 @@ _INFINITY = 1e20
 BACKEND = program.object_backend(pyscipopt.sin, pyscipopt.cos, "scip")
 
 
-def map_status(scip_status: str, has_solution: bool) -> Status:
+def map_status(scip_status: str, has_solution: bool) -> PlanStatus:
     """Our status for SCIP's: proven (within the gap limit), limit hit (with or without incumbent), infeasible."""
     if scip_status in ("optimal", "gaplimit"):
-        return Status.OPTIMAL
+        return PlanStatus.OPTIMAL
     if scip_status == "infeasible":
-        return Status.INFEASIBLE
+        return PlanStatus.INFEASIBLE
     if scip_status in _LIMIT_STATUSES:
-        return Status.TIME_LIMIT if has_solution else Status.NO_SOLUTION
-    return Status.ERROR  # unbounded, inforunbd, unknown: impossible for a bounded program, so a bug or numerics
+        return PlanStatus.TIME_LIMIT if has_solution else PlanStatus.NO_SOLUTION
+    return PlanStatus.ERROR  # unbounded, inforunbd, unknown: impossible for a bounded program, so a bug or numerics
 
 
 def finite_or_none(value: float) -> float | None:
@@ -90,7 +91,7 @@ class IncumbentHistory(pyscipopt.Eventhdlr):
         self.dual_floor = dual_floor
         self.gap_limit = gap_limit
         self.stopped_at_gap = False
-        self.rows: list[dict[str, Any]] = []
+        self.rows: list[BoundSample] = []
         self._last_sample = -math.inf
 
     def eventinit(self):
@@ -113,8 +114,7 @@ class IncumbentHistory(pyscipopt.Eventhdlr):
     def record(self, now: float, primal: float, dual: float, event: str) -> None:
         primal, scip_dual = finite_or_none(primal), finite_or_none(dual)
         dual = self.dual(dual)
-        self.rows.append({"time_s": round(now, 4), "primal": primal, "dual": dual, "scip_dual": scip_dual,
-                          "event": event})
+        self.rows.append(BoundSample(round(now, 4), primal, dual, scip_dual, event))
         self._last_sample = now
         gap = relative_gap(primal, dual)
         if event in ("incumbent", "sample") and gap is not None and gap <= self.gap_limit and dual != scip_dual:
@@ -170,16 +170,16 @@ class ScipProgram:
         z[self.contact] = np.round(z[self.contact])  # binaries, integral within SCIP's tolerance
         return self.layout.unflatten(z)
 
-    def offer_start(self, start, partial: bool) -> dict[str, Any]:
+    def offer_start(self, start: program.Variables, partial: bool) -> StartUse:
         """Hand ``start`` to SCIP as a complete solution, else (if ``partial``) its contact bits alone."""
         try:
-            v = program.Variables(*(np.asarray(part, dtype=float) for part in start.variables))
+            v = program.Variables(*(np.asarray(part, dtype=float) for part in start))
             z = np.asarray(self.layout.flatten(v, program.NUMPY), float)
         except (AttributeError, TypeError, ValueError) as exc:
-            return {"given": True, "accepted": False, "reason": f"start plan does not fit this problem: {exc}"}
+            return StartUse(True, accepted=False, reason=f"start plan does not fit this problem: {exc}")
         if z.shape != (self.layout.size,):
-            return {"given": True, "accepted": False,
-                    "reason": f"start plan has {z.size} values, this problem {self.layout.size}"}
+            return StartUse(True, accepted=False,
+                            reason=f"start plan has {z.size} values, this problem {self.layout.size}")
         # inside the bounds already if feasible, except entries a dominance fixes (their value is immaterial)
         z = np.clip(z, self.lower, self.upper)
         v = self.layout.unflatten(z)
@@ -190,18 +190,18 @@ class ScipProgram:
         model.setSolVal(sol, self.epigraph, float(program.objective(self.problem, v, program.NUMPY)))
         if model.checkSol(sol, printreason=False, completely=True, original=True):
             model.addSol(sol)
-            return {"given": True, "accepted": True, "mode": "complete solution",
-                    "objective": float(program.objective(self.problem, v, program.NUMPY))}
+            return StartUse(True, accepted=True, mode="complete solution",
+                            objective=float(program.objective(self.problem, v, program.NUMPY)))
         model.freeSol(sol)
         if not partial:
-            return {"given": True, "accepted": False, "reason": "infeasible at SCIP's tolerances"}
+            return StartUse(True, accepted=False, reason="infeasible at SCIP's tolerances")
         sol = model.createPartialSol()
         for var, value in zip(self.z[self.contact], z[self.contact]):
             model.setSolVal(sol, var, float(round(value)))
         model.addSol(sol)
-        return {"given": True, "accepted": False, "mode": "partial (contact bits only)",
-                "reason": "the complete start is infeasible at SCIP's tolerances; its rounded contact bits were "
-                          "passed to SCIP's completion heuristic"}
+        return StartUse(True, accepted=False, mode="partial (contact bits only)",
+                        reason="the complete start is infeasible at SCIP's tolerances; its rounded contact bits were "
+                               "passed to SCIP's completion heuristic")
 
 
 def configure(model: pyscipopt.Model, solver_cfg, options) -> None:
@@ -214,47 +214,49 @@ def configure(model: pyscipopt.Model, solver_cfg, options) -> None:
         model.hideOutput()
 
 
-def solve(problem: program.Problem, cfg, start=None):
-    from cheetah_jax.solvers import SolverOutput
-
-    options = cfg.solver.scip
+def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
+    """One branch-and-bound search; SCIP's incumbent is certified by run_solver's final check at ``tol``."""
+    scip_options = options.scip
     tic = time.perf_counter()
-    scip = ScipProgram(problem, options)
+    scip = ScipProgram(problem, scip_options)
     model = scip.model
-    info: dict[str, Any] = {"guarantee": GUARANTEE, "build_time_s": time.perf_counter() - tic,
-                            "n_variables": model.getNVars(), "n_constraints": model.getNConss(),
-                            "tightening": tightening.describe(options)}
+    details: dict[str, Any] = {"build_time_s": time.perf_counter() - tic, "n_variables": model.getNVars(),
+                               "n_constraints": model.getNConss(), "tightening": tightening.describe(scip_options)}
     if scip.violated_constant_rows:
-        info["message"] = (f"rows without variables are violated ({', '.join(scip.violated_constant_rows[:3])}); "
-                           + infeasibility_message(problem))
-        return SolverOutput(None, Status.INFEASIBLE, None, info)
-    configure(model, cfg.solver, options)
-    info["start"] = scip.offer_start(start, options.partial_start) if start is not None else {"given": False}
-    history = IncumbentHistory(options.history_interval, scip.objective_bound, cfg.solver.gap_limit)
-    if info["start"].get("accepted"):
-        history.record(0.0, info["start"]["objective"], -math.inf, "start")
+        violated = ", ".join(scip.violated_constant_rows[:3])
+        return SolverOutput(None, PlanStatus.INFEASIBLE, None, guarantee=GUARANTEE, details=details,
+                            start=ignored_start(start is not None, "the task is infeasible before any search"),
+                            message=f"rows without variables are violated ({violated}); "
+                                    + infeasibility_message(problem))
+    configure(model, options, scip_options)
+    start_use = scip.offer_start(start, scip_options.partial_start) if start is not None else StartUse(False)
+    history = IncumbentHistory(scip_options.history_interval, scip.objective_bound, options.gap_limit)
+    if start_use.accepted:
+        history.record(0.0, start_use.objective, -math.inf, "start")
     model.includeEventhdlr(history, "incumbent_history", "records primal and dual bounds over time")
+    error = error_traceback = None
     try:
         model.optimize()
         scip_status = model.getStatus()
     except Exception as exc:  # keep any incumbent SCIP already holds
         scip_status = "error"
-        info |= {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+        error, error_traceback = f"{type(exc).__name__}: {exc}", traceback.format_exc()
     has_solution = model.getNSols() > 0
     history.record(model.getSolvingTime(), model.getPrimalbound(), model.getDualbound(), "final")
     if scip_status == "error":
-        status = Status.ERROR
+        status = PlanStatus.ERROR
     elif history.stopped_at_gap:
-        status = Status.OPTIMAL  # proven within the gap limit by the objective bound
+        status = PlanStatus.OPTIMAL  # proven within the gap limit by the objective bound
     else:
         status = map_status(scip_status, has_solution)
     primal, dual = finite_or_none(model.getPrimalbound()), history.dual(model.getDualbound())
-    info |= {"scip_status": scip_status, "scip_time_s": model.getSolvingTime(), "nodes": model.getNNodes(),
-             "primal_bound": primal, "dual_bound": dual, "scip_dual_bound": finite_or_none(model.getDualbound()),
-             "objective_bound": scip.objective_bound, "gap": relative_gap(primal, dual) if has_solution else None,
-             "n_solutions": model.getNSols(), "history": history.rows}
-    if status is Status.INFEASIBLE:
-        info["message"] = infeasibility_message(problem)
+    details |= {"scip_status": scip_status, "scip_time_s": model.getSolvingTime(), "nodes": model.getNNodes(),
+                "primal_bound": primal, "scip_dual_bound": finite_or_none(model.getDualbound()),
+                "objective_bound": scip.objective_bound, "n_solutions": model.getNSols()}
     variables = scip.values(model.getBestSol()) if has_solution else None
     objective = float(program.objective(problem, variables, program.NUMPY)) if has_solution else None
-    return SolverOutput(variables, status, objective, info)
+    return SolverOutput(
+        variables, status, objective, start=start_use, guarantee=GUARANTEE, dual_bound=dual,
+        gap=relative_gap(primal, dual) if has_solution else None, history=tuple(history.rows),
+        message=infeasibility_message(problem) if status is PlanStatus.INFEASIBLE else None,
+        error=error, traceback=error_traceback, details=details)

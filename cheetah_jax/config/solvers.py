@@ -1,12 +1,16 @@
 """Per-solver options, the ``[solver.<name>]`` tables of a plan config.
 
-Each solver's owner keeps its own class here; every field has a default and a comment.
+Each solver keeps its own class here (beside the config it belongs to, below the solvers that read it); every
+field has a default and a comment.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from typing import Literal
+
+from cheetah_jax.config.loading import ConfigError
+from cheetah_jax.config.schedule import parse_sequence
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,8 +28,6 @@ class ScipOptions:
     verbose: bool = False  # print SCIP's log
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-
         if self.history_interval <= 0 or not 0 < self.feasibility_tol < 1e-4:
             raise ConfigError("solver.scip.history_interval must be > 0 and solver.scip.feasibility_tol in (0, 1e-4)")
 
@@ -40,8 +42,6 @@ class BonminOptions:
     verbose: bool = False  # print Bonmin's and Ipopt's logs
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-
         if self.resolves_at_root < 0 or self.resolves_at_node < 0:
             raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0")
 
@@ -56,8 +56,6 @@ class EnumerateOptions:
     max_seconds: float = 20.0  # Ipopt wall time per sequence (infeasible sequences can take long to be declared so)
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-
         if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1 or self.max_seconds <= 0:
             raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences and max_iter >= 1, "
                               "max_seconds > 0")
@@ -87,8 +85,6 @@ class RelaxedOptions:
     adam_learning_rate: float = 0.01  # step size of Adam
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",
                      "polish_inner_iters", "lbfgs_memory"):
             if getattr(self, name) < 1:
@@ -112,8 +108,6 @@ class IpoptOptions:
     linear_solver: str = "mumps"  # Ipopt's linear solver (mumps ships with CasADi)
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-
         if self.tol <= 0 or self.max_iter < 1:
             raise ConfigError("solver.ipopt.tol must be > 0 and solver.ipopt.max_iter >= 1")
 
@@ -125,9 +119,6 @@ class FixedScheduleOptions:
     schedule: str = ""  # one letter per phase: D both feet, F front only, H hind only, . flight (e.g. "H.F." a bound)
 
     def validate(self) -> None:
-        from cheetah_jax.config import ConfigError
-        from cheetah_jax.program.schedule import parse_sequence
-
         try:
             parse_sequence(self.schedule)
         except ValueError as exc:

@@ -1,7 +1,7 @@
 """``cheetah-jax run CONFIG [--quick] [--resume RUN_DIR]``: run an experiment described entirely by a config.
 
-The config's ``[experiment]`` table names its ``kind``: the experiment code is ``experiments/<kind>.py``, which
-provides ``load(raw, quick) -> typed config`` (raising ConfigError on bad input) and ``run(cfg, run_dir) -> int``.
+The config's ``[experiment]`` table names its ``kind``, a module of :mod:`cheetah_jax.experiments` (the
+repository's ``experiments/``) with the contract stated there: ``load(raw, quick)`` and ``run(cfg, run_dir)``.
 Every run gets a fresh ``results/<name>/<run-id>/`` (``<name>-quick`` for ``--quick``) holding the resolved
 config and provenance (versions, git revision); an earlier run is never overwritten. ``--resume RUN_DIR``
 continues an interrupted run in place, keeping its finished cells, provided the config is unchanged.
@@ -10,27 +10,12 @@ continues an interrupted run in place, keeping its finished cells, provided the 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 from cheetah_jax.config import ConfigError, config_to_dict, load_toml
+from cheetah_jax.experiments import experiment_kinds, load_experiment
 from cheetah_jax.io import new_run_dir, provenance, write_json
-
-EXPERIMENTS_DIR = Path(__file__).resolve().parents[1] / "experiments"
-
-
-def load_experiment_module(kind: str):
-    path = EXPERIMENTS_DIR / f"{kind}.py"
-    if not path.is_file():
-        known = sorted(p.stem for p in EXPERIMENTS_DIR.glob("*.py") if not p.stem.startswith("_"))
-        raise ConfigError(f"experiment.kind = '{kind}': there is no experiments/{kind}.py; known kinds: {known}")
-    spec = importlib.util.spec_from_file_location(f"cheetah_experiments.{kind}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,10 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     raw = load_toml(args.config)
-    kind = raw.get("experiment", {}).get("kind")
+    kind = raw.get("experiment", {}).get("kind") if isinstance(raw.get("experiment"), dict) else None
     if not isinstance(kind, str):
-        raise ConfigError(f"{args.config}: [experiment] needs kind = \"<name of a file in experiments/>\"")
-    module = load_experiment_module(kind)
+        raise ConfigError(f"{args.config}: [experiment] needs kind = one of {experiment_kinds()}")
+    module = load_experiment(kind)
     cfg = module.load(raw, quick=args.quick)
     resolved = {"source": str(args.config), "quick": args.quick, "config": config_to_dict(cfg)}
     if args.resume:
@@ -61,5 +46,5 @@ def main(args: argparse.Namespace) -> int:
     write_json(run_dir / "provenance.json", provenance())
     print(f"run directory: {run_dir}", flush=True)
     status = module.run(cfg, run_dir)
-    print(f"report: {run_dir / 'summary.md'}")
+    print(f"report: {run_dir / module.REPORT_FILE}")
     return status

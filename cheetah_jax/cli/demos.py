@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from cheetah_jax.cli.arguments import add_overrides
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="demos config (TOML), e.g. configs/demos.toml")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override a config value, e.g. --set demos.episodes=2 (repeatable)")
+    add_overrides(parser, "demos.episodes=2")
 
 
 def main(args: argparse.Namespace) -> int:

@@ -1,9 +1,9 @@
-"""``cheetah-jax train CONFIG`` and ``cheetah-jax evaluate POLICY`` (see train.py and evaluate.py)."""
+"""``cheetah-jax evaluate POLICY``: return and forward speed in Brax and MuJoCo, optional rendering
+(see :mod:`cheetah_jax.rl.evaluate`)."""
 
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 
 from cheetah_jax.config import ConfigError
@@ -12,28 +12,7 @@ from cheetah_jax.config import ConfigError
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def add_arguments_train(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", help="training config (TOML), e.g. configs/train_ppo.toml")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override a config value, e.g. --set run.seed=1 --set warmstart.enabled=true")
-
-
-def main_train(args: argparse.Namespace) -> int:
-    from cheetah_jax.rl.train import load_train_config, train
-    from cheetah_jax.rl.vecenv import enable_compilation_cache
-
-    enable_compilation_cache()
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
-    cfg = load_train_config(args.config, args.overrides)
-    progress = train(cfg)
-    last = progress["evaluations"][-1]
-    print(f"{cfg.run_dir}: {last['timesteps']} steps, eval return {last['mean_return']:.1f} "
-          f"+- {last['std_return']:.1f}, forward speed {last['mean_forward_speed']:.2f} m/s")
-    return 0
-
-
-def add_arguments_evaluate(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("policy", help="SB3 policy .zip (its VecNormalize statistics: the same path with .pkl)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes (run in parallel)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial states")
@@ -44,7 +23,7 @@ def add_arguments_evaluate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT.json", help="write the results to this JSON file")
 
 
-def main_evaluate(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace) -> int:
     from cheetah_jax.io import provenance, write_json
     from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, render_rollout, run_episodes
     from cheetah_jax.rl.vecenv import enable_compilation_cache

@@ -1,0 +1,56 @@
+"""The ``cheetah-jax`` command line: one verb per part of the study, one module per verb.
+
+Each verb module (``cheetah_jax.cli.<verb>``) provides ``add_arguments(parser)`` and ``main(args) -> int`` and is
+imported only when its verb runs, so ``cheetah-jax verify`` never loads PyTorch. Library modules hold no
+argparse. Config errors (unknown keys, wrong types, impossible values, missing files) print one line and exit
+with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from cheetah_jax.config import ConfigError
+
+VERBS: dict[str, str] = {
+    "plan": "solve one planning config and write DIR/plan.json",
+    "verify": "check a plan file against every constraint group",
+    "run": "run an experiment config (a suite of tasks x solvers, or a training study)",
+    "compare": "compare two plan files: cost, violations, contacts, timings",
+    "demos": "turn plans into Brax demonstrations",
+    "train": "train an SB3 policy in Brax, from scratch or warm-started from demos",
+    "evaluate": "evaluate a trained policy (return, speed, rendering)",
+}
+
+
+def build_parser(verb: str | None = None) -> tuple[argparse.ArgumentParser, object | None]:
+    """The parser with every verb listed; only ``verb``'s module is imported and given its arguments."""
+    parser = argparse.ArgumentParser(prog="cheetah-jax", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    module = None
+    for name, description in VERBS.items():
+        sub_parser = sub.add_parser(name, help=description, description=description)
+        if name == verb:
+            module = importlib.import_module(f"cheetah_jax.cli.{name}")
+            module.add_arguments(sub_parser)
+    return parser, module
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    verb = next((a for a in argv if not a.startswith("-")), None)
+    parser, module = build_parser(verb if verb in VERBS else None)
+    args = parser.parse_args(argv)
+    if args.verb is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(module.main(args) or 0)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

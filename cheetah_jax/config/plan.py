@@ -1,0 +1,201 @@
+"""The plan config: one table per section (``[robot]``, ``[terrain]``, ``[task]``, ``[grid]``, ``[cost]``,
+``[solver]`` with its ``[solver.<name>]`` option tables), each a frozen dataclass that validates itself.
+
+Robot values left out (``None``) are derived from the MJCF when the config is resolved
+(:func:`cheetah_jax.robot.resolve_plan_config`), so that a resolved config holds every number the program needs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+from typing import Any, Literal, Mapping
+
+from cheetah_jax.config.loading import ConfigError, apply_overrides, load_section, load_toml, require_positive
+from cheetah_jax.config.solvers import (
+    BonminOptions,
+    EnumerateOptions,
+    FixedScheduleOptions,
+    IpoptOptions,
+    RelaxedOptions,
+    ScipOptions,
+)
+
+#: Every solver a plan config can name; :data:`cheetah_jax.solvers.run.SOLVERS` registers exactly these.
+SolverName = Literal["relaxed", "ipopt", "scip", "bonmin", "enumerate", "fixed_schedule"]
+SOLVER_NAMES: tuple[str, ...] = typing.get_args(SolverName)
+
+
+# --------------------------------------------------------------------------------------------------- sections
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """Single-rigid-body robot; every ``None`` is derived from the MJCF (see :mod:`cheetah_jax.robot`)."""
+
+    mjcf: str | None = None  # path to the MJCF; None = brax's half_cheetah.xml
+    mass: float | None = None  # kg, total mass of the model
+    pitch_inertia: float | None = None  # kg m^2, composite inertia about the CoM at q = 0
+    gravity: float | None = None  # m/s^2
+    friction: float | None = None  # Coulomb coefficient of the floor
+    com_offset: tuple[float, float] | None = None  # CoM from torso origin, torso frame (m)
+    hip_front: tuple[float, float] | None = None  # body frame, from the CoM (m)
+    hip_hind: tuple[float, float] | None = None
+    leg_reach_front: float | None = None  # hip to contact point, leg straight (m)
+    leg_reach_hind: float | None = None
+    foot_center_front: tuple[float, float] | None = None  # centre of the kinematic box, body frame (m)
+    foot_center_hind: tuple[float, float] | None = None
+    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m)
+    stance_depth: float = 0.85  # box centre below the hip, as a fraction of the leg reach
+    box_fraction: tuple[float, float] = (0.45, 0.2)  # box (width, height) as fractions of the leg reach
+    max_force_body_weights: float = 2.0  # bound on each component of a foot's force, in body weights
+    max_foot_speed: float = 5.0  # m/s, bound on each foot velocity component (the seed's value)
+    max_body_speed: float = 4.0  # m/s, bound on |vx| and |vy| of the body
+    max_pitch: float = 0.8  # rad, bound on |theta - terrain angle|
+    max_pitch_rate: float = 8.0  # rad/s
+
+    def validate(self) -> None:
+        for name in ("mass", "pitch_inertia", "gravity", "leg_reach_front", "leg_reach_hind"):
+            require_positive(getattr(self, name), f"robot.{name}", allow_none=True)
+        if self.friction is not None and self.friction < 0:
+            raise ConfigError(f"robot.friction = {self.friction} is negative: use a coefficient >= 0")
+        if self.box_size is not None and min(self.box_size) <= 0:
+            raise ConfigError(f"robot.box_size = {list(self.box_size)} must have both sides > 0")
+        if not 0 < self.stance_depth < 1:
+            raise ConfigError(f"robot.stance_depth = {self.stance_depth} must lie in (0, 1) (a fraction of the leg reach)")
+        if min(self.box_fraction) <= 0:
+            raise ConfigError(f"robot.box_fraction = {list(self.box_fraction)} must have both fractions > 0")
+        for name in ("max_force_body_weights", "max_foot_speed", "max_body_speed", "max_pitch", "max_pitch_rate"):
+            require_positive(getattr(self, name), f"robot.{name}")
+        if self.mjcf is not None and not Path(self.mjcf).is_file():
+            raise ConfigError(f"robot.mjcf = '{self.mjcf}': no such file; give a path to an MJCF or leave it out")
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainConfig:
+    kind: Literal["flat", "slope"] = "flat"
+    angle_deg: float = 0.0  # slope angle, positive = uphill in +x
+
+    def validate(self) -> None:
+        if self.kind == "flat" and self.angle_deg != 0.0:
+            raise ConfigError("terrain.angle_deg is set but terrain.kind = 'flat': use kind = 'slope'")
+        if abs(self.angle_deg) >= 30.0:
+            raise ConfigError(f"terrain.angle_deg = {self.angle_deg}: slopes of 30 degrees or more are out of range")
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    kind: Literal["stand", "translate", "periodic"] = "translate"
+    distance: float = 0.5  # m, translate
+    duration: float = 1.0  # s
+    speed: float = 1.0  # m/s, periodic average forward speed
+
+    def validate(self) -> None:
+        require_positive(self.duration, "task.duration")
+        if self.kind == "translate" and self.distance < 0:
+            raise ConfigError(f"task.distance = {self.distance} is negative: plan forward motion (>= 0)")
+
+
+@dataclasses.dataclass(frozen=True)
+class GridConfig:
+    phases: int = 4
+    knots_per_phase: int = 10
+    contact_per: Literal["phase", "knot"] = "phase"
+    scheme: Literal["euler", "trapezoidal"] = "euler"
+    min_phase_duration: float = 0.05  # s
+    max_phase_duration: float = 1.0  # s
+
+    def validate(self) -> None:
+        if self.phases < 1:
+            raise ConfigError(f"grid.phases = {self.phases}: need at least 1 phase")
+        if self.knots_per_phase < 1:
+            raise ConfigError(f"grid.knots_per_phase = {self.knots_per_phase}: need at least 1 knot per phase")
+        if self.min_phase_duration < 0:
+            raise ConfigError(f"grid.min_phase_duration = {self.min_phase_duration} is negative")
+        if self.max_phase_duration <= self.min_phase_duration:
+            raise ConfigError("grid.max_phase_duration must exceed grid.min_phase_duration")
+
+
+@dataclasses.dataclass(frozen=True)
+class CostConfig:
+    """Weights of the quadratic cost; each multiplies a sum of squares integrated over time (see program.cost)."""
+
+    force: float = 1.0  # (|F| / m g)^2 per foot
+    foot_velocity: float = 0.01  # |foot velocity|^2 per foot
+    pitch: float = 1.0  # (theta - terrain angle)^2
+    pitch_rate: float = 0.1  # omega^2
+    vertical_velocity: float = 0.1  # vy^2
+
+    def validate(self) -> None:
+        for field in dataclasses.fields(self):
+            if getattr(self, field.name) < 0:
+                raise ConfigError(f"cost.{field.name} = {getattr(self, field.name)} is negative: weights are >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverConfig:
+    name: SolverName = "relaxed"
+    time_limit: float = 60.0  # s
+    gap_limit: float = 1e-4  # relative gap at which exact solvers stop
+    node_limit: int = -1  # branch-and-bound nodes, -1 = no limit
+    seed: int = 0
+    scip: ScipOptions = ScipOptions()
+    bonmin: BonminOptions = BonminOptions()
+    enumerate: EnumerateOptions = EnumerateOptions()
+    relaxed: RelaxedOptions = RelaxedOptions()
+    ipopt: IpoptOptions = IpoptOptions()
+    fixed_schedule: FixedScheduleOptions = FixedScheduleOptions()
+
+    def validate(self) -> None:
+        require_positive(self.time_limit, "solver.time_limit")
+        require_positive(self.gap_limit, "solver.gap_limit", allow_zero=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    robot: RobotConfig = RobotConfig()
+    terrain: TerrainConfig = TerrainConfig()
+    task: TaskConfig = TaskConfig()
+    grid: GridConfig = GridConfig()
+    cost: CostConfig = CostConfig()
+    solver: SolverConfig = SolverConfig()
+
+    def validate(self) -> None:
+        grid, task = self.grid, self.task
+        if grid.phases * grid.min_phase_duration > task.duration + 1e-12:
+            raise ConfigError(
+                f"task.duration = {task.duration} s is shorter than grid.phases x grid.min_phase_duration = "
+                f"{grid.phases * grid.min_phase_duration:g} s: lengthen the task or lower the minimum")
+        if grid.phases * grid.max_phase_duration < task.duration - 1e-12:
+            raise ConfigError(
+                f"task.duration = {task.duration} s is longer than grid.phases x grid.max_phase_duration = "
+                f"{grid.phases * grid.max_phase_duration:g} s: add phases or raise the maximum")
+        if self.solver.name == "fixed_schedule":
+            schedule = self.solver.fixed_schedule.schedule
+            if grid.contact_per != "phase" or len(schedule) != grid.phases:
+                raise ConfigError(
+                    f"solver.fixed_schedule.schedule = '{schedule}' needs one letter per phase: give {grid.phases} "
+                    "letters from D F H . with grid.contact_per = 'phase'")
+        if self.solver.name == "enumerate":
+            if grid.contact_per != "phase":
+                raise ConfigError(
+                    "solver 'enumerate' needs grid.contact_per = 'phase': with per-knot contact bits there are "
+                    f"4^{grid.phases * grid.knots_per_phase + 1} sequences; use solver scip or bonmin")
+            if 4 ** grid.phases > self.solver.enumerate.max_sequences:
+                raise ConfigError(
+                    f"grid.phases = {grid.phases} gives {4 ** grid.phases} contact sequences, more than "
+                    f"solver.enumerate.max_sequences = {self.solver.enumerate.max_sequences}: lower grid.phases or "
+                    "raise the limit")
+        speed = {"stand": 0.0, "translate": task.distance / task.duration, "periodic": abs(task.speed)}[task.kind]
+        if speed > self.robot.max_body_speed:
+            raise ConfigError(
+                f"task asks for an average speed of {speed:g} m/s, beyond robot.max_body_speed = "
+                f"{self.robot.max_body_speed:g} m/s: shorten task.distance/task.speed or lengthen task.duration")
+
+
+def load_plan_config(path: str | Path, overrides: typing.Iterable[str] = ()) -> PlanConfig:
+    """Read, override and validate a plan config; robot values stay unresolved (see :mod:`cheetah_jax.robot`)."""
+    return plan_config_from_dict(apply_overrides(load_toml(path), overrides))
+
+
+def plan_config_from_dict(data: Mapping[str, Any]) -> PlanConfig:
+    return load_section(PlanConfig, data, "config")
