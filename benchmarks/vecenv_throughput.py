@@ -21,7 +21,8 @@ import jax
 import numpy as np
 
 from cheetah_jax.io import atomic_write_text, provenance, write_json
-from cheetah_jax.rl.vecenv import BraxVecEnv, enable_compilation_cache
+from cheetah_jax.compilation import enable_compilation_cache
+from cheetah_jax.rl.vecenv import BraxVecEnv
 
 
 def time_raw(venv: BraxVecEnv, actions: np.ndarray, steps: int) -> float:

@@ -31,7 +31,6 @@ from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, wr
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, TrainConfig, load_train_config, train
-from cheetah_jax.rl.vecenv import enable_compilation_cache
 
 REPORT_FILE = "README.md"
 CONDITIONS = ("scratch", "warm")
@@ -112,9 +111,6 @@ def finished(train_cfg: TrainConfig) -> bool:
 
 
 def run(cfg: WarmstartConfig, run_dir: Path) -> int:
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
-    enable_compilation_cache()
     for train_cfg in train_configs(cfg, run_dir):
         if finished(train_cfg):
             log.info("%s: finished, kept", train_cfg.run_dir.name)

@@ -9,7 +9,10 @@ from pathlib import Path
 import jax
 import pytest
 
+from cheetah_jax.compilation import enable_compilation_cache  # noqa: E402
+
 jax.config.update("jax_enable_x64", True)
+enable_compilation_cache()  # both xdist workers, and later runs, reuse what one compiled
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

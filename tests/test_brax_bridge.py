@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cheetah_jax.brax_bridge import demos, kinematics as kin, quality, retarget, tracking
+from cheetah_jax.brax_bridge import demos, kinematics as kin, quality, retarget
 from cheetah_jax.config import ConfigError
 from cheetah_jax.robot import brax_half_cheetah_xml
 

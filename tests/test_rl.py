@@ -14,9 +14,8 @@ from cheetah_jax.config import ConfigError
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import load_policy, make_env, render_rollout, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
-from cheetah_jax.rl.vecenv import BraxVecEnv, enable_compilation_cache
+from cheetah_jax.rl.vecenv import BraxVecEnv
 
-enable_compilation_cache()
 
 
 def write_synthetic_demos(directory, files=2, steps=300, seed=0):

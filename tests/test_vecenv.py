@@ -9,11 +9,10 @@ import pytest
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
-from cheetah_jax.rl.vecenv import BraxGymEnv, BraxVecEnv, enable_compilation_cache
+from cheetah_jax.rl.vecenv import BraxGymEnv, BraxVecEnv
 
 EPISODE = 5
 
-enable_compilation_cache()
 
 
 @pytest.fixture(scope="module")

@@ -3,15 +3,17 @@
 Each verb module (``cheetah_jax.cli.<verb>``) provides ``add_arguments(parser)`` and ``main(args) -> int`` and is
 imported only when its verb runs, so ``cheetah-jax verify`` never loads PyTorch. Library modules hold no
 argparse. Config errors (unknown keys, wrong types, impossible values, missing files) print one line and exit
-with code 2.
+with code 2. JAX's persistent compilation cache is on for every verb (:mod:`cheetah_jax.compilation`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
+from cheetah_jax.compilation import enable_compilation_cache
 from cheetah_jax.config import ConfigError
 
 VERBS: dict[str, str] = {
@@ -46,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help()
         return 2
+    enable_compilation_cache()
+    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("cheetah_jax").setLevel(logging.INFO)  # progress of long runs, on stderr
     try:
         return int(module.main(args) or 0)
     except ConfigError as exc:

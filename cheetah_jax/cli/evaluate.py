@@ -26,9 +26,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from cheetah_jax.io import provenance, write_json
     from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, render_rollout, run_episodes
-    from cheetah_jax.rl.vecenv import enable_compilation_cache
-
-    enable_compilation_cache()
     if args.episodes < 1:
         raise ConfigError(f"--episodes {args.episodes} is impossible: it must be >= 1")
     if args.render and not args.render.endswith((".html", ".gif")):

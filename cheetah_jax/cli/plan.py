@@ -46,7 +46,7 @@ def summarize(plan) -> str:
     def fmt(value, spec):
         return "-" if value is None else format(value, spec)
 
-    compile_time = f" (+ {solver.compile_time_s:.2f} s compile)" if solver.compile_time_s else ""
+    compile_time = f" ({solver.compile_time_s:.2f} s of it compiling)" if solver.compile_time_s else ""
     lines = [
         f"status      {plan.status}",
         f"objective   {fmt(plan.objective, '.6g')}",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 
 from cheetah_jax.cli.arguments import add_overrides
 
@@ -15,11 +14,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from cheetah_jax.rl.train import load_train_config, train
-    from cheetah_jax.rl.vecenv import enable_compilation_cache
-
-    enable_compilation_cache()
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(logging.INFO)
     cfg = load_train_config(args.config, args.overrides)
     progress = train(cfg)
     last = progress["evaluations"][-1]

@@ -17,7 +17,7 @@ SWING_CLEARANCE = 0.05  # m above the terrain for a swinging foot
 
 
 def initial_guess(problem: Problem, schedule=None) -> Variables:
-    n, phases, knots = problem.n_knots, problem.n_phases, problem.knots_per_phase
+    n, phases = problem.n_knots, problem.n_phases
     durations = np.full(phases, problem.duration / phases)
     t = np.linspace(0.0, problem.duration, n)
     travel = float(problem.travel)

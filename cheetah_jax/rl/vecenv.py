@@ -19,7 +19,6 @@ Seeding: ``BraxVecEnv(seed=s)`` or ``venv.seed(s)`` followed by ``reset()`` star
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -33,12 +32,6 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 ENV_NAME = "halfcheetah"
 BACKEND = "generalized"
 MAX_EPISODE_STEPS = 1000
-
-
-def enable_compilation_cache(path: str | Path = Path.home() / ".cache" / "cheetah_jax" / "jax") -> None:
-    """Keep compiled XLA programs on disk: later processes skip the half-minute Brax compiles."""
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def make_brax_env(env_name: str = ENV_NAME, backend: str = BACKEND) -> envs.Env:

@@ -1,0 +1,34 @@
+"""JAX's persistent compilation cache, on by default for every command.
+
+Compiling the relaxed program or a Brax environment takes from seconds to over a minute; with the cache a second
+process with the same program structure loads the compiled XLA executable from disk instead. The folder is
+``$CHEETAH_JAX_CACHE`` if set (``off`` turns the cache off), else ``~/.cache/cheetah_jax/jax``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+DEFAULT_CACHE = Path.home() / ".cache" / "cheetah_jax" / "jax"
+CACHE_VARIABLE = "CHEETAH_JAX_CACHE"
+
+
+def cache_dir() -> Path | None:
+    """The cache folder chosen by ``$CHEETAH_JAX_CACHE`` (None when it says ``off``)."""
+    value = os.environ.get(CACHE_VARIABLE, "").strip()
+    if value.lower() == "off":
+        return None
+    return Path(value) if value else DEFAULT_CACHE
+
+
+def enable_compilation_cache(path: str | Path | None = None) -> Path | None:
+    """Keep compiled XLA programs in ``path`` (default :func:`cache_dir`); returns the folder, or None if off."""
+    import jax
+
+    folder = Path(path) if path is not None else cache_dir()
+    if folder is None:
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return folder
