@@ -6,9 +6,20 @@ a local method and the program is nonconvex (bilinear rotation dynamics, trigono
 bounds are not valid lower bounds: Bonmin's result is a feasible plan with no optimality proof, and its
 "infeasible" is a local verdict (the seed's notes record wrong infeasibility claims). Every report says so
 through its ``guarantee``; a plan Bonmin calls optimal is reported as FEASIBLE.
+
+Time limit: Bonmin checks its ``time_limit`` only between nodes, and one node's Ipopt solve can run far past it
+(114-660 s on a 60 s limit in the comparison). Ipopt's ``max_wall_time`` does reach the node NLPs, but Bonmin
+reads a node cut by it as infeasible and prunes it, so a tight node cap falsifies the search. Bonmin therefore
+runs in a spawned child process, given the time left as its own ``time_limit`` (so it stops with its incumbent
+when it can), and killed at ``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack` from the start
+of :func:`solve`: the solve ends by then, and a killed one says ``no_solution`` (the incumbent dies with the
+child) with a message naming the limit.
 """
 
 from __future__ import annotations
+
+import multiprocessing
+import time
 
 import casadi
 
@@ -23,11 +34,11 @@ from cheetah_jax.verify import verify_variables
 GUARANTEE = "local NLP B&B (Ipopt at nodes): no optimality proof on the nonconvex continuous part"
 
 
-def bonmin_options(solver_cfg, options) -> dict:
+def bonmin_options(solver_cfg, options, time_limit: float) -> dict:
     """CasADi options for Bonmin from ``[solver]`` and ``[solver.bonmin]``; Ipopt's tolerances as for plans."""
     bonmin = {
         "algorithm": options.algorithm,
-        "time_limit": solver_cfg.time_limit,
+        "time_limit": time_limit,
         "allowable_fraction_gap": solver_cfg.gap_limit,
         "num_resolve_at_root": options.resolves_at_root,
         "num_resolve_at_node": options.resolves_at_node,
@@ -44,10 +55,49 @@ def bonmin_options(solver_cfg, options) -> dict:
 
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
+    """Bonmin in a child process that is killed if it runs past the limit (see the module's notes)."""
+    deadline = time.time() + options.time_limit
+    context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
+    receive, send = context.Pipe(duplex=False)
+    child = context.Process(target=_solve_in_child, args=(send, problem, options, start, tol, deadline),
+                            name="bonmin", daemon=True)
+    child.start()
+    send.close()
+    try:
+        if receive.poll(max(deadline + nlp.deadline_slack(options.time_limit) - time.time(), 0.0)):
+            try:
+                return receive.recv()
+            except EOFError:
+                child.join()
+                raise RuntimeError(f"Bonmin's process ended without an answer (exit code {child.exitcode})") from None
+        return SolverOutput(
+            None, PlanStatus.NO_SOLUTION, None,
+            start=_start_use(start), guarantee=GUARANTEE,
+            message=f"time limit of {options.time_limit:g} s hit: Bonmin was still inside a node solve and was "
+                    "stopped; its incumbent, if any, is lost (raise solver.time_limit)")
+    finally:
+        child.kill()
+        child.join()
+        receive.close()
+
+
+def _start_use(start: program.Variables | None) -> StartUse:
+    return StartUse(True, accepted=True, mode="initial point of the root NLP") if start is not None else StartUse(False)
+
+
+def _solve_in_child(send, problem: program.Problem, options, start: program.Variables | None, tol: float,
+                    deadline: float) -> None:
+    send.send(_solve_here(problem, options, start, tol, deadline))
+    send.close()
+
+
+def _solve_here(problem: program.Problem, options, start: program.Variables | None, tol: float,
+                deadline: float) -> SolverOutput:
     bonmin = options.bonmin
     problem_nlp = nlp.build_nlp(problem)
+    time_left = max(deadline - time.time(), 1e-3)
     solver = casadi.nlpsol("bonmin_plan", "bonmin", problem_nlp.problem(),
-                           {"discrete": problem_nlp.discrete, **bonmin_options(options, bonmin)})
+                           {"discrete": problem_nlp.discrete, **bonmin_options(options, bonmin, time_left)})
     guess = start if start is not None else program.initial_guess(problem)
     with silence_fd(1, enabled=not bonmin.verbose):  # Bonmin prints node logs whatever its print levels say
         result = nlp.solve(solver, problem_nlp, guess)
@@ -55,10 +105,10 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     found = status.has_plan
     return SolverOutput(
         result.variables if found else None, status, result.objective if found else None,
-        start=StartUse(True, accepted=True, mode="initial point of the root NLP") if start is not None
-        else StartUse(False),
-        guarantee=GUARANTEE,
-        message=infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else None,
+        start=_start_use(start), guarantee=GUARANTEE,
+        message=infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE
+        else f"Bonmin's time or node limit hit (solver.time_limit = {options.time_limit:g} s)"
+        if result.return_status == "LIMIT_EXCEEDED" else None,
         details={"bonmin_status": result.return_status, "bonmin_time_s": result.solve_time_s})
 
 

@@ -9,7 +9,11 @@ is solved by Ipopt from the deterministic guess ``initial_guess(problem, s)``; e
 re-checked by the verifier. The best verified plan is exact over the discrete choices but only locally optimal
 over the continuous ones (Ipopt is a local method on a nonconvex program), which the ``guarantee`` says.
 No sequence is skipped silently: every one has a row in ``details["table"]``, including those the time limit cut.
-Sequences run in parallel processes; each gets the (picklable) problem and builds its NLP and Ipopt solver once.
+``solver.time_limit`` bounds the whole solve: no sequence starts after the deadline, and each Ipopt call's
+``max_wall_time`` is ``max_seconds`` or the time left, whichever is less (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`),
+so the solve ends within the limit plus :func:`~cheetah_jax.solvers.nlp.deadline_slack` and the pool's shutdown;
+a solve the limit cut says ``time_limit`` (best plan so far) or ``no_solution`` with a message naming the limit.
+Sequences run in parallel processes; each gets the (picklable) problem and builds its NLP once.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from cheetah_jax import program
+from cheetah_jax.solvers import nlp
 from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import SolverOutput, ignored_start
 from cheetah_jax.solvers.status import PlanStatus
@@ -31,6 +36,7 @@ from cheetah_jax.solvers.status import PlanStatus
 GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
 
 SKIPPED = "skipped (time limit)"
+CUT = "cut (time limit)"
 ERROR_PREFIX = "error: "
 
 
@@ -51,8 +57,9 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     solutions: dict[int, np.ndarray] = {}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                initargs=(problem, enumerate_options, tol)) as pool:
-        futures = {pool.submit(_solve_sequence, i, s, deadline): i for i, s in enumerate(schedules)}
+                                                initargs=(problem, enumerate_options, tol, deadline,
+                                                          nlp.deadline_slack(options.time_limit))) as pool:
+        futures = {pool.submit(_solve_sequence, i, s): i for i, s in enumerate(schedules)}
         for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate", unit="seq",
                            leave=False):
             index = futures[future]
@@ -64,17 +71,19 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                 solutions[index] = z
     details: dict[str, Any] = {"n_sequences": count, "workers": workers, "table": rows, **_summary(rows)}
     start_use = ignored_start(start is not None, "every sequence starts from its deterministic initial guess")
+    cut = details["n_skipped"] + details["n_cut"]
+    limit = (f"time limit of {options.time_limit:g} s hit: {details['n_cut']} sequences cut, "
+             f"{details['n_skipped']} of {count} not started" if cut else None)
     if not solutions:
-        status = _no_plan_status(rows)
-        message = infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else None
+        status = PlanStatus.NO_SOLUTION if cut else _no_plan_status(rows)
+        message = infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else limit
         return SolverOutput(None, status, None, start=start_use, guarantee=GUARANTEE, message=message,
                             details=details)
-    best = min(solutions, key=lambda i: rows[i]["cost"])
+    best = min(sorted(solutions), key=lambda i: rows[i]["cost"])  # equal costs: the first sequence, in any run
     details |= {"best_sequence": rows[best]["sequence"], "best_index": best}
-    status = PlanStatus.FEASIBLE if details["n_skipped"] == 0 else PlanStatus.TIME_LIMIT
     variables = program.Layout(problem).unflatten(solutions[best])
-    return SolverOutput(variables, status, rows[best]["cost"], start=start_use, guarantee=GUARANTEE,
-                        details=details)
+    return SolverOutput(variables, PlanStatus.TIME_LIMIT if cut else PlanStatus.FEASIBLE, rows[best]["cost"],
+                        start=start_use, guarantee=GUARANTEE, message=limit, details=details)
 
 
 def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
@@ -86,7 +95,7 @@ def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, int]:
     return {"n_converged": sum(r["converged"] for r in rows), "n_verified": sum(r["verified"] for r in rows),
-            "n_skipped": sum(r["status"] == SKIPPED for r in rows),
+            "n_skipped": sum(r["status"] == SKIPPED for r in rows), "n_cut": sum(r["status"] == CUT for r in rows),
             "n_errors": sum(r["status"].startswith(ERROR_PREFIX) for r in rows)}
 
 
@@ -102,26 +111,27 @@ def _no_plan_status(rows: list[dict[str, Any]]) -> PlanStatus:
 _WORKER: dict[str, Any] = {}
 
 
-def _start_worker(problem: program.Problem, options, tol: float) -> None:
-    """Build the problem's NLP and one Ipopt solver per process (reused for every sequence)."""
-    from cheetah_jax.solvers import nlp
-
+def _start_worker(problem: program.Problem, options, tol: float, deadline: float, slack: float) -> None:
+    """Build the problem's NLP once per process, and its Ipopt solvers as the deadline requires."""
     problem_nlp = nlp.build_nlp(problem)
-    _WORKER.update(problem=problem, nlp=problem_nlp, tol=tol, bounds=program.variable_bounds(problem),
-                   solver=nlp.ipopt(problem_nlp, max_iter=options.max_iter, max_wall_time=options.max_seconds))
+    ipopt = nlp.DeadlineIpopt(lambda wall: nlp.ipopt(problem_nlp, max_iter=options.max_iter, max_wall_time=wall),
+                              deadline, slack, cap=options.max_seconds)
+    _WORKER.update(problem=problem, nlp=problem_nlp, tol=tol, bounds=program.variable_bounds(problem), ipopt=ipopt)
 
 
-def _solve_sequence(index: int, schedule: np.ndarray, deadline: float) -> tuple[dict[str, Any], np.ndarray | None]:
+def _solve_sequence(index: int, schedule: np.ndarray) -> tuple[dict[str, Any], np.ndarray | None]:
     """Solve one fixed-contact NLP and verify its result; returns the table row and the solution if verified."""
-    from cheetah_jax.solvers import nlp
     from cheetah_jax.verify import verify_variables
 
-    if time.time() > deadline:
+    ipopt = _WORKER["ipopt"]
+    capped, solver = ipopt.capped(), ipopt.solver()
+    if solver is None:
         return _row(schedule, SKIPPED), None
     problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
-    result = nlp.solve_fixed_contacts(_WORKER["solver"], problem_nlp, problem, _WORKER["bounds"], schedule)
+    result = nlp.solve_fixed_contacts(solver, problem_nlp, problem, _WORKER["bounds"], schedule)
     check = verify_variables(problem, result.variables, _WORKER["tol"])
-    row = _row(schedule, result.return_status, converged=result.success,
+    cut = capped and result.return_status == "Maximum_WallTime_Exceeded"
+    row = _row(schedule, CUT if cut else result.return_status, converged=result.success,
                cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),
                iterations=result.iterations, verified=bool(result.success and check.ok),
                max_violation=check.max_violation)

@@ -7,10 +7,13 @@ the solver solves the continuous program
 
 from ``initial_guess(problem, s)``: one row of the enumeration's table. It answers what a given gait costs, and
 makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
-the plan is optimal only among nearby plans with the same schedule. Ipopt stops at ``solver.time_limit``.
+the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
+of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit.
 """
 
 from __future__ import annotations
+
+import time
 
 from cheetah_jax import program
 from cheetah_jax.solvers import nlp as casadi_nlp
@@ -22,14 +25,20 @@ GUARANTEE = "local (Ipopt) for the fixed contact schedule; no claim about other 
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     """One Ipopt solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
+    started = time.perf_counter()
     label = options.fixed_schedule.schedule
     nlp = casadi_nlp.build_nlp(problem)
-    solver = casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=options.time_limit)
+    wall = max(options.time_limit - (time.perf_counter() - started), 1e-3)  # the NLP's build counts too
+    solver = casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall)
     result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem),
                                              program.parse_sequence(label))
     start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
     common = dict(start=start_use, guarantee=GUARANTEE,
                   details={"schedule": label, "return_status": result.return_status, "iterations": result.iterations})
+    if result.return_status == "Maximum_WallTime_Exceeded":
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
+                            message=f"time limit of {options.time_limit:g} s hit before Ipopt converged for schedule "
+                                    f"'{label}': raise solver.time_limit")
     if not result.success:
         return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
                             message=f"Ipopt: {result.return_status} for schedule '{label}': the schedule may not fit "

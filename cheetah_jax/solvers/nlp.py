@@ -141,6 +141,41 @@ def configured_ipopt(nlp: CasadiNlp, options, max_wall_time: float | None = None
                  max_wall_time=max_wall_time)
 
 
+class DeadlineIpopt:
+    """Ipopt solvers of one NLP whose every call ends by a deadline, to within ``slack`` seconds.
+
+    Ipopt's ``max_wall_time`` is fixed when CasADi builds the solver and counts from the start of each call, so
+    :meth:`solver` hands out a solver built with ``max_wall_time`` = the time left (or ``cap``, if smaller) and
+    reuses it while its ``max_wall_time`` exceeds the time left by at most ``slack``: a call started at time ``t``
+    stops by ``min(t + cap, deadline + slack)``. Time runs one way, so a solver is rebuilt (about 0.15 s on a
+    4 x 10 grid) at most once per ``slack`` seconds. :meth:`solver` returns None once the deadline has passed.
+    """
+
+    def __init__(self, build, deadline: float, slack: float, cap: float | None = None):
+        """``build(max_wall_time)`` makes a solver; ``deadline`` is a ``time.time()`` value."""
+        self._build, self.deadline, self.slack, self.cap = build, deadline, slack, cap
+        self._solver, self._wall = None, 0.0
+
+    def capped(self) -> bool:
+        """Whether a call started now is cut by the deadline (rather than by ``cap``)."""
+        return self.cap is None or self.deadline - time.time() < self.cap
+
+    def solver(self) -> casadi.Function | None:
+        left = self.deadline - time.time()
+        if left <= 0:
+            return None
+        wall = left if self.cap is None else min(left, self.cap)
+        if self._solver is None or self._wall > wall + self.slack:
+            self._solver, self._wall = self._build(wall), wall
+        return self._solver
+
+
+def deadline_slack(time_limit: float) -> float:
+    """How far past ``solver.time_limit`` one Ipopt call may run: 2 % of it plus 1 s (well inside the 10 % + 5 s
+    every solver keeps)."""
+    return 0.02 * time_limit + 1.0
+
+
 def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, lbx: np.ndarray | None = None,
           ubx: np.ndarray | None = None, penalty: float = 0.0) -> NlpResult:
     """Run ``solver`` from ``start``; ``lbx``/``ubx`` override the NLP's bounds (e.g. pinned contacts)."""

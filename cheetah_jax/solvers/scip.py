@@ -204,8 +204,9 @@ class ScipProgram:
                                "passed to SCIP's completion heuristic")
 
 
-def configure(model: pyscipopt.Model, solver_cfg, options) -> None:
-    model.setParam("limits/time", solver_cfg.time_limit)
+def configure(model: pyscipopt.Model, solver_cfg, options, time_limit: float) -> None:
+    """SCIP's parameters; ``time_limit`` is what is left of ``solver.time_limit`` once the model is built."""
+    model.setParam("limits/time", max(time_limit, 1e-3))
     model.setParam("limits/gap", solver_cfg.gap_limit)
     model.setParam("limits/nodes", solver_cfg.node_limit)
     model.setParam("randomization/randomseedshift", solver_cfg.seed)
@@ -228,7 +229,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                             start=ignored_start(start is not None, "the task is infeasible before any search"),
                             message=f"rows without variables are violated ({violated}); "
                                     + infeasibility_message(problem))
-    configure(model, options, scip_options)
+    configure(model, options, scip_options, options.time_limit - (time.perf_counter() - tic))
     start_use = scip.offer_start(start, scip_options.partial_start) if start is not None else StartUse(False)
     history = IncumbentHistory(scip_options.history_interval, scip.objective_bound, options.gap_limit)
     if start_use.accepted:
@@ -258,5 +259,6 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     return SolverOutput(
         variables, status, objective, start=start_use, guarantee=GUARANTEE, dual_bound=dual,
         gap=relative_gap(primal, dual) if has_solution else None, history=tuple(history.rows),
-        message=infeasibility_message(problem) if status is PlanStatus.INFEASIBLE else None,
+        message=infeasibility_message(problem) if status is PlanStatus.INFEASIBLE
+        else f"time limit of {options.time_limit:g} s hit" if scip_status == "timelimit" else None,
         error=error, traceback=error_traceback, details=details)
