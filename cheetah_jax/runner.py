@@ -6,6 +6,11 @@ interrupted run is resumed by running again on the same directory: finished cell
 may name another cell it depends on (a solver started from another's plan); it is submitted once that one is
 done. Cells run in local processes (``spawn``, so each has its own JAX/SCIP state) or on Ray (``executor =
 "ray"``, a local instance or a cluster address; the run directory must then be on a shared filesystem).
+
+Interruption: a cell's file appears whole or not at all (written atomically), so a run killed at any moment
+(SIGKILL included) keeps every finished cell and reruns the rest on resume. Local workers ignore SIGINT; on
+Ctrl-C the runner terminates them (their running cells are lost and rerun on resume) and re-raises
+KeyboardInterrupt, so the command can say how to resume.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import time
 import traceback
@@ -56,14 +62,22 @@ def _execute(work: Callable[[Path, Cell], dict], run_dir: str, cell: Cell) -> di
     return result
 
 
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the runner's to handle (inherited by the cell's children)
+
+
 class LocalExecutor:
     def __init__(self, workers: int):
-        self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_ignore_sigint)
 
     def submit(self, work, run_dir: str, cell: Cell) -> cf.Future:
         return self._pool.submit(_execute, work, run_dir, cell)
 
-    def shutdown(self) -> None:
+    def shutdown(self, interrupted: bool = False) -> None:
+        if interrupted:  # stop running cells now (Python 3.14's terminate_workers() does the same)
+            for process in list(self._pool._processes.values()):
+                process.terminate()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -82,7 +96,7 @@ class RayExecutor:
     def submit(self, work, run_dir: str, cell: Cell) -> cf.Future:
         return self._remote.remote(work, run_dir, cell).future()
 
-    def shutdown(self) -> None:
+    def shutdown(self, interrupted: bool = False) -> None:
         self._ray.shutdown()
 
 
@@ -110,6 +124,7 @@ def run_cells(work: Callable[[Path, Cell], dict], cells: Sequence[Cell], run_dir
         return done
     executor = make_executor(executor_kind, workers, address)
     running: dict[cf.Future, Cell] = {}
+    interrupted = False
     try:
         while pending or running:
             ready = [c for c in pending if c.depends_on is None or c.depends_on in done]
@@ -125,7 +140,10 @@ def run_cells(work: Callable[[Path, Cell], dict], cells: Sequence[Cell], run_dir
                 done[cell.key] = future.result()
                 bar.set_postfix_str(f"{describe(cell)}: {done[cell.key].get('status')}")
                 bar.update(1)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
-        executor.shutdown()
+        executor.shutdown(interrupted)
         bar.close()
     return done

@@ -3,7 +3,8 @@
 Each verb module (``cheetah_jax.cli.<verb>``) provides ``add_arguments(parser)`` and ``main(args) -> int`` and is
 imported only when its verb runs, so ``cheetah-jax verify`` never loads PyTorch. Library modules hold no
 argparse. Config errors (unknown keys, wrong types, impossible values, missing files) print one line and exit
-with code 2. JAX's persistent compilation cache is on for every verb (:mod:`cheetah_jax.compilation`).
+with code 2; Ctrl-C (SIGINT) prints one line, ``interrupted: resume with ...`` for a verb that can resume, and
+exits with code 130. JAX's persistent compilation cache is on for every verb (:mod:`cheetah_jax.compilation`).
 """
 
 from __future__ import annotations
@@ -56,6 +57,6 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # a verb that can be resumed raises it again with how (see run, train)
+        print(f"interrupted: {exc}" if str(exc) else "interrupted", file=sys.stderr)
         return 130

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 from pathlib import Path
 
 from cheetah_jax.config import ConfigError, config_to_dict, load_toml
@@ -45,6 +46,10 @@ def main(args: argparse.Namespace) -> int:
         write_json(run_dir / "config.json", resolved)
     write_json(run_dir / "provenance.json", provenance())
     print(f"run directory: {run_dir}", flush=True)
-    status = module.run(cfg, run_dir)
+    try:
+        status = module.run(cfg, run_dir)
+    except KeyboardInterrupt:
+        again = shlex.join(["cheetah-jax", "run", str(args.config), "--resume", str(run_dir)])
+        raise KeyboardInterrupt(f"resume with {again}") from None
     print(f"report: {run_dir / module.REPORT_FILE}")
     return status

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 
 from cheetah_jax.cli.arguments import add_overrides
 
@@ -15,7 +16,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from cheetah_jax.rl.train import load_train_config, train
     cfg = load_train_config(args.config, args.overrides)
-    progress = train(cfg)
+    try:
+        progress = train(cfg)
+    except KeyboardInterrupt:
+        again = shlex.join(["cheetah-jax", "train", args.config, *(w for item in args.overrides for w in ("--set", item))])
+        raise KeyboardInterrupt(f"resume with {again} (it continues from the last checkpoint in {cfg.run_dir})") \
+            from None
     last = progress["evaluations"][-1]
     print(f"{cfg.run_dir}: {last['timesteps']} steps, eval return {last['mean_return']:.1f} "
           f"+- {last['std_return']:.1f}, forward speed {last['mean_forward_speed']:.2f} m/s")

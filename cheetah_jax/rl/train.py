@@ -4,10 +4,18 @@ Read top to bottom: the typed config, then :func:`train`, which
   1. builds the vectorised Brax env (``BraxVecEnv`` -> ``VecMonitor`` -> ``VecNormalize``),
   2. resumes from the run directory's checkpoint if there is one, else creates the model and, for a
      warm start, behaviour-clones it on the demonstrations (``cheetah_jax.rl.bc``),
-  3. learns, evaluating the deterministic policy every ``eval_every`` steps and checkpointing every
-     ``checkpoint_every`` steps (``policy.zip`` + ``policy.pkl`` (VecNormalize) + ``progress.json``,
-     each written atomically; SAC also ``replay_buffer.pkl``), with TensorBoard logs under
-     ``tensorboard/``.
+  3. learns, evaluating the deterministic policy every ``eval_every`` steps and checkpointing at the first
+     rollout boundary after every ``checkpoint_every`` steps, with TensorBoard logs under ``tensorboard/``.
+
+A checkpoint is one file, ``checkpoint.pkl``, written atomically: the model, the VecNormalize statistics, SAC's
+replay buffer, the progress, and what SB3's own files leave out: the torch, NumPy, Python and action-space RNG
+states, the Brax envs' states and key, the last observations and episode starts, VecNormalize's running returns
+and VecMonitor's episode counters. It is taken only between rollouts (after an update, before the next rollout),
+so a run killed at any moment and resumed continues from its last checkpoint bit for bit as the uninterrupted
+run does (tests/test_interruption.py checks the evaluations). After it, the published copies ``policy.zip``,
+``policy.pkl`` (VecNormalize) and ``progress.json`` are written, each atomically, for readers. A run directory
+from before ``checkpoint.pkl`` is resumed from those published files (SAC also ``replay_buffer.pkl``), with fresh
+RNG and env states.
 Warm and scratch runs share every hyperparameter; only ``warmstart.enabled`` differs.
 """
 
@@ -19,10 +27,12 @@ import io
 import json
 import logging
 import pickle
+import random
 import time
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
@@ -40,6 +50,7 @@ log = logging.getLogger(__name__)
 
 ALGORITHMS = {"ppo": PPO, "sac": SAC}
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
+CHECKPOINT_FILE = "checkpoint.pkl"
 
 
 # ------------------------------------------------------------------------------------------------ config
@@ -173,31 +184,71 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
 
 
 # ------------------------------------------------------------------------------------------------ checkpoints
-def save_checkpoint(run_dir: Path, model: PPO | SAC, env: VecNormalize, progress: dict) -> None:
+def _loop_state(model: PPO | SAC, env: VecNormalize) -> dict:
+    """What a rollout boundary holds beyond SB3's model file: RNG states, env states, last observations."""
+    monitor, brax = env.venv, env.unwrapped
+    return {"torch_rng": th.get_rng_state(), "numpy_rng": np.random.get_state(), "python_rng": random.getstate(),
+            "action_space_rng": model.action_space.np_random.bit_generator.state,
+            "last_obs": model._last_obs, "last_episode_starts": model._last_episode_starts,
+            "last_original_obs": model._last_original_obs, "returns": env.returns,
+            "monitor": (monitor.episode_returns, monitor.episode_lengths, monitor.episode_count),
+            "brax": (brax._state, brax._key, brax.episode_steps)}
+
+
+def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> None:
+    monitor, brax = env.venv, env.unwrapped
+    th.set_rng_state(state["torch_rng"])
+    np.random.set_state(state["numpy_rng"])
+    random.setstate(state["python_rng"])
+    model.action_space.np_random.bit_generator.state = state["action_space_rng"]
+    model._last_obs, model._last_episode_starts = state["last_obs"], state["last_episode_starts"]
+    model._last_original_obs, env.returns = state["last_original_obs"], state["returns"]
+    monitor.episode_returns, monitor.episode_lengths, monitor.episode_count = state["monitor"]
+    brax._state, brax._key, brax.episode_steps = state["brax"]
+
+
+def _model_bytes(model: PPO | SAC) -> bytes:
     buffer = io.BytesIO()
     model.save(buffer)
-    atomic_write_bytes(run_dir / POLICY_FILE, buffer.getvalue())
-    atomic_write_bytes(run_dir / STATS_FILE, pickle.dumps(env))
-    if isinstance(model, SAC):
-        buffer = io.BytesIO()
-        pickle.dump(model.replay_buffer, buffer)
-        atomic_write_bytes(run_dir / BUFFER_FILE, buffer.getvalue())
-    write_json(run_dir / PROGRESS_FILE, {**progress, "timesteps": int(model.num_timesteps)})
+    return buffer.getvalue()
+
+
+def save_checkpoint(run_dir: Path, model: PPO | SAC, env: VecNormalize, progress: dict) -> None:
+    """Write ``checkpoint.pkl`` (everything a bit-exact resume needs, one atomic file), then the published copies."""
+    progress = {**progress, "timesteps": int(model.num_timesteps)}
+    policy, stats = _model_bytes(model), pickle.dumps(env)
+    checkpoint = {"policy": policy, "stats": stats, "progress": progress, "loop": _loop_state(model, env),
+                  "replay_buffer": model.replay_buffer if isinstance(model, SAC) else None}
+    atomic_write_bytes(run_dir / CHECKPOINT_FILE, pickle.dumps(checkpoint))
+    atomic_write_bytes(run_dir / POLICY_FILE, policy)
+    atomic_write_bytes(run_dir / STATS_FILE, stats)
+    write_json(run_dir / PROGRESS_FILE, progress)
 
 
 def load_checkpoint(cfg: TrainConfig, venv: VecMonitor, tensorboard_dir: Path):
+    """The model, env and progress of ``cfg.run_dir``'s last checkpoint, with its loop state restored."""
     run_dir = cfg.run_dir
-    env = VecNormalize.load(str(run_dir / STATS_FILE), venv)
-    model = ALGORITHMS[cfg.run.algo].load(run_dir / POLICY_FILE, env=env, device="cpu",
+    if not (run_dir / CHECKPOINT_FILE).is_file():  # a run from before checkpoint.pkl: its published files
+        checkpoint = {"policy": (run_dir / POLICY_FILE).read_bytes(), "stats": (run_dir / STATS_FILE).read_bytes(),
+                      "progress": json.loads((run_dir / PROGRESS_FILE).read_text()), "loop": None,
+                      "replay_buffer": pickle.loads((run_dir / BUFFER_FILE).read_bytes())
+                      if (run_dir / BUFFER_FILE).is_file() else None}
+    else:
+        checkpoint = pickle.loads((run_dir / CHECKPOINT_FILE).read_bytes())
+    env = pickle.loads(checkpoint["stats"])
+    env.set_venv(venv)
+    model = ALGORITHMS[cfg.run.algo].load(io.BytesIO(checkpoint["policy"]), env=env, device="cpu",
                                          tensorboard_log=str(tensorboard_dir))
-    if isinstance(model, SAC):
-        model.load_replay_buffer(run_dir / BUFFER_FILE)
-    progress = json.loads((run_dir / PROGRESS_FILE).read_text())
-    return model, env, progress
+    if checkpoint["replay_buffer"] is not None:
+        model.replay_buffer = checkpoint["replay_buffer"]
+    if checkpoint["loop"] is not None:
+        _restore_loop_state(model, env, checkpoint["loop"])
+    return model, env, checkpoint["progress"]
 
 
 class EvalAndCheckpoint(BaseCallback):
-    """Every ``eval_every`` steps: evaluate and log; every ``checkpoint_every`` steps: checkpoint; tqdm bar."""
+    """Every ``eval_every`` steps: evaluate and log; at the first rollout start after every ``checkpoint_every``
+    steps: checkpoint (between rollouts, so that a resume is exact); a tqdm bar."""
 
     def __init__(self, cfg: TrainConfig, env: VecNormalize, progress: dict):
         super().__init__()
@@ -226,25 +277,29 @@ class EvalAndCheckpoint(BaseCallback):
 
     def _on_training_start(self) -> None:
         self.started = time.perf_counter()
+        self.checkpointed = self.model.num_timesteps
         self.bar = tqdm(total=self.cfg.run.total_timesteps, initial=self.model.num_timesteps, unit="step",
                         desc=self.cfg.run_dir.name, mininterval=10)
         if not self.progress["evaluations"]:
             self.evaluate()
+
+    def _on_rollout_start(self) -> None:
+        steps, every = self.model.num_timesteps, self.cfg.run.checkpoint_every
+        if steps // every != self.checkpointed // every:
+            self.checkpoint()
+            self.checkpointed = steps
 
     def _on_step(self) -> bool:
         steps, n = self.model.num_timesteps, self.training_env.num_envs
         self.bar.update(n)
         if steps // self.cfg.run.eval_every != (steps - n) // self.cfg.run.eval_every:
             self.evaluate()
-        if steps // self.cfg.run.checkpoint_every != (steps - n) // self.cfg.run.checkpoint_every:
-            self.checkpoint()
         return True
 
     def _on_training_end(self) -> None:
         if self.progress["evaluations"][-1]["timesteps"] != self.model.num_timesteps:
             self.evaluate()
         self.checkpoint()
-        self.bar.close()
 
 
 # ------------------------------------------------------------------------------------------------ train
@@ -264,7 +319,7 @@ def train(cfg: TrainConfig) -> dict:
     venv = VecMonitor(BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps))
     tensorboard_dir = run_dir / "tensorboard"
 
-    if (run_dir / PROGRESS_FILE).is_file():
+    if (run_dir / CHECKPOINT_FILE).is_file() or (run_dir / PROGRESS_FILE).is_file():
         model, env, progress = load_checkpoint(cfg, venv, tensorboard_dir)
         if _without_budget(progress["config"]) != _without_budget(config_to_dict(cfg)):
             raise ConfigError(f"{run_dir} holds a run with another config: use another run.name or delete it")
@@ -285,7 +340,11 @@ def train(cfg: TrainConfig) -> dict:
 
     remaining = cfg.run.total_timesteps - model.num_timesteps
     if remaining > 0:
-        model.learn(remaining, callback=EvalAndCheckpoint(cfg, env, progress), reset_num_timesteps=False,
-                    tb_log_name="run")
+        callback = EvalAndCheckpoint(cfg, env, progress)
+        try:
+            model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="run")
+        finally:  # closed here, so an interrupted run's bar ends before the line that says how to resume
+            if callback.bar is not None:
+                callback.bar.close()
     env.close()
     return progress
