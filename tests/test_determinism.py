@@ -1,0 +1,49 @@
+"""The same config and seed give the same plan to the last bit, for every solver whose algorithm is deterministic.
+
+Each solver plans the tiny task twice, in two fresh ``cheetah-jax plan`` processes (so nothing is shared but the
+config: not a compiled function, not a hash seed), and the two plan files' variables must be equal exactly.
+SCIP and Bonmin are left out: their searches are deterministic only when they end before the time limit, which
+these tests cannot promise on a shared machine. ``tests/test_relaxed.py::test_same_seed_gives_identical_plan``
+checks the relaxed search within one process.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cheetah_jax.plan import load_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SOLVERS = {
+    "relaxed": [],
+    "ipopt": ["solver.relaxed.starts=2", "task.distance=0.1"],  # a task its two starts solve
+    "fixed_schedule": ["solver.fixed_schedule.schedule='DD'"],
+    "enumerate": ["solver.enumerate.workers=2"],  # sequences finish in any order; the answer must not depend on it
+}
+
+
+def plan_variables(out: Path, solver: str):
+    """The status and variables (a ``Variables`` of arrays, or None) of one ``cheetah-jax plan`` process."""
+    overrides = [arg for item in ["solver.seed=3", "solver.time_limit=120", *SOLVERS[solver]] for arg in ("--set", item)]
+    done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / "tiny.toml"),
+                           "--solver", solver, "--out", str(out), *overrides], capture_output=True, text=True,
+                          env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    plan = load_plan(out / "plan.json")
+    return plan.status, plan.variables
+
+
+@pytest.mark.parametrize("solver", sorted(SOLVERS))
+def test_same_config_and_seed_give_the_same_plan_to_the_last_bit(tmp_path, solver):
+    status, first = plan_variables(tmp_path / "first", solver)
+    again, second = plan_variables(tmp_path / "second", solver)
+    assert status == again and first is not None and second is not None  # `plan` exits 1 without a plan
+    for name, a, b in zip(first._fields, first, second):
+        np.testing.assert_array_equal(np.asarray(a, float), np.asarray(b, float), err_msg=name)
