@@ -27,7 +27,8 @@ from cheetah_jax.io import atomic_write_text, provenance, write_json
 
 SOLVERS = ["relaxed", "ipopt", "scip", "bonmin", "enumerate", "fixed_schedule"]
 #: Per-solver settings of this benchmark: one process at a time on a shared machine, a schedule for fixed_schedule.
-SOLVER_SETTINGS = {"enumerate": ["solver.enumerate.workers=1"], "fixed_schedule": ["solver.fixed_schedule.schedule='D.DD'"]}
+SOLVER_SETTINGS = {"enumerate": ["solver.enumerate.workers=1"],
+                   "fixed_schedule": ["solver.fixed_schedule.schedule='D.DD'"]}
 BEGIN, END = "<!-- time_limits: begin -->", "<!-- time_limits: end -->"
 
 

@@ -31,7 +31,8 @@ SOLVERS = {
 
 def plan_variables(out: Path, solver: str):
     """The status and variables (a ``Variables`` of arrays, or None) of one ``cheetah-jax plan`` process."""
-    overrides = [arg for item in ["solver.seed=3", "solver.time_limit=120", *SOLVERS[solver]] for arg in ("--set", item)]
+    settings = ["solver.seed=3", "solver.time_limit=120", *SOLVERS[solver]]
+    overrides = [arg for item in settings for arg in ("--set", item)]
     done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / "tiny.toml"),
                            "--solver", solver, "--out", str(out), *overrides], capture_output=True, text=True,
                           env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)

@@ -19,7 +19,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         progress = train(cfg)
     except KeyboardInterrupt:
-        again = shlex.join(["cheetah-jax", "train", args.config, *(w for item in args.overrides for w in ("--set", item))])
+        overrides = [word for item in args.overrides for word in ("--set", item)]
+        again = shlex.join(["cheetah-jax", "train", args.config, *overrides])
         raise KeyboardInterrupt(f"resume with {again} (it continues from the last checkpoint in {cfg.run_dir})") \
             from None
     last = progress["evaluations"][-1]

@@ -10,8 +10,8 @@ re-checked by the verifier. The best verified plan is exact over the discrete ch
 over the continuous ones (Ipopt is a local method on a nonconvex program), which the ``guarantee`` says.
 No sequence is skipped silently: every one has a row in ``details["table"]``, including those the time limit cut.
 ``solver.time_limit`` bounds the whole solve: no sequence starts after the deadline, and each Ipopt call's
-``max_wall_time`` is ``max_seconds`` or the time left, whichever is less (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`),
-so the solve ends within the limit plus :func:`~cheetah_jax.solvers.nlp.deadline_slack` and the pool's shutdown;
+``max_wall_time`` is ``max_seconds`` or the time left, whichever is less
+(:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus :func:`~cheetah_jax.solvers.nlp.deadline_slack` and the pool's shutdown;
 a solve the limit cut says ``time_limit`` (best plan so far) or ``no_solution`` with a message naming the limit.
 Sequences run in parallel processes; each gets the (picklable) problem and builds its NLP once.
 """

@@ -8,8 +8,9 @@ every candidate checked by the verifier. The best verified candidate wins. Start
 under ``solver.time_limit``: each Ipopt call gets the time left as its ``max_wall_time``
 (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus
 :func:`~cheetah_jax.solvers.nlp.deadline_slack`, and a solve the limit cut says ``time_limit`` (with the best plan
-certified by then) or ``no_solution`` with a message naming the limit. The relaxed planner's optional complementarity term is not in
-this NLP, so the comparison is like for like only with ``solver.relaxed.complementarity = 0`` (the default).
+certified by then) or ``no_solution`` with a message naming the limit. The relaxed planner's optional
+complementarity term is not in this NLP, so the comparison is like for like only with
+``solver.relaxed.complementarity = 0`` (the default).
 """
 
 from __future__ import annotations

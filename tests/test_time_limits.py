@@ -1,0 +1,42 @@
+"""Solvers keep ``solver.time_limit`` (+ 10 % + 5 s) on a task they cannot finish, and say that the limit was hit.
+
+The measured table for every solver is ``benchmarks/time_limits.py`` (results/reliability/); this is its fast slice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import pytest
+
+from cheetah_jax.config import load_toml, plan_config_from_dict
+from cheetah_jax.solvers.nlp import DeadlineIpopt
+from cheetah_jax.solvers.run import run_solver
+from conftest import CONFIGS
+
+LIMIT = 3.0
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "scip", "bonmin", "enumerate"])
+def test_a_solver_stops_at_its_time_limit_and_says_so(solver):
+    cfg = plan_config_from_dict(load_toml(CONFIGS / "translate.toml"))  # 4 phases x 10 knots: minutes of work
+    options = dataclasses.replace(cfg.solver, name=solver, time_limit=LIMIT,
+                                  enumerate=dataclasses.replace(cfg.solver.enumerate, workers=1))
+    started = time.perf_counter()
+    plan = run_solver(dataclasses.replace(cfg, solver=options))
+    assert time.perf_counter() - started <= 1.1 * LIMIT + 5
+    assert plan.status in ("time_limit", "no_solution")
+    assert "limit" in plan.solver.message
+
+
+def test_deadline_ipopt_caps_each_call_by_the_time_left_and_rebuilds_at_most_once_per_slack():
+    built = []
+    ipopt = DeadlineIpopt(lambda wall: built.append(wall) or len(built), deadline=time.time() + 10, slack=0.2, cap=4)
+    assert ipopt.solver() == 1 and built == [4]  # the cap is below the time left
+    assert ipopt.solver() == 1 and ipopt.capped() is False  # reused
+    ipopt.deadline = time.time() + 2  # as if 8 s had passed
+    assert ipopt.capped() and ipopt.solver() == 2 and 1.9 < built[-1] <= 2
+    assert ipopt.solver() == 2  # within the slack: reused
+    ipopt.deadline = time.time() - 0.1
+    assert ipopt.solver() is None
