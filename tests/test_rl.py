@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl import bc
-from cheetah_jax.rl.evaluate import load_policy, make_env, render_rollout, run_episodes
+from cheetah_jax.rl.evaluate import evaluate_policy, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
 from cheetah_jax.rl.vecenv import BraxVecEnv, enable_compilation_cache
 
@@ -129,7 +129,10 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
     mujoco = run_episodes(model, make_env("mujoco", 2, max_episode_steps=50), stats, seed=7)
     assert mujoco["lengths"] == [50, 50] and np.isfinite(mujoco["mean_return"])
     if algo == "ppo":
-        render_rollout(model, stats, tmp_path / "rollout.html", seed=7, max_episode_steps=5)
+        for out in ("rollout.html", "rollout.gif"):
+            results = evaluate_policy(run_dir / POLICY_FILE, 1, seed=7, simulators=("mujoco",), max_episode_steps=5,
+                                      render_to=tmp_path / out)
+            assert list(results) == ["mujoco"] and (tmp_path / out).stat().st_size > 0
         assert "<html" in (tmp_path / "rollout.html").read_text()
 
 

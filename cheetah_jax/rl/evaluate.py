@@ -1,4 +1,4 @@
-"""Evaluate a trained policy: one episode per environment, in Brax or in Gymnasium's MuJoCo ``HalfCheetah-v5``.
+"""Evaluate a trained policy: one episode per environment, in a Brax half-cheetah or in Gymnasium's MuJoCo ``HalfCheetah-v5``.
 
 A policy file is an SB3 ``.zip`` with its ``VecNormalize`` statistics next to it (same name, ``.pkl``).
 The policy acts on normalised observations ``clip((s - mu) / sqrt(var + eps))`` with the frozen
@@ -9,12 +9,13 @@ in both simulators). With ``deterministic=True`` and a fixed seed the result is 
 
 from __future__ import annotations
 
-import io
 import json
 import pickle
+import sys
+import time
 import zipfile
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import gymnasium as gym
 import jax
@@ -22,10 +23,12 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from tqdm import tqdm
 
+from cheetah_jax import render
 from cheetah_jax.config import ConfigError
-from cheetah_jax.io import atomic_write_bytes, atomic_write_text
-from cheetah_jax.rl.vecenv import BraxVecEnv
+from cheetah_jax.io import atomic_write_text
+from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
 
 SIMULATORS = ("brax", "mujoco")
 MUJOCO_ENV_ID = "HalfCheetah-v5"
@@ -38,23 +41,29 @@ def run_episodes(
     seed: int,
     deterministic: bool = True,
     on_step: Callable[[VecEnv], None] | None = None,
+    progress: str | None = None,
 ) -> dict:
-    """Run one episode in every env of ``venv``; returns per-episode returns, lengths and forward speeds."""
+    """Run one episode in every env of ``venv``; returns per-episode returns, lengths and forward speeds.
+
+    ``progress``: if given, a tqdm bar with this label counts the steps on stderr.
+    """
     venv.seed(seed)
     obs = venv.reset()
     n = venv.num_envs
     returns, speed_sums, lengths = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
     active = np.ones(n, dtype=bool)
-    while active.any():
-        policy_obs = stats.normalize_obs(obs) if stats is not None else obs
-        actions, _ = model.predict(policy_obs, deterministic=deterministic)
-        obs, rewards, dones, infos = venv.step(actions)
-        returns += np.where(active, rewards, 0.0)
-        speed_sums += np.where(active, [info["x_velocity"] for info in infos], 0.0)
-        lengths += active
-        if on_step is not None:
-            on_step(venv)
-        active &= ~dones
+    with tqdm(desc=progress, unit="step", disable=progress is None, mininterval=2, leave=True) as bar:
+        while active.any():
+            policy_obs = stats.normalize_obs(obs) if stats is not None else obs
+            actions, _ = model.predict(policy_obs, deterministic=deterministic)
+            obs, rewards, dones, infos = venv.step(actions)
+            returns += np.where(active, rewards, 0.0)
+            speed_sums += np.where(active, [info["x_velocity"] for info in infos], 0.0)
+            lengths += active
+            if on_step is not None:
+                on_step(venv)
+            active &= ~dones
+            bar.update()
     speeds = speed_sums / lengths
     return {
         "returns": returns.tolist(),
@@ -89,37 +98,67 @@ def load_policy(path: str | Path) -> tuple[BaseAlgorithm, VecNormalize | None]:
     return model, stats
 
 
-def make_env(simulator: str, episodes: int, max_episode_steps: int = 1000) -> VecEnv:
-    """``episodes`` parallel envs of the Brax half-cheetah or MuJoCo's ``HalfCheetah-v5``."""
+def make_env(simulator: str, episodes: int, max_episode_steps: int = 1000, env_name: str = ENV_NAME) -> VecEnv:
+    """``episodes`` parallel envs: the Brax environment ``env_name`` or MuJoCo's ``HalfCheetah-v5``."""
     if simulator == "brax":
-        return BraxVecEnv(episodes, max_episode_steps=max_episode_steps)
+        return BraxVecEnv(episodes, max_episode_steps=max_episode_steps, env_name=env_name)
     if simulator == "mujoco":
         return DummyVecEnv([lambda: gym.make(MUJOCO_ENV_ID, max_episode_steps=max_episode_steps)] * episodes)
     raise ConfigError(f"simulator '{simulator}' is unknown: choose one of {list(SIMULATORS)}")
 
 
-def render_rollout(model: BaseAlgorithm, stats: VecNormalize | None, out: str | Path, seed: int,
-                   max_episode_steps: int = 1000) -> dict:
-    """Roll out one Brax episode and write it as brax's HTML viewer (``.html``) or an animated ``.gif``."""
+def write_render(out: str | Path, venv: BraxVecEnv, states: list) -> None:
+    """Write the first env's trajectory (``states``: batched pipeline states, one per step) as ``.html`` or ``.gif``.
+
+    ``.html`` is brax's viewer; ``.gif`` shows every second step on an endless floor with distance markers
+    (:mod:`cheetah_jax.render`).
+    """
     out = Path(out)
-    if out.suffix not in (".html", ".gif"):
-        raise ConfigError(f"--render '{out}' must end in .html or .gif")
-    venv = BraxVecEnv(1, max_episode_steps=max_episode_steps)
-    states = []
-    result = run_episodes(model, venv, stats, seed,
-                          on_step=lambda env: states.append(jax.tree.map(lambda x: x[0], env.state.pipeline_state)))
     if out.suffix == ".html":
         from brax.io import html
 
-        atomic_write_text(out, html.render(venv.env.sys, states))
+        atomic_write_text(out, html.render(venv.env.sys, [jax.tree.map(lambda x: x[0], s) for s in states]))
+    elif out.suffix == ".gif":
+        qpos = np.stack([np.asarray(s.q)[0] for s in states[::2]])
+        frames = render.render_frames(venv.env.sys.mj_model, qpos, dt=2 * float(venv.env.dt))
+        render.write_gif(out, frames, frame_duration_s=2 * float(venv.env.dt))
     else:
-        from brax.io import image
-        from PIL import Image
+        raise ConfigError(f"--render '{out}' must end in .html or .gif")
 
-        frames = [Image.fromarray(frame) for frame in
-                  image.render_array(venv.env.sys, states[::2], height=240, width=320, camera="track")]
-        buffer = io.BytesIO()
-        frames[0].save(buffer, format="GIF", save_all=True, append_images=frames[1:],
-                       duration=round(1000 * 2 * float(venv.env.dt)), loop=0)
-        atomic_write_bytes(out, buffer.getvalue())
-    return result
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def evaluate_policy(policy: str | Path, episodes: int, seed: int = 0, simulators: Sequence[str] = SIMULATORS,
+                    max_episode_steps: int = 1000, env_name: str = ENV_NAME,
+                    render_to: str | Path | None = None) -> dict:
+    """Evaluate the policy file in each simulator (``episodes`` parallel episodes each); returns results by simulator.
+
+    With ``render_to`` the first Brax episode is also drawn to that file (Brax is run for it if it is not among
+    ``simulators``). Progress (one line per phase, a step counter per simulator) goes to stderr.
+    """
+    if episodes < 1:
+        raise ConfigError(f"--episodes {episodes} is impossible: it must be >= 1")
+    if render_to is not None and Path(render_to).suffix not in (".html", ".gif"):
+        raise ConfigError(f"--render '{render_to}' must end in .html or .gif")
+    started = time.perf_counter()
+    model, stats = load_policy(policy)
+    results = {}
+    runs = list(simulators) + (["brax"] if render_to is not None and "brax" not in simulators else [])
+    for simulator in runs:
+        n = episodes if simulator in simulators else 1
+        label = f"brax {env_name}" if simulator == "brax" else MUJOCO_ENV_ID
+        _say(f"[{time.perf_counter() - started:5.1f} s] {label}: {n} episodes of {max_episode_steps} steps"
+             + (" (the first step compiles; later runs read ~/.cache/cheetah_jax)" if simulator == "brax" else ""))
+        venv = make_env(simulator, n, max_episode_steps, env_name)
+        states: list = []
+        record = (lambda env: states.append(env.state.pipeline_state)) if simulator == "brax" and render_to else None
+        result = run_episodes(model, venv, stats, seed, on_step=record, progress=label)
+        if simulator in simulators:
+            results[simulator] = result
+        if states:
+            _say(f"[{time.perf_counter() - started:5.1f} s] rendering episode 0 to {render_to}")
+            write_render(render_to, venv, states)
+    _say(f"[{time.perf_counter() - started:5.1f} s] done")
+    return results

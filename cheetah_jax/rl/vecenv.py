@@ -10,8 +10,9 @@ instead of treating it as terminal).
 Brax's own ``AutoResetWrapper`` does not fit: it restarts every slot from one stored initial state and
 overwrites the terminal observation. Here each finished slot gets a *fresh* random reset: the key is
 split once per reset call and once more per slot, ``s_i <- reset(k_i)`` where done, ``s_i`` otherwise.
-Resets are a separate jitted call made only on the (rare) steps where some episode ends, so an
-ordinary step costs one vmapped Brax step plus the host transfer of observations and rewards.
+Resets are separate jitted calls made only on the (rare) steps where some episode ends (a reset of every slot,
+the same compiled program as ``reset()``, then a cheap select), so an ordinary step costs one vmapped Brax step
+plus the host transfer of observations and rewards.
 
 Seeding: ``BraxVecEnv(seed=s)`` or ``venv.seed(s)`` followed by ``reset()`` start the key chain at
 ``PRNGKey(s)``; the same seed and actions give the same trajectories.
@@ -31,7 +32,6 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 ENV_NAME = "halfcheetah"
-BACKEND = "generalized"
 MAX_EPISODE_STEPS = 1000
 
 
@@ -41,9 +41,15 @@ def enable_compilation_cache(path: str | Path = Path.home() / ".cache" / "cheeta
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
-def make_brax_env(env_name: str = ENV_NAME, backend: str = BACKEND) -> envs.Env:
-    """The raw Brax environment (no wrappers: episode length and resets are handled by ``BraxVecEnv``)."""
-    return envs.get_environment(env_name, backend=backend)
+def make_brax_env(env_name: str = ENV_NAME, backend: str | None = None, **env_kwargs) -> envs.Env:
+    """The raw registered Brax environment ``env_name`` (no wrappers: ``BraxVecEnv`` handles episode length and
+    resets) on ``backend``, or on the environment's own default backend (``generalized`` for ``halfcheetah``);
+    ``env_kwargs`` go to its constructor (e.g. ``iterations`` of ``halfcheetah_v5``)."""
+    try:
+        return envs.get_environment(env_name, **({} if backend is None else {"backend": backend}), **env_kwargs)
+    except KeyError:
+        raise ValueError(f"Brax environment '{env_name}' is not registered (import cheetah_jax.rl registers "
+                         f"halfcheetah_v5)") from None
 
 
 def _select_where(done: jax.Array, new: Any, old: Any) -> Any:
@@ -64,30 +70,31 @@ class BraxVecEnv(VecEnv):
         seed: int = 0,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         env_name: str = ENV_NAME,
-        backend: str = BACKEND,
+        backend: str | None = None,
+        env_kwargs: dict | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        self.env = make_brax_env(env_name, backend)
+        self.env = make_brax_env(env_name, backend, **(env_kwargs or {}))
         self.max_episode_steps = max_episode_steps
         self.render_mode = None
         self.num_envs = num_envs  # get_attr in VecEnv.__init__ needs it
-        observation_space = spaces.Box(-np.inf, np.inf, (self.env.observation_size,), np.float32)
-        action_space = spaces.Box(-1.0, 1.0, (self.env.action_size,), np.float32)
-        super().__init__(num_envs, observation_space, action_space)
 
         def reset(keys):
             return jax.vmap(self.env.reset)(keys)
 
-        def reset_where(state, done, keys):
-            return _select_where(done, reset(keys), state)
-
         self._reset = jax.jit(reset)
-        self._reset_where = jax.jit(reset_where)
+        self._select_where = jax.jit(_select_where)
         self._step = jax.jit(jax.vmap(self.env.step))
         self._key = jax.random.PRNGKey(seed)
+        # Shapes by tracing, not by running: brax's ``env.observation_size`` runs reset op by op (~10 s).
+        observation_size = jax.eval_shape(self._reset, self._next_keys()).obs.shape[-1]
+        self._key = jax.random.PRNGKey(seed)
+        observation_space = spaces.Box(-np.inf, np.inf, (observation_size,), np.float32)
+        action_space = spaces.Box(-1.0, 1.0, (self.env.action_size,), np.float32)
+        super().__init__(num_envs, observation_space, action_space)
         self._state = None
         self._actions = None
         self.episode_steps = np.zeros(num_envs, dtype=np.int64)
@@ -131,7 +138,7 @@ class BraxVecEnv(VecEnv):
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = True
-            self._state = self._reset_where(self._state, jnp.asarray(dones), self._next_keys())
+            self._state = self._select_where(jnp.asarray(dones), self._reset(self._next_keys()), self._state)
             obs = np.array(self._state.obs, dtype=np.float32)
             self.episode_steps[dones] = 0
         return obs, rewards, dones, infos
@@ -161,7 +168,8 @@ class BraxGymEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, max_episode_steps: int = MAX_EPISODE_STEPS, env_name: str = ENV_NAME, backend: str = BACKEND):
+    def __init__(self, max_episode_steps: int = MAX_EPISODE_STEPS, env_name: str = ENV_NAME,
+                 backend: str | None = None):
         self._venv = BraxVecEnv(1, max_episode_steps=max_episode_steps, env_name=env_name, backend=backend)
         self.observation_space = self._venv.observation_space
         self.action_space = self._venv.action_space
