@@ -27,6 +27,7 @@ GYMNASIUM_XML = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" /
 BACKEND = "mjx"  # generalized goes NaN under trained policies on this model (results/envs/README.md)
 SOLVER_ITERATIONS = 100  # MuJoCo's defaults, as HalfCheetah-v5 runs them
 SOLVER_LS_ITERATIONS = 50
+BRAX_ENVS = ("halfcheetah", ENV_NAME)  # the stock model and this one
 BACKENDS = ("mjx", "generalized")  # the two that model the joint springs (spring/positional collapse the legs)
 
 

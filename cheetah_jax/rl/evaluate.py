@@ -107,23 +107,34 @@ def make_env(simulator: str, episodes: int, max_episode_steps: int = 1000, env_n
     raise ConfigError(f"simulator '{simulator}' is unknown: choose one of {list(SIMULATORS)}")
 
 
-def write_render(out: str | Path, venv: BraxVecEnv, states: list) -> None:
-    """Write the first env's trajectory (``states``: batched pipeline states, one per step) as ``.html`` or ``.gif``.
+class Recorder:
+    """``on_step`` callback of :func:`run_episodes` that keeps env 0 of a ``BraxVecEnv`` and writes it to ``out``.
 
-    ``.html`` is brax's viewer; ``.gif`` shows every second step on an endless floor with distance markers
-    (:mod:`cheetah_jax.render`).
+    ``.html``: brax's viewer, from the full pipeline states; ``.gif``: every second step drawn on an endless floor
+    with distance markers (:mod:`cheetah_jax.render`), from ``qpos`` alone.
     """
-    out = Path(out)
-    if out.suffix == ".html":
-        from brax.io import html
 
-        atomic_write_text(out, html.render(venv.env.sys, [jax.tree.map(lambda x: x[0], s) for s in states]))
-    elif out.suffix == ".gif":
-        qpos = np.stack([np.asarray(s.q)[0] for s in states[::2]])
-        frames = render.render_frames(venv.env.sys.mj_model, qpos, dt=2 * float(venv.env.dt))
-        render.write_gif(out, frames, frame_duration_s=2 * float(venv.env.dt))
-    else:
-        raise ConfigError(f"--render '{out}' must end in .html or .gif")
+    def __init__(self, out: str | Path):
+        self.out = Path(out)
+        if self.out.suffix not in (".html", ".gif"):
+            raise ConfigError(f"--render '{out}' must end in .html or .gif")
+        self.frames: list = []
+        self.venv: BraxVecEnv | None = None
+
+    def __call__(self, venv: BraxVecEnv) -> None:
+        self.venv = venv
+        state = venv.state.pipeline_state
+        self.frames.append(state if self.out.suffix == ".html" else np.asarray(state.q)[0])
+
+    def write(self) -> None:
+        env = self.venv.env
+        if self.out.suffix == ".html":
+            from brax.io import html
+
+            atomic_write_text(self.out, html.render(env.sys, [jax.tree.map(lambda x: x[0], s) for s in self.frames]))
+        else:
+            dt = 2 * float(env.dt)
+            render.write_gif(self.out, render.render_frames(env.sys.mj_model, np.stack(self.frames[::2]), dt), dt)
 
 
 def _say(message: str) -> None:
@@ -140,8 +151,7 @@ def evaluate_policy(policy: str | Path, episodes: int, seed: int = 0, simulators
     """
     if episodes < 1:
         raise ConfigError(f"--episodes {episodes} is impossible: it must be >= 1")
-    if render_to is not None and Path(render_to).suffix not in (".html", ".gif"):
-        raise ConfigError(f"--render '{render_to}' must end in .html or .gif")
+    recorder = Recorder(render_to) if render_to is not None else None
     started = time.perf_counter()
     model, stats = load_policy(policy)
     results = {}
@@ -152,13 +162,12 @@ def evaluate_policy(policy: str | Path, episodes: int, seed: int = 0, simulators
         _say(f"[{time.perf_counter() - started:5.1f} s] {label}: {n} episodes of {max_episode_steps} steps"
              + (" (the first step compiles; later runs read ~/.cache/cheetah_jax)" if simulator == "brax" else ""))
         venv = make_env(simulator, n, max_episode_steps, env_name)
-        states: list = []
-        record = (lambda env: states.append(env.state.pipeline_state)) if simulator == "brax" and render_to else None
+        record = recorder if simulator == "brax" else None
         result = run_episodes(model, venv, stats, seed, on_step=record, progress=label)
         if simulator in simulators:
             results[simulator] = result
-        if states:
+        if record is not None:
             _say(f"[{time.perf_counter() - started:5.1f} s] rendering episode 0 to {render_to}")
-            write_render(render_to, venv, states)
+            recorder.write()
     _say(f"[{time.perf_counter() - started:5.1f} s] done")
     return results

@@ -1,7 +1,7 @@
 """Train a PPO or SAC policy on the Brax half-cheetah, from scratch or warm-started from demonstrations.
 
 Read top to bottom: the typed config, then :func:`train`, which
-  1. builds the vectorised Brax env (``BraxVecEnv`` -> ``VecMonitor`` -> ``VecNormalize``),
+  1. builds the vectorised Brax env ``run.env`` (``BraxVecEnv`` -> ``VecMonitor`` -> ``VecNormalize``),
   2. resumes from the run directory's checkpoint if there is one, else creates the model and, for a
      warm start, behaviour-clones it on the demonstrations (``cheetah_jax.rl.bc``),
   3. learns, evaluating the deterministic policy every ``eval_every`` steps and checkpointing every
@@ -34,7 +34,8 @@ from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, loa
 from cheetah_jax.io import atomic_write_bytes, provenance, write_json
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import evaluate_model
-from cheetah_jax.rl.vecenv import BraxVecEnv
+from cheetah_jax.rl.envs import BRAX_ENVS
+from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +48,7 @@ POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl"
 class RunConfig:
     name: str = "ppo"  # run directory is out_dir/<name>_<scratch|warm>_s<seed>
     algo: Literal["ppo", "sac"] = "ppo"  # RL algorithm
+    env: str = ENV_NAME  # Brax environment: halfcheetah (stock model) or halfcheetah_v5 (Gymnasium's model)
     seed: int = 0  # seeds torch, numpy, the env's JAX key and the cloning shuffles
     total_timesteps: int = 200_000  # environment steps (all envs together)
     num_envs: int = 16  # vmapped Brax envs
@@ -60,6 +62,8 @@ class RunConfig:
     net_arch: tuple[int, ...] = (256, 256)  # hidden layers of actor and critic
 
     def validate(self) -> None:
+        if self.env not in BRAX_ENVS:
+            raise ConfigError(f"run.env = '{self.env}' is unknown: choose one of {list(BRAX_ENVS)}")
         for name in ("total_timesteps", "num_envs", "max_episode_steps", "eval_every", "eval_episodes",
                      "checkpoint_every", "torch_threads"):
             if getattr(self, name) < 1:
@@ -203,7 +207,7 @@ class EvalAndCheckpoint(BaseCallback):
         super().__init__()
         self.cfg, self.env, self.progress = cfg, env, progress
         self.eval_env = BraxVecEnv(cfg.run.eval_episodes, seed=cfg.run.eval_seed,
-                                   max_episode_steps=cfg.run.max_episode_steps)
+                                   max_episode_steps=cfg.run.max_episode_steps, env_name=cfg.run.env)
         self.bar = None
 
     def evaluate(self) -> None:
@@ -249,7 +253,9 @@ class EvalAndCheckpoint(BaseCallback):
 
 # ------------------------------------------------------------------------------------------------ train
 def _without_budget(config: dict) -> dict:
-    """A config minus run.total_timesteps: a run may be resumed with a larger budget."""
+    """A config, completed with today's defaults (a run saved before a key existed resumes), minus
+    run.total_timesteps: a run may be resumed with a larger budget."""
+    config = config_to_dict(load_section(TrainConfig, config, "saved config"))
     return {**config, "run": {k: v for k, v in config["run"].items() if k != "total_timesteps"}}
 
 
@@ -261,7 +267,8 @@ def train(cfg: TrainConfig) -> dict:
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
     gamma = cfg.ppo.gamma if cfg.run.algo == "ppo" else cfg.sac.gamma
-    venv = VecMonitor(BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps))
+    venv = VecMonitor(BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps,
+                                 env_name=cfg.run.env))
     tensorboard_dir = run_dir / "tensorboard"
 
     if (run_dir / PROGRESS_FILE).is_file():
