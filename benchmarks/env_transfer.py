@@ -4,7 +4,9 @@ Two tables, written to ``<out>/transfer.json`` (with provenance) and ``<out>/tra
 
 settings: one trained policy (``--sweep-policy``) on ``halfcheetah_v5`` under each candidate backend/solver setting
           (``mjx`` and ``generalized``, constraint-solver iteration limits), against MuJoCo: mean return, the first
-          step with a non-finite observation, and the loop's env steps per second (jitted vmapped step + policy).
+          step with a non-finite observation, the evaluation loop's env steps per second (4 envs, jitted vmapped
+          step + policy, after the compiling first step), and raw ``jit(vmap(step))`` throughput at 16 envs with
+          random actions (median of 3 blocks of 100 steps, the settings' blocks alternating so they share the load).
 transfer: every policy on the three simulators, ``--episodes`` parallel deterministic episodes of ``--steps``:
           the committed policies ``results/warmstart/best_*.zip``, a uniform random policy, zero action, and the
           bound demonstration's recorded actions (episode i replays demo episode i open loop; as many episodes as
@@ -24,6 +26,7 @@ import os
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from cheetah_jax.io import atomic_write_text, provenance, write_json
@@ -91,6 +94,29 @@ def evaluate(policy, simulator: str, episodes: int, steps: int, seed: int, backe
     return result
 
 
+def throughput(candidates, num_envs: int = 16, steps: int = 100, repeats: int = 3, seed: int = 0) -> list[float]:
+    """Median env steps/s of raw ``jit(vmap(step))`` stepping with random actions, blocks alternating over settings."""
+    actions = jax.numpy.asarray(np.random.default_rng(seed).uniform(-1, 1, (num_envs, 6)).astype(np.float32))
+    loops = []
+    for backend, iterations, ls_iterations in candidates:
+        env = envs.HalfcheetahV5(backend=backend, iterations=iterations, ls_iterations=ls_iterations)
+        step = jax.jit(jax.vmap(env.step))
+        state = step(jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), num_envs)), actions)
+        loops.append([step, state])
+    rates = [[] for _ in candidates]
+    for _ in range(repeats):
+        for loop, rate in zip(loops, rates):
+            step, state = loop
+            state.obs.block_until_ready()
+            started = time.perf_counter()
+            for _ in range(steps):
+                state = step(state, actions)
+                state.obs.block_until_ready()
+            rate.append(num_envs * steps / (time.perf_counter() - started))
+            loop[1] = state
+    return [float(np.median(rate)) for rate in rates]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=8)
@@ -113,6 +139,8 @@ def main() -> None:
         print(f"{backend} {iterations}/{ls_iterations}: return {row['mean_return']:.1f}, "
               f"non-finite at {row['first_nonfinite_step']}, {row['steps_per_s']:.0f} steps/s", flush=True)
 
+    for row, rate in zip(settings[1:], throughput(CANDIDATES, seed=args.seed)):
+        row["raw_steps_per_s_16_envs"] = rate
     policies = {Path(p).stem: p for p in sorted(glob.glob(args.policies))}
     policies.update(open_loop_policies(args.episodes, args.steps, args.demo, args.seed))
     transfer = {}
@@ -132,12 +160,13 @@ def main() -> None:
 
 def markdown(settings: list[dict], transfer: dict, args) -> str:
     lines = [f"### Backend and solver settings: `{args.sweep_policy}`, 4 episodes x {args.sweep_steps} steps", "",
-             "| backend | iterations | line search | mean return | first non-finite step | env steps/s | load |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "| backend | iterations | line search | mean return | first non-finite step | env steps/s, 4 envs "
+             "+ policy | raw env steps/s, 16 envs | load |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for row in settings:
+        raw = row.get("raw_steps_per_s_16_envs")
         lines.append(f"| {row['backend']} | {row.get('iterations', '')} | {row.get('ls_iterations', '')} | "
                      f"{row['mean_return']:.1f} | {row['first_nonfinite_step'] or '-'} | {row['steps_per_s']:.0f} | "
-                     f"{row['load_average']:.1f} |")
+                     f"{'' if raw is None else f'{raw:.0f}'} | {row['load_average']:.1f} |")
     lines += ["", f"### Transfer: mean return +- std over {args.episodes} episodes x {args.steps} steps "
               "(demo: its own episodes); mean forward speed in m/s", "",
               f"| policy | {STOCK} | {V5} | {MUJOCO} | v5 / MuJoCo |", "|---|---:|---:|---:|---:|"]

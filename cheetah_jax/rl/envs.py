@@ -25,8 +25,10 @@ from brax.io import mjcf
 ENV_NAME = "halfcheetah_v5"
 GYMNASIUM_XML = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "half_cheetah.xml"
 BACKEND = "mjx"  # generalized goes NaN under trained policies on this model (results/envs/README.md)
-SOLVER_ITERATIONS = 100  # MuJoCo's defaults, as HalfCheetah-v5 runs them
-SOLVER_LS_ITERATIONS = 50
+# Newton solver limits: 4/4 gave the same returns as MuJoCo's defaults 100/50 and 1.85x the throughput; 1/1 lost
+# 18 % of the return (results/envs/README.md).
+SOLVER_ITERATIONS = 4
+SOLVER_LS_ITERATIONS = 4
 BRAX_ENVS = ("halfcheetah", ENV_NAME)  # the stock model and this one
 BACKENDS = ("mjx", "generalized")  # the two that model the joint springs (spring/positional collapse the legs)
 
