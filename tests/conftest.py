@@ -1,10 +1,13 @@
-"""Shared fixtures: float64 JAX everywhere, and resolved problems built once per session."""
+"""Shared fixtures: float64 JAX everywhere, headless MuJoCo rendering, and resolved problems built once per session."""
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports MuJoCo (via brax): GIFs without a display
 
 import jax
 import pytest

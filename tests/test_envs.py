@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import brax.envs
+import jax
 import numpy as np
 import pytest
 
@@ -46,7 +47,8 @@ def test_importing_cheetah_jax_rl_registers_the_environment_on_gymnasiums_model(
 
 def test_spaces_and_dt_match_the_stock_halfcheetah(stock, rollout):
     venv = rollout[0]
-    assert venv.observation_space.shape == (stock.observation_size,) == (17,)
+    stock_obs = jax.eval_shape(stock.reset, jax.random.PRNGKey(0)).obs  # brax's observation_size runs reset eagerly
+    assert venv.observation_space.shape == stock_obs.shape == (17,)
     assert venv.action_space.shape == (stock.action_size,) == (6,)
     assert float(venv.env.dt) == pytest.approx(float(stock.dt)) and float(stock.dt) == pytest.approx(0.05)
 

@@ -16,9 +16,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import gymnasium
+import jax
+import jax.numpy as jnp
 import mujoco
 from brax import envs
-from brax.envs.base import PipelineEnv
+from brax.envs.base import PipelineEnv, State
 from brax.envs.half_cheetah import Halfcheetah
 from brax.io import mjcf
 
@@ -57,6 +59,10 @@ class HalfcheetahV5(Halfcheetah):
         self._ctrl_cost_weight = ctrl_cost_weight
         self._reset_noise_scale = reset_noise_scale
         self._exclude_current_positions_from_observation = True
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Brax's half-cheetah step, the action cast to the simulation's float type (float64 under jax_enable_x64)."""
+        return super().step(state, jnp.asarray(action, state.pipeline_state.ctrl.dtype))
 
 
 envs.register_environment(ENV_NAME, HalfcheetahV5)
