@@ -1,12 +1,15 @@
 """Draw a half-cheetah trajectory (a sequence of ``qpos``) with MuJoCo's renderer, on a floor that never ends.
 
-The drawing reads the physics model's ``MjModel`` and never changes it (nor the simulation). Each frame
+MuJoCo must be imported with ``MUJOCO_GL=egl`` (no display): importing this module or ``cheetah_jax.rl`` first sets
+that default. The drawing reads the physics model's ``MjModel`` and never changes it (nor the simulation). Each frame
   1. sets ``qpos`` and runs ``mj_forward`` (kinematics only) on its own ``MjData``,
-  2. moves the drawn floor plane (``data.geom_xpos``, after the kinematics) under the robot, by a whole number of checker tiles so the pattern stays fixed in
-     the world (the plane is finite, 40 m in the MJCF; a fast policy runs ~950 m in 1,000 steps),
+  2. moves the drawn floor plane (``data.geom_xpos``, after the kinematics) under the robot, by a whole number of
+     checker tiles so the pattern stays fixed in the world (the plane is finite, 40 m in the MJCF; a fast policy
+     runs ~950 m in 1,000 steps),
   3. adds distance markers to the scene: a thin post every metre behind the robot, a taller red one every 5 m,
+     labelled with its distance (the posts alias at speed: 1.6 m per frame at 16 m/s; the labels and caption do not),
   4. renders from the model's tracking camera, without shadows (they cost ~6x the time with software OpenGL;
-     the floor's reflection stays), and writes ``x``, the mean speed so far and the time on the image.
+     the floor's reflection stays), and writes ``x``, the speed over the last second and the time on the image.
 :func:`write_gif` writes the frames as an animated GIF, atomically.
 """
 
@@ -27,6 +30,7 @@ from cheetah_jax.io import atomic_write_bytes  # noqa: E402
 MINOR_MARKER_M = 1.0  # spacing of the small distance posts
 MAJOR_EVERY = 5  # every 5th post is a tall red one
 MARKER_Y = 0.6  # posts stand behind the robot (the camera looks along +y)
+SPEED_WINDOW_S = 1.0  # the caption's speed: distance over the last second
 MARKER_RANGE_M = 4.0  # posts are drawn this far either side of the robot (the view spans about +-1.5 m)
 
 
@@ -67,24 +71,49 @@ def _add_markers(scene: mujoco.MjvScene, x_robot: float) -> None:
             _add_post(scene, k * MINOR_MARKER_M, 0.2, (0.1, 0.1, 0.1, 1.0))
 
 
-def _caption(frame: np.ndarray, text: str) -> np.ndarray:
+def _annotate(frame: np.ndarray, text: str, labels: list[tuple[float, float, str]]) -> np.ndarray:
+    """The frame with a caption bar on top and each ``(u, v, text)`` label written at pixel ``(u, v)``."""
     image = Image.fromarray(frame)
     draw = ImageDraw.Draw(image)
+    for u, v, label in labels:
+        if 0 <= u < image.width and 14 <= v < image.height:
+            left, top = u - 3 * len(label), v - 13
+            draw.rectangle((left - 2, top, left + 6 * len(label) + 1, top + 11), fill=(255, 255, 255))
+            draw.text((left, top), label, fill=(200, 0, 0))
     draw.rectangle((0, 0, image.width, 14), fill=(255, 255, 255))
     draw.text((4, 2), text, fill=(0, 0, 0))
     return np.asarray(image)
+
+
+def _major_post_labels(model: mujoco.MjModel, data: mujoco.MjData, camera: int, x_robot: float, height: int,
+                       width: int) -> list[tuple[float, float, str]]:
+    """Pixel positions of the tops of the tall posts (pinhole projection through the camera) and their distance."""
+    position, axes = data.cam_xpos[camera], data.cam_xmat[camera].reshape(3, 3)  # columns: right, up, backward
+    focal = 0.5 * height / np.tan(np.deg2rad(model.cam_fovy[camera]) / 2)
+    spacing = MINOR_MARKER_M * MAJOR_EVERY
+    labels = []
+    first, last = np.floor((x_robot - MARKER_RANGE_M) / spacing), np.ceil((x_robot + MARKER_RANGE_M) / spacing)
+    for k in range(int(first), int(last) + 1):
+        right, up, back = axes.T @ (np.array([k * spacing, MARKER_Y, 0.5]) - position)
+        if back < 0:  # in front of the camera
+            labels.append((width / 2 + focal * right / -back, height / 2 - focal * up / -back, f"{k * spacing:.0f} m"))
+    return labels
 
 
 def render_frames(model: mujoco.MjModel, qpos: np.ndarray, dt: float, height: int = 240, width: int = 320,
                   camera: str = "track") -> list[np.ndarray]:
     """RGB frames (``height x width x 3`` uint8) of the trajectory ``qpos`` (``T x nq``, one row per ``dt`` seconds).
 
-    ``qpos[:, 0]`` is the torso's forward position (the half-cheetah's ``rootx``); the caption shows it, the mean
-    speed ``(x_t - x_0) / (t dt)`` and the time.
+    ``qpos[:, 0]`` is the torso's forward position (the half-cheetah's ``rootx``); the caption shows it, the speed
+    ``(x_t - x_{t-w}) / (w dt)`` over the last ``SPEED_WINDOW_S`` and the time.
     """
     qpos = np.asarray(qpos, dtype=np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
         raise ValueError(f"qpos has shape {qpos.shape}: expected (T, {model.nq})")
+    camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if camera_id < 0:
+        raise ValueError(f"the model has no camera '{camera}'")
+    window = max(1, round(SPEED_WINDOW_S / dt))
     floor = _floor_geom(model)
     period = _tile_period(model, floor)
     floor_x0 = float(model.geom_pos[floor, 0])
@@ -99,8 +128,10 @@ def render_frames(model: mujoco.MjModel, qpos: np.ndarray, dt: float, height: in
             renderer.update_scene(data, camera=camera)
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # shadows cost ~85 % of a software-GL frame
             _add_markers(renderer.scene, x)
-            speed = (x - qpos[0, 0]) / (t * dt) if t else 0.0
-            frames.append(_caption(renderer.render(), f"x {x:7.1f} m   mean {speed:5.2f} m/s   t {t * dt:5.1f} s"))
+            back = max(0, t - window)
+            speed = (x - qpos[back, 0]) / ((t - back) * dt) if t else 0.0
+            labels = _major_post_labels(model, data, camera_id, x, height, width)
+            frames.append(_annotate(renderer.render(), f"x {x:6.1f} m  v {speed:5.2f} m/s  t {t * dt:4.1f} s", labels))
     return frames
 
 
