@@ -128,13 +128,15 @@ class Recorder:
 
     def write(self) -> None:
         env = self.venv.env
+        # The state after an episode's last step is already the next episode's reset (BraxVecEnv resets at once).
+        frames = self.frames[: self.venv.max_episode_steps - 1] or self.frames
         if self.out.suffix == ".html":
             from brax.io import html
 
-            atomic_write_text(self.out, html.render(env.sys, [jax.tree.map(lambda x: x[0], s) for s in self.frames]))
+            atomic_write_text(self.out, html.render(env.sys, [jax.tree.map(lambda x: x[0], s) for s in frames]))
         else:
             dt = 2 * float(env.dt)
-            render.write_gif(self.out, render.render_frames(env.sys.mj_model, np.stack(self.frames[::2]), dt), dt)
+            render.write_gif(self.out, render.render_frames(env.sys.mj_model, np.stack(frames[::2]), dt), dt)
 
 
 def _say(message: str) -> None:
