@@ -6,8 +6,6 @@ import argparse
 import logging
 import os
 
-from cheetah_jax.config import ConfigError
-
 # GIF rendering needs an OpenGL context without a display; MuJoCo reads this when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
