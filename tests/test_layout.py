@@ -22,7 +22,7 @@ LAYERS = [
     {"solvers.status", "solvers.output"},  # result types, read by the plan file format
     {"plan", "verify"},
     {"relaxed", "solvers"},
-    {"compare", "cells", "runner", "plots"},
+    {"compare", "cells", "runner", "plots", "render"},
     {"brax_bridge", "rl"},
     {"experiments"},
     {"cli"},
