@@ -19,6 +19,8 @@ class Status(enum.IntEnum):
     LINE_SEARCH_FAILED = 2
     NONFINITE = 3
     CONSTRAINTS_VIOLATED = 4
+    INFEASIBLE = 5
+    REGULARISATION_FAILED = 6
 
     @property
     def message(self) -> str:
@@ -44,6 +46,17 @@ _MESSAGES = {
         "the inner solves converged but the constraint violation stayed above its tolerance; "
         "the constraints may be locally infeasible: try more outer iterations, a larger "
         "penalty growth, or other initial guesses"
+    ),
+    Status.INFEASIBLE: (
+        "locally infeasible: the line search could not reduce the constraint violation any further (the "
+        "interior point has no feasibility restoration phase); for a fixed contact schedule the schedule most "
+        "likely cannot meet the task; otherwise try another initial guess, or check that the bounds and "
+        "constraints admit a point"
+    ),
+    Status.REGULARISATION_FAILED: (
+        "the Newton matrix stayed indefinite under the largest Hessian regularisation (or holds NaN): check "
+        "the model's second derivatives for NaN, remove redundant or contradictory constraints, or rescale "
+        "the variables"
     ),
 }
 

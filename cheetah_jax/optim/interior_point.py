@@ -1,0 +1,424 @@
+"""A primal-dual interior-point method (Ipopt's algorithm, simplified) on stage-structured NLPs.
+
+Solves ``min f(x)  s.t.  h(x) = 0,  g(x) <= 0,  lower <= x <= upper`` (infinite bounds allowed, equal bounds
+fix a variable) through the barrier problems
+
+    min  f(x) - mu sum ln(x - l) - mu sum ln(u - x) - mu sum ln s    s.t.  h(x) = 0,  g(x) + s = 0,
+
+with multipliers ``y`` (of h), ``lam`` (of g + s = 0, equal to the slacks' bound multipliers) and ``z_l``,
+``z_u``. Bounds and the rows of g are relaxed by ``bound_relax`` (Ipopt's ``bound_relax_factor``), so pairs
+of rows that pin a quantity (``F <= 0`` and ``-F <= 0``) keep an interior.
+
+**Newton step.** With ``Sigma_x = Z_l / (x - l) + Z_u / (u - x)`` and ``Sigma_s = Lam / S`` the slack and bound
+multiplier steps are eliminated, and the equality multipliers too, through a regularisation ``-delta_c I``
+of their block (``dy = (J_h dx + h) / delta_c``)::
+
+    [W + Sigma_x + delta_w I + J_g^T Sigma_s J_g + J_h^T J_h / delta_c] dx = -(grad f + J_h^T (y + h / delta_c)
+        + J_g^T (mu / s + Sigma_s (g + s)) - mu / (x - l) + mu / (u - x))
+
+with W the Hessian of the Lagrangian (exact, by autodiff). This matrix is block tridiagonal with a border in
+stage order (:mod:`~cheetah_jax.optim.stages`) and is factorised by :func:`~cheetah_jax.optim.kkt_banded.factor`.
+By Sylvester's law it is positive definite exactly when the regularised KKT matrix has the inertia
+``(n, m_e, 0)``, so **inertia correction** is: raise ``delta_w`` (Ipopt's rule: 1e-4 or a third of the last
+value, then x100 / x8) until the block Cholesky succeeds.
+
+**Step length.** Fraction to the boundary ``tau = max(0.99, 1 - mu)`` for the primal (x, s) and the dual
+(z, lam) steps separately, then Ipopt's filter line search on ``(theta, phi)`` = (l1 constraint violation,
+barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. There is no
+feasibility restoration phase: a line search that cannot go on while the constraints are violated ends with
+``Status.INFEASIBLE``.
+
+**Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
+``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
+
+**Convergence.** Ipopt's scaled optimality error ``E_0 <= tol`` (dual infeasibility and complementarity
+scaled by the multipliers' size) and the constraint violation of the slack form below ``constr_viol_tol``.
+
+Everything is ``lax.while_loop`` on fixed shapes, so :func:`solve` jits and vmaps over starts and parameters;
+``Solution.state`` holds an :class:`IpState` that warm-starts a later solve.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cheetah_jax.optim import kkt_banded, stages
+from cheetah_jax.optim.kkt_banded import BandedMatrix
+from cheetah_jax.optim.solution import Solution, Stats, Status
+
+_RUNNING = -1
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StagedNlp:
+    """An NLP on stage-ordered variables; functions take ``(x, params)``. Hashed by identity (a static arg)."""
+
+    objective: Callable[[Any, Any], Any]
+    equalities: Callable[[Any, Any], Any]  # h(x, p) = 0, (m_e,)
+    inequalities: Callable[[Any, Any], Any]  # g(x, p) <= 0, (m_i,)
+    lower: np.ndarray  # (n,) may hold -inf
+    upper: np.ndarray  # (n,) may hold +inf
+    n_equalities: int
+    structure: stages.StageStructure
+
+    def constraints(self, x, params):
+        return jnp.concatenate([jnp.atleast_1d(self.equalities(x, params)),
+                                jnp.atleast_1d(self.inequalities(x, params))])
+
+
+def staged_nlp(objective, equalities, inequalities, lower, upper, x_example, params_example, *,
+               n_stages: int = 1, stage_size: int | None = None, n_globals: int = 0) -> StagedNlp:
+    """Build a :class:`StagedNlp`, analysing its row structure at ``x_example`` (host side, once).
+
+    The defaults (one stage holding every variable) make a small dense problem a valid staged one.
+    """
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    stage_size = lower.size - n_globals if stage_size is None else stage_size
+    if n_stages * stage_size + n_globals != lower.size:
+        raise ValueError(f"{n_stages} stages x {stage_size} + {n_globals} globals != {lower.size} variables")
+    n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
+    structure = stages.analyse(
+        lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
+                                   jnp.atleast_1d(inequalities(x, params_example))]),
+        np.asarray(x_example, float), n_stages, stage_size, n_globals)
+    return StagedNlp(objective, equalities, inequalities, lower, upper, n_eq, structure)
+
+
+class IpOptions(NamedTuple):
+    tol: Any = 1e-8
+    constr_viol_tol: Any = 1e-8
+    max_iter: int = 500
+    mu_init: Any = 0.1
+    kappa_eps: float = 10.0
+    kappa_mu: float = 0.2
+    theta_mu: float = 1.5
+    tau_min: float = 0.99
+    bound_push: float = 1e-2
+    bound_frac: float = 1e-2
+    bound_relax: float = 1e-8
+    kappa_sigma: float = 1e10
+    delta_c: float = 1e-8  # regularisation of the equality block (always on: it condenses the KKT system)
+    delta_w_init: float = 1e-4
+    delta_w_max: float = 1e40
+    max_backtracks: int = 40
+    filter_size: int = 32  # static
+    refinement_steps: int = 1  # static: iterative refinement of each Newton solve
+
+
+class IpState(NamedTuple):
+    """Slacks, multipliers and barrier parameter: what a warm start needs besides the point."""
+
+    slack: Any  # (m_i,)
+    y: Any  # (m_e,) multipliers of h
+    lam: Any  # (m_i,) multipliers of g (>= 0)
+    z_lower: Any  # (n,)
+    z_upper: Any  # (n,)
+    mu: Any
+
+
+class _Loop(NamedTuple):
+    x: Any
+    state: IpState
+    filter_theta: Any
+    filter_phi: Any
+    filter_next: Any
+    theta_max: Any
+    theta_min: Any
+    delta_last: Any
+    iteration: Any
+    evaluations: Any
+    status: Any
+    dual_inf: Any
+    violation: Any
+
+
+class _Bounds(NamedTuple):
+    lower: Any
+    upper: Any
+    has_lower: Any  # float masks
+    has_upper: Any
+    free: Any  # 0 for fixed variables
+
+
+def _bounds(nlp: StagedNlp, options: IpOptions) -> _Bounds:
+    lo, hi = nlp.lower, nlp.upper
+    fixed = np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= 1e-14 * np.maximum(1.0, np.abs(lo)))
+    has_lo, has_hi = np.isfinite(lo) & ~fixed, np.isfinite(hi) & ~fixed
+    relax_lo = np.where(has_lo, lo - options.bound_relax * np.maximum(1.0, np.abs(np.where(has_lo, lo, 0))), lo)
+    relax_hi = np.where(has_hi, hi + options.bound_relax * np.maximum(1.0, np.abs(np.where(has_hi, hi, 0))), hi)
+    return _Bounds(jnp.asarray(np.where(has_lo, relax_lo, np.where(fixed, lo, 0.0))),
+                   jnp.asarray(np.where(has_hi, relax_hi, np.where(fixed, lo, 0.0))),
+                   jnp.asarray(has_lo, float), jnp.asarray(has_hi, float), jnp.asarray(~fixed, float))
+
+
+def _gaps(x, b: _Bounds):
+    """Distances to the (relaxed) bounds; 1 where a bound is absent, so logs and quotients stay finite."""
+    return (jnp.where(b.has_lower > 0, x - b.lower, 1.0), jnp.where(b.has_upper > 0, b.upper - x, 1.0))
+
+
+def push_inside(nlp: StagedNlp, x, options: IpOptions = IpOptions()):
+    """``x`` moved strictly inside its bounds (Ipopt's bound push); fixed variables set to their value."""
+    b = _bounds(nlp, options)
+    width = jnp.where((b.has_lower > 0) & (b.has_upper > 0), b.upper - b.lower, jnp.inf)
+    push_lo = jnp.minimum(options.bound_push * jnp.maximum(1.0, jnp.abs(b.lower)), options.bound_frac * width)
+    push_hi = jnp.minimum(options.bound_push * jnp.maximum(1.0, jnp.abs(b.upper)), options.bound_frac * width)
+    x = jnp.where(b.has_lower > 0, jnp.maximum(x, b.lower + push_lo), x)
+    x = jnp.where(b.has_upper > 0, jnp.minimum(x, b.upper - push_hi), x)
+    return jnp.where(b.free > 0, x, b.lower)
+
+
+def _merit(nlp: StagedNlp, b: _Bounds, params, x, s, mu, relax):
+    """(theta, phi): l1 violation of h = 0, g + s = 0 and the barrier objective."""
+    c = nlp.constraints(x, params)
+    me = nlp.n_equalities
+    theta = jnp.sum(jnp.abs(c[:me])) + jnp.sum(jnp.abs(c[me:] - relax + s))
+    gl, gu = _gaps(x, b)
+    barrier = (jnp.sum(b.has_lower * jnp.log(gl)) + jnp.sum(b.has_upper * jnp.log(gu)) + jnp.sum(jnp.log(s)))
+    return theta, nlp.objective(x, params) - mu * barrier
+
+
+def _fraction_to_boundary(tau, values, steps, mask):
+    """Largest alpha in (0, 1] with values + alpha steps >= (1 - tau) values where mask (values > 0)."""
+    ratio = jnp.where((mask > 0) & (steps < 0), -tau * values / jnp.where(steps < 0, steps, -1.0), 1.0)
+    return jnp.minimum(1.0, jnp.min(ratio, initial=1.0))
+
+
+def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), start: IpState | None = None
+          ) -> Solution:
+    """Run the interior point from ``x0`` (and ``start``'s multipliers, if given). Pure: jit- and vmap-able."""
+    st = nlp.structure
+    me = nlp.n_equalities
+    mi = st.n_rows - me
+    n = st.n_vars
+    b = _bounds(nlp, options)
+    dtype = jnp.result_type(float)
+    relax = options.bound_relax  # rows g <= 0 relaxed to g <= relax
+    x0 = push_inside(nlp, jnp.asarray(x0, dtype), options)
+    if start is None:
+        g0 = nlp.inequalities(x0, params)
+        start = IpState(slack=jnp.maximum(relax - g0, options.bound_push), y=jnp.zeros(me, dtype),
+                        lam=jnp.ones(mi, dtype), z_lower=b.has_lower * 1.0, z_upper=b.has_upper * 1.0,
+                        mu=jnp.asarray(options.mu_init, dtype))
+    else:
+        g0 = nlp.inequalities(x0, params)
+        start = start._replace(slack=jnp.maximum(relax - g0, jnp.minimum(options.bound_push, start.mu)))
+    mu_min = options.tol / 10.0
+
+    def lagrangian_gradient(x, y, lam):
+        def lagrangian(x):
+            c = nlp.constraints(x, params)
+            return nlp.objective(x, params) + jnp.dot(c[:me], y) + jnp.dot(c[me:], lam)
+        return jax.grad(lagrangian)(x)
+
+    def errors(x, s, c, grad_f, jt_mult, state: IpState, mu):
+        """(E_mu, dual infeasibility, constraint violation of the slack form)."""
+        gl, gu = _gaps(x, b)
+        dual = b.free * (grad_f + jt_mult - state.z_lower + state.z_upper)
+        dual_inf = jnp.max(jnp.abs(dual), initial=0.0)
+        viol = jnp.maximum(jnp.max(jnp.abs(c[:me]), initial=0.0), jnp.max(jnp.abs(c[me:] - relax + s), initial=0.0))
+        compl = jnp.maximum(jnp.max(jnp.abs(b.has_lower * (gl * state.z_lower - mu)), initial=0.0),
+                            jnp.max(jnp.abs(b.has_upper * (gu * state.z_upper - mu)), initial=0.0))
+        compl = jnp.maximum(compl, jnp.max(jnp.abs(s * state.lam - mu), initial=0.0))
+        z_sum = jnp.sum(jnp.abs(state.z_lower)) + jnp.sum(jnp.abs(state.z_upper)) + jnp.sum(state.lam)
+        n_z = jnp.sum(b.has_lower) + jnp.sum(b.has_upper) + mi
+        s_max = 100.0
+        s_d = jnp.maximum(s_max, (z_sum + jnp.sum(jnp.abs(state.y))) / jnp.maximum(1.0, n_z + me)) / s_max
+        s_c = jnp.maximum(s_max, z_sum / jnp.maximum(1.0, n_z)) / s_max
+        return jnp.maximum(jnp.maximum(dual_inf / s_d, viol), compl / s_c), dual_inf, viol
+
+    def mask_matrix(m: BandedMatrix) -> BandedMatrix:
+        f = b.free
+        fs, fg = f[:st.n_stages * st.stage_size].reshape(st.n_stages, st.stage_size), f[st.n_stages * st.stage_size:]
+        fs_next = jnp.concatenate([fs[1:], jnp.zeros_like(fs[:1])])
+        eye = jnp.eye(st.stage_size)
+        return BandedMatrix(m.diag * fs[:, :, None] * fs[:, None, :] + eye * (1.0 - fs)[:, None, :],
+                            m.off * fs[:, :, None] * fs_next[:, None, :],
+                            m.border * fs[:, :, None] * fg[None, None, :],
+                            m.corner * fg[:, None] * fg[None, :] + jnp.diag(1.0 - fg))
+
+    def split(v):
+        k = st.n_stages * st.stage_size
+        return v[:k].reshape(st.n_stages, st.stage_size), v[k:]
+
+    def add_diagonal(m: BandedMatrix, d):
+        ds, dg = split(d)
+        return m._replace(diag=m.diag + jax.vmap(jnp.diag)(ds), corner=m.corner + jnp.diag(dg))
+
+    def newton_matrix(loop: _Loop, c, jac):
+        """M without delta_w, fixed variables masked to identity rows."""
+        x, state = loop.x, loop.state
+        gl, gu = _gaps(x, b)
+        sigma_x = b.has_lower * state.z_lower / gl + b.has_upper * state.z_upper / gu
+        weights = jnp.concatenate([jnp.full(me, 1.0 / options.delta_c, dtype), state.lam / state.slack])
+        hess = stages.hessian_blocks(st, lambda z: lagrangian_gradient(z, state.y, state.lam), x)
+        return add_diagonal(stages.add_normal_matrix(hess, st, jac, weights), sigma_x)
+
+    def regularised_factor(m0: BandedMatrix, delta_last):
+        """Inertia correction: the smallest delta_w of Ipopt's sequence for which the Cholesky succeeds."""
+        def attempt(delta):
+            return kkt_banded.factor(mask_matrix(add_diagonal(m0, jnp.full(n, delta, dtype))))
+
+        fac0, ok0 = attempt(jnp.asarray(0.0, dtype))
+        first = jnp.where(delta_last == 0.0, options.delta_w_init,
+                          jnp.maximum(1e-20, delta_last / 3.0))
+
+        def cond(carry):
+            _, ok, delta, _ = carry
+            return ~ok & (delta <= options.delta_w_max)
+
+        def body(carry):
+            fac, _, delta, tried = carry
+            delta = jnp.where(tried, delta * jnp.where(delta_last == 0.0, 100.0, 8.0), delta)
+            fac, ok = attempt(delta)
+            return fac, ok, delta, jnp.asarray(True)
+
+        fac, ok, delta, _ = jax.lax.while_loop(
+            cond, body, (fac0, ok0, jnp.where(ok0, 0.0, first), jnp.asarray(False)))
+        return fac, ok, jnp.where(ok0, 0.0, delta)
+
+    def iterate(loop: _Loop) -> _Loop:
+        x, state = loop.x, loop.state
+        cons = lambda z: nlp.constraints(z, params)  # noqa: E731
+        f, grad_f = jax.value_and_grad(nlp.objective)(x, params)
+        c, jac = stages.jacobian_blocks(st, cons, x)
+        _, vjp = jax.vjp(cons, x)
+        mult = jnp.concatenate([state.y, state.lam])
+        (jt_mult,) = vjp(mult)
+        s = state.slack
+
+        # ---- barrier update (monotone), possibly several times, then convergence of the original problem
+        def mu_cond(carry):
+            mu, _ = carry
+            e_mu, _, _ = errors(x, s, c, grad_f, jt_mult, state, mu)
+            return (e_mu <= options.kappa_eps * mu) & (mu > mu_min)
+
+        def mu_body(carry):
+            mu, _ = carry
+            return jnp.maximum(mu_min, jnp.minimum(options.kappa_mu * mu, mu ** options.theta_mu)), jnp.asarray(True)
+
+        mu, mu_changed = jax.lax.while_loop(mu_cond, mu_body, (state.mu, jnp.asarray(False)))
+        state = state._replace(mu=mu)
+        e0, dual_inf, viol = errors(x, s, c, grad_f, jt_mult, state, 0.0)
+        converged = (e0 <= options.tol) & (viol <= options.constr_viol_tol)
+        finite_now = jnp.isfinite(f) & jnp.all(jnp.isfinite(c)) & jnp.all(jnp.isfinite(grad_f))
+        filter_next = jnp.where(mu_changed, 0, loop.filter_next)
+        filter_theta = jnp.where(mu_changed, jnp.inf, loop.filter_theta)
+        filter_phi = jnp.where(mu_changed, jnp.inf, loop.filter_phi)
+
+        # ---- Newton direction
+        h, r_g = c[:me], c[me:] - relax + s
+        gl, gu = _gaps(x, b)
+        sigma_s = state.lam / s
+        row_mult = jnp.concatenate([state.y + h / options.delta_c, mu / s + sigma_s * r_g])
+        (jt_row,) = vjp(row_mult)
+        rhs = -b.free * (grad_f + jt_row - b.has_lower * mu / gl + b.has_upper * mu / gu)
+        m0 = newton_matrix(loop._replace(state=state), c, jac)
+        fac, fac_ok, delta_w = regularised_factor(m0, loop.delta_last)
+        m_full = mask_matrix(add_diagonal(m0, jnp.full(n, delta_w, dtype)))
+        dx = jnp.concatenate([v.ravel() for v in kkt_banded.solve(fac, *split(rhs))])
+        for _ in range(options.refinement_steps):
+            residual = rhs - jnp.concatenate([v.ravel() for v in kkt_banded.matvec(m_full, *split(dx))])
+            dx = dx + jnp.concatenate([v.ravel() for v in kkt_banded.solve(fac, *split(residual))])
+        dx = b.free * dx
+        _, j_dx = jax.jvp(cons, (x,), (dx,))
+        dy = (j_dx[:me] + h) / options.delta_c
+        ds = -r_g - j_dx[me:]
+        dlam = mu / s - state.lam - sigma_s * ds
+        dzl = b.has_lower * (mu / gl - state.z_lower - state.z_lower / gl * dx)
+        dzu = b.has_upper * (mu / gu - state.z_upper + state.z_upper / gu * dx)
+
+        tau = jnp.maximum(options.tau_min, 1.0 - mu)
+        alpha_primal = jnp.minimum(_fraction_to_boundary(tau, gl, dx, b.has_lower),
+                                   _fraction_to_boundary(tau, gu, -dx, b.has_upper))
+        alpha_primal = jnp.minimum(alpha_primal, _fraction_to_boundary(tau, s, ds, jnp.ones_like(s)))
+        alpha_dual = jnp.minimum(_fraction_to_boundary(tau, state.z_lower, dzl, b.has_lower),
+                                 _fraction_to_boundary(tau, state.z_upper, dzu, b.has_upper))
+        alpha_dual = jnp.minimum(alpha_dual, _fraction_to_boundary(tau, state.lam, dlam, jnp.ones_like(s)))
+
+        # ---- filter line search
+        theta, phi = _merit(nlp, b, params, x, s, mu, relax)
+        grad_phi_d = (jnp.dot(grad_f, dx) - mu * jnp.sum(b.has_lower * dx / gl) + mu * jnp.sum(b.has_upper * dx / gu)
+                      - mu * jnp.sum(ds / s))
+        gamma_theta, gamma_phi, gamma_alpha, eta, delta, s_theta, s_phi = 1e-5, 1e-8, 0.05, 1e-4, 1.0, 1.1, 2.3
+        descent = grad_phi_d < 0
+        neg = jnp.where(descent, -grad_phi_d, 1.0)
+        alpha_min = gamma_alpha * jnp.where(
+            descent,
+            jnp.where(theta <= loop.theta_min,
+                      jnp.minimum(jnp.minimum(gamma_theta, gamma_phi * theta / neg), delta * theta ** s_theta / neg ** s_phi),
+                      jnp.minimum(gamma_theta, gamma_phi * theta / neg)),
+            gamma_theta)
+        tiny_step = jnp.max(jnp.abs(dx) / (1.0 + jnp.abs(x)), initial=0.0) < 10 * jnp.finfo(dtype).eps
+
+        def trial(alpha):
+            theta_t, phi_t = _merit(nlp, b, params, x + alpha * dx, s + alpha * ds, mu, relax)
+            switching = descent & (alpha * neg ** s_phi > delta * theta ** s_theta) & (theta <= loop.theta_min)
+            armijo = phi_t <= phi + eta * alpha * grad_phi_d
+            sufficient = (theta_t <= (1 - gamma_theta) * theta) | (phi_t <= phi - gamma_phi * theta)
+            blocked = jnp.any((theta_t >= filter_theta) & (phi_t >= filter_phi))
+            ok = (jnp.isfinite(theta_t) & jnp.isfinite(phi_t) & (theta_t <= loop.theta_max) & ~blocked
+                  & jnp.where(switching, armijo, sufficient))
+            return ok, switching & armijo
+
+        def ls_cond(carry):
+            alpha, ok, _, count = carry
+            return ~ok & (alpha >= alpha_min) & (count < options.max_backtracks)
+
+        def ls_body(carry):
+            alpha, _, _, count = carry
+            alpha = jnp.where(count == 0, alpha, 0.5 * alpha)
+            ok, f_type = trial(alpha)
+            return alpha, ok, f_type, count + 1
+
+        alpha, accepted, f_type, trials = jax.lax.while_loop(
+            ls_cond, ls_body, (alpha_primal, tiny_step, jnp.asarray(True), jnp.asarray(0)))
+        augment = accepted & ~f_type & ~tiny_step
+        slot = filter_next % options.filter_size
+        filter_theta = jnp.where(augment, filter_theta.at[slot].set((1 - gamma_theta) * theta), filter_theta)
+        filter_phi = jnp.where(augment, filter_phi.at[slot].set(phi - gamma_phi * theta), filter_phi)
+        filter_next = filter_next + augment.astype(filter_next.dtype)
+
+        # ---- take the step (dual step length for the bound multipliers, primal for y)
+        x_new = x + alpha * dx
+        s_new = s + alpha * ds
+        gl_new, gu_new = _gaps(x_new, b)
+        kappa = options.kappa_sigma
+        zl = b.has_lower * jnp.clip(state.z_lower + alpha_dual * dzl, mu / (kappa * gl_new), kappa * mu / gl_new)
+        zu = b.has_upper * jnp.clip(state.z_upper + alpha_dual * dzu, mu / (kappa * gu_new), kappa * mu / gu_new)
+        lam = jnp.clip(state.lam + alpha_dual * dlam, mu / (kappa * s_new), kappa * mu / s_new)
+        stepped = IpState(s_new, state.y + alpha * dy, lam, zl, zu, mu)
+
+        status = jnp.where(converged, Status.CONVERGED,
+                           jnp.where(~finite_now, Status.NONFINITE,
+                                     jnp.where(~fac_ok, Status.REGULARISATION_FAILED,
+                                               jnp.where(~accepted,
+                                                         jnp.where(viol > options.constr_viol_tol,
+                                                                   Status.INFEASIBLE, Status.LINE_SEARCH_FAILED),
+                                                         _RUNNING)))).astype(jnp.int32)
+        go = status == _RUNNING
+        keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
+        return _Loop(
+            x=keep(x_new, x), state=keep(stepped, state), filter_theta=filter_theta, filter_phi=filter_phi,
+            filter_next=filter_next, theta_max=loop.theta_max, theta_min=loop.theta_min,
+            delta_last=jnp.where(delta_w > 0, delta_w, loop.delta_last), iteration=loop.iteration + go,
+            evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol)
+
+    theta0, _ = _merit(nlp, b, params, x0, start.slack, start.mu, relax)
+    size = options.filter_size
+    init = _Loop(
+        x=x0, state=start, filter_theta=jnp.full(size, jnp.inf, dtype), filter_phi=jnp.full(size, jnp.inf, dtype),
+        filter_next=jnp.asarray(0), theta_max=1e4 * jnp.maximum(1.0, theta0),
+        theta_min=1e-4 * jnp.maximum(1.0, theta0), delta_last=jnp.asarray(0.0, dtype), iteration=jnp.asarray(0),
+        evaluations=jnp.asarray(0), status=jnp.asarray(_RUNNING, jnp.int32), dual_inf=jnp.asarray(jnp.inf, dtype),
+        violation=jnp.asarray(jnp.inf, dtype))
+    out = jax.lax.while_loop(lambda lp: (lp.status == _RUNNING) & (lp.iteration < options.max_iter), iterate, init)
+    status = jnp.where(out.status == _RUNNING, Status.MAX_ITERATIONS, out.status).astype(jnp.int32)
+    c = nlp.constraints(out.x, params)
+    violation = jnp.maximum(jnp.max(jnp.abs(c[:me]), initial=0.0), jnp.max(jnp.maximum(c[me:], 0.0), initial=0.0))
+    return Solution(value=out.x, objective=nlp.objective(out.x, params), state=out.state,
+                    stats=Stats(out.iteration, out.evaluations, out.dual_inf, violation), status=status)
