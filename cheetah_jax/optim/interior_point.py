@@ -52,6 +52,8 @@ from cheetah_jax.optim.kkt_banded import BandedMatrix
 from cheetah_jax.optim.solution import Solution, Stats, Status
 
 _RUNNING = -1
+import os
+DEBUG = bool(os.environ.get('IP_DEBUG'))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -107,7 +109,7 @@ class IpOptions(NamedTuple):
     delta_w_max: float = 1e40
     max_backtracks: int = 40
     filter_size: int = 32  # static
-    refinement_steps: int = 1  # static: iterative refinement of each Newton solve
+    refinement_steps: int = 2  # static: refinement steps towards the unregularised Newton system
 
 
 class IpState(NamedTuple):
@@ -145,15 +147,17 @@ class _Bounds(NamedTuple):
     free: Any  # 0 for fixed variables
 
 
-def _bounds(nlp: StagedNlp, options: IpOptions) -> _Bounds:
-    lo, hi = nlp.lower, nlp.upper
-    fixed = np.isfinite(lo) & np.isfinite(hi) & (hi - lo <= 1e-14 * np.maximum(1.0, np.abs(lo)))
-    has_lo, has_hi = np.isfinite(lo) & ~fixed, np.isfinite(hi) & ~fixed
-    relax_lo = np.where(has_lo, lo - options.bound_relax * np.maximum(1.0, np.abs(np.where(has_lo, lo, 0))), lo)
-    relax_hi = np.where(has_hi, hi + options.bound_relax * np.maximum(1.0, np.abs(np.where(has_hi, hi, 0))), hi)
-    return _Bounds(jnp.asarray(np.where(has_lo, relax_lo, np.where(fixed, lo, 0.0))),
-                   jnp.asarray(np.where(has_hi, relax_hi, np.where(fixed, lo, 0.0))),
-                   jnp.asarray(has_lo, float), jnp.asarray(has_hi, float), jnp.asarray(~fixed, float))
+def _bounds(lower, upper, options: IpOptions) -> _Bounds:
+    """Relaxed bounds and masks; equal bounds fix a variable (traceable: bounds may vary over a batch)."""
+    lo, hi = jnp.asarray(lower), jnp.asarray(upper)
+    fixed = jnp.isfinite(lo) & jnp.isfinite(hi) & (hi - lo <= 1e-14 * jnp.maximum(1.0, jnp.abs(lo)))
+    has_lo, has_hi = jnp.isfinite(lo) & ~fixed, jnp.isfinite(hi) & ~fixed
+    lo_val, hi_val = jnp.where(has_lo, lo, 0.0), jnp.where(has_hi, hi, 0.0)
+    relax_lo = lo_val - options.bound_relax * jnp.maximum(1.0, jnp.abs(lo_val))
+    relax_hi = hi_val + options.bound_relax * jnp.maximum(1.0, jnp.abs(hi_val))
+    fixed_val = jnp.where(fixed, lo, 0.0)
+    return _Bounds(jnp.where(has_lo, relax_lo, fixed_val), jnp.where(has_hi, relax_hi, fixed_val),
+                   has_lo.astype(float), has_hi.astype(float), (~fixed).astype(float))
 
 
 def _gaps(x, b: _Bounds):
@@ -161,9 +165,8 @@ def _gaps(x, b: _Bounds):
     return (jnp.where(b.has_lower > 0, x - b.lower, 1.0), jnp.where(b.has_upper > 0, b.upper - x, 1.0))
 
 
-def push_inside(nlp: StagedNlp, x, options: IpOptions = IpOptions()):
+def _push_inside(b: _Bounds, x, options: IpOptions):
     """``x`` moved strictly inside its bounds (Ipopt's bound push); fixed variables set to their value."""
-    b = _bounds(nlp, options)
     width = jnp.where((b.has_lower > 0) & (b.has_upper > 0), b.upper - b.lower, jnp.inf)
     push_lo = jnp.minimum(options.bound_push * jnp.maximum(1.0, jnp.abs(b.lower)), options.bound_frac * width)
     push_hi = jnp.minimum(options.bound_push * jnp.maximum(1.0, jnp.abs(b.upper)), options.bound_frac * width)
@@ -188,17 +191,20 @@ def _fraction_to_boundary(tau, values, steps, mask):
     return jnp.minimum(1.0, jnp.min(ratio, initial=1.0))
 
 
-def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), start: IpState | None = None
-          ) -> Solution:
-    """Run the interior point from ``x0`` (and ``start``'s multipliers, if given). Pure: jit- and vmap-able."""
+def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), start: IpState | None = None,
+          bounds: tuple[Any, Any] | None = None) -> Solution:
+    """Run the interior point from ``x0`` (and ``start``'s multipliers, if given). Pure: jit- and vmap-able.
+
+    ``bounds`` = (lower, upper) replaces the NLP's bounds (e.g. per batch member); equal bounds fix a variable.
+    """
     st = nlp.structure
     me = nlp.n_equalities
     mi = st.n_rows - me
     n = st.n_vars
-    b = _bounds(nlp, options)
+    b = _bounds(*((nlp.lower, nlp.upper) if bounds is None else bounds), options)
     dtype = jnp.result_type(float)
     relax = options.bound_relax  # rows g <= 0 relaxed to g <= relax
-    x0 = push_inside(nlp, jnp.asarray(x0, dtype), options)
+    x0 = _push_inside(b, jnp.asarray(x0, dtype), options)
     if start is None:
         g0 = nlp.inequalities(x0, params)
         start = IpState(slack=jnp.maximum(relax - g0, options.bound_push), y=jnp.zeros(me, dtype),
@@ -249,14 +255,16 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         ds, dg = split(d)
         return m._replace(diag=m.diag + jax.vmap(jnp.diag)(ds), corner=m.corner + jnp.diag(dg))
 
-    def newton_matrix(loop: _Loop, c, jac):
-        """M without delta_w, fixed variables masked to identity rows."""
-        x, state = loop.x, loop.state
+    def newton_matrices(state: IpState, x, jac):
+        """(K, M0): K = W + Sigma_x + J_g^T Sigma_s J_g and M0 = K + J_h^T J_h / delta_c, both without delta_w."""
         gl, gu = _gaps(x, b)
         sigma_x = b.has_lower * state.z_lower / gl + b.has_upper * state.z_upper / gu
-        weights = jnp.concatenate([jnp.full(me, 1.0 / options.delta_c, dtype), state.lam / state.slack])
         hess = stages.hessian_blocks(st, lambda z: lagrangian_gradient(z, state.y, state.lam), x)
-        return add_diagonal(stages.add_normal_matrix(hess, st, jac, weights), sigma_x)
+        k = add_diagonal(stages.add_normal_matrix(
+            hess, st, jac, jnp.concatenate([jnp.zeros(me, dtype), state.lam / state.slack])), sigma_x)
+        m0 = stages.add_normal_matrix(
+            k, st, jac, jnp.concatenate([jnp.full(me, 1.0 / options.delta_c, dtype), jnp.zeros(mi, dtype)]))
+        return k, m0
 
     def regularised_factor(m0: BandedMatrix, delta_last):
         """Inertia correction: the smallest delta_w of Ipopt's sequence for which the Cholesky succeeds."""
@@ -314,19 +322,31 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         h, r_g = c[:me], c[me:] - relax + s
         gl, gu = _gaps(x, b)
         sigma_s = state.lam / s
-        row_mult = jnp.concatenate([state.y + h / options.delta_c, mu / s + sigma_s * r_g])
+        row_mult = jnp.concatenate([state.y, mu / s + sigma_s * r_g])
         (jt_row,) = vjp(row_mult)
         rhs = -b.free * (grad_f + jt_row - b.has_lower * mu / gl + b.has_upper * mu / gu)
-        m0 = newton_matrix(loop._replace(state=state), c, jac)
+        k0, m0 = newton_matrices(state, x, jac)
         fac, fac_ok, delta_w = regularised_factor(m0, loop.delta_last)
-        m_full = mask_matrix(add_diagonal(m0, jnp.full(n, delta_w, dtype)))
-        dx = jnp.concatenate([v.ravel() for v in kkt_banded.solve(fac, *split(rhs))])
+        k_full = mask_matrix(add_diagonal(k0, jnp.full(n, delta_w, dtype)))
+        flat = lambda parts: jnp.concatenate([v.ravel() for v in parts])  # noqa: E731
+        pad = jnp.zeros(mi, dtype)
+
+        def regularised_solve(q_x, q_y):
+            """[K J_h^T; J_h -delta_c I] (a, b) = (q_x, q_y) through the condensed factor."""
+            (jt_q,) = vjp(jnp.concatenate([q_y, pad]))
+            a = b.free * flat(kkt_banded.solve(fac, *split(b.free * (q_x + jt_q / options.delta_c))))
+            j_a = jax.jvp(cons, (x,), (a,))[1][:me]
+            return a, (j_a - q_y) / options.delta_c
+
+        # iterative refinement towards the unregularised system [K J_h^T; J_h 0] (dx, dy) = (rhs, -h)
+        dx, dy = regularised_solve(rhs, -h)
         for _ in range(options.refinement_steps):
-            residual = rhs - jnp.concatenate([v.ravel() for v in kkt_banded.matvec(m_full, *split(dx))])
-            dx = dx + jnp.concatenate([v.ravel() for v in kkt_banded.solve(fac, *split(residual))])
-        dx = b.free * dx
+            (jt_dy,) = vjp(jnp.concatenate([dy, pad]))
+            res_x = rhs - b.free * (flat(kkt_banded.matvec(k_full, *split(dx))) + jt_dy)
+            res_y = -h - jax.jvp(cons, (x,), (dx,))[1][:me]
+            ax, ay = regularised_solve(res_x, res_y)
+            dx, dy = dx + ax, dy + ay
         _, j_dx = jax.jvp(cons, (x,), (dx,))
-        dy = (j_dx[:me] + h) / options.delta_c
         ds = -r_g - j_dx[me:]
         dlam = mu / s - state.lam - sigma_s * ds
         dzl = b.has_lower * (mu / gl - state.z_lower - state.z_lower / gl * dx)
@@ -363,6 +383,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             blocked = jnp.any((theta_t >= filter_theta) & (phi_t >= filter_phi))
             ok = (jnp.isfinite(theta_t) & jnp.isfinite(phi_t) & (theta_t <= loop.theta_max) & ~blocked
                   & jnp.where(switching, armijo, sufficient))
+            if DEBUG:
+                jax.debug.print("     trial a {a:.2e} tht {tt:.3e} th {th:.3e} dphi {dp:.3e} gpd {g:.3e} sw {sw} arm {ar} suf {su} blk {bl}", a=alpha, tt=theta_t, th=theta, dp=phi_t-phi, g=grad_phi_d, sw=switching, ar=armijo, su=sufficient, bl=blocked)
             return ok, switching & armijo
 
         def ls_cond(carry):
@@ -401,6 +423,13 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                                    Status.INFEASIBLE, Status.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
         go = status == _RUNNING
+        if DEBUG:
+            hdx = jax.jvp(lambda z: lagrangian_gradient(z, state.y, state.lam), (x,), (dx,))[1]
+            (jtd,) = vjp(jnp.concatenate([dy, dlam]))
+            lin_res = b.free * (hdx + jtd - dzl + dzu + grad_f + jt_mult - state.z_lower + state.z_upper + delta_w * dx)
+            jax.debug.print("   linres {r:.2e} |dx| {dxn:.2e} |dy| {dyn:.2e} |dlam| {dl:.2e} lammax {lm:.2e} smin {sm:.2e}", r=jnp.max(jnp.abs(lin_res)), dxn=jnp.max(jnp.abs(dx)), dyn=jnp.max(jnp.abs(dy)), dl=jnp.max(jnp.abs(dlam)), lm=jnp.max(state.lam), sm=jnp.min(s))
+            jax.debug.print("it {i} f {f:.8f} th {th:.2e} e0 {e0:.2e} du {du:.2e} mu {mu:.1e} dw {dw:.1e} ap {ap:.2e} a {a:.2e} ad {ad:.2e} tr {tr} st {st} ls {ls}",
+                            i=loop.iteration, f=f, th=theta, e0=e0, du=dual_inf, mu=mu, dw=delta_w, ap=alpha_primal, a=alpha, ad=alpha_dual, tr=trials, st=status, ls=accepted)
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(
             x=keep(x_new, x), state=keep(stepped, state), filter_theta=filter_theta, filter_phi=filter_phi,
