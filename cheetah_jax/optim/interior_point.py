@@ -52,8 +52,6 @@ from cheetah_jax.optim.kkt_banded import BandedMatrix
 from cheetah_jax.optim.solution import Solution, Stats, Status
 
 _RUNNING = -1
-import os
-DEBUG = bool(os.environ.get('IP_DEBUG'))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -85,6 +83,7 @@ def staged_nlp(objective, equalities, inequalities, lower, upper, x_example, par
         raise ValueError(f"{n_stages} stages x {stage_size} + {n_globals} globals != {lower.size} variables")
     n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
     structure = stages.analyse(
+        lambda x: objective(x, params_example),
         lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
                                    jnp.atleast_1d(inequalities(x, params_example))]),
         np.asarray(x_example, float), n_stages, stage_size, n_globals)
@@ -255,16 +254,13 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         ds, dg = split(d)
         return m._replace(diag=m.diag + jax.vmap(jnp.diag)(ds), corner=m.corner + jnp.diag(dg))
 
-    def newton_matrices(state: IpState, x, jac):
-        """(K, M0): K = W + Sigma_x + J_g^T Sigma_s J_g and M0 = K + J_h^T J_h / delta_c, both without delta_w."""
+    def newton_matrix(state: IpState, x, jac):
+        """M0 = W + Sigma_x + J_g^T Sigma_s J_g + J_h^T J_h / delta_c (without delta_w)."""
         gl, gu = _gaps(x, b)
         sigma_x = b.has_lower * state.z_lower / gl + b.has_upper * state.z_upper / gu
         hess = stages.hessian_blocks(st, lambda z: lagrangian_gradient(z, state.y, state.lam), x)
-        k = add_diagonal(stages.add_normal_matrix(
-            hess, st, jac, jnp.concatenate([jnp.zeros(me, dtype), state.lam / state.slack])), sigma_x)
-        m0 = stages.add_normal_matrix(
-            k, st, jac, jnp.concatenate([jnp.full(me, 1.0 / options.delta_c, dtype), jnp.zeros(mi, dtype)]))
-        return k, m0
+        weights = jnp.concatenate([jnp.full(me, 1.0 / options.delta_c, dtype), state.lam / state.slack])
+        return hess, add_diagonal(stages.add_normal_matrix(hess, st, jac, weights), sigma_x)
 
     def regularised_factor(m0: BandedMatrix, delta_last):
         """Inertia correction: the smallest delta_w of Ipopt's sequence for which the Cholesky succeeds."""
@@ -294,9 +290,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         cons = lambda z: nlp.constraints(z, params)  # noqa: E731
         f, grad_f = jax.value_and_grad(nlp.objective)(x, params)
         c, jac = stages.jacobian_blocks(st, cons, x)
-        _, vjp = jax.vjp(cons, x)
-        mult = jnp.concatenate([state.y, state.lam])
-        (jt_mult,) = vjp(mult)
+        jt_mult = stages.jacobian_transpose_times(st, jac, jnp.concatenate([state.y, state.lam]))
         s = state.slack
 
         # ---- barrier update (monotone), possibly several times, then convergence of the original problem
@@ -323,30 +317,37 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         gl, gu = _gaps(x, b)
         sigma_s = state.lam / s
         row_mult = jnp.concatenate([state.y, mu / s + sigma_s * r_g])
-        (jt_row,) = vjp(row_mult)
+        jt_row = stages.jacobian_transpose_times(st, jac, row_mult)
         rhs = -b.free * (grad_f + jt_row - b.has_lower * mu / gl + b.has_upper * mu / gu)
-        k0, m0 = newton_matrices(state, x, jac)
+        hess, m0 = newton_matrix(state, x, jac)
         fac, fac_ok, delta_w = regularised_factor(m0, loop.delta_last)
-        k_full = mask_matrix(add_diagonal(k0, jnp.full(n, delta_w, dtype)))
+        sigma_x = b.has_lower * state.z_lower / gl + b.has_upper * state.z_upper / gu
         flat = lambda parts: jnp.concatenate([v.ravel() for v in parts])  # noqa: E731
         pad = jnp.zeros(mi, dtype)
 
+        j_times = lambda v: stages.jacobian_times(st, jac, v)  # noqa: E731
+        jt_times = lambda u: stages.jacobian_transpose_times(st, jac, u)  # noqa: E731
+
+        def k_times(v):
+            """(W + Sigma_x + delta_w I + J_g^T Sigma_s J_g) v from the blocks (no cancellation against 1/delta_c)."""
+            j_v = j_times(v)
+            jt = jt_times(jnp.concatenate([jnp.zeros(me, dtype), sigma_s * j_v[me:]]))
+            return b.free * (flat(kkt_banded.matvec(hess, *split(v))) + (sigma_x + delta_w) * v + jt)
+
         def regularised_solve(q_x, q_y):
             """[K J_h^T; J_h -delta_c I] (a, b) = (q_x, q_y) through the condensed factor."""
-            (jt_q,) = vjp(jnp.concatenate([q_y, pad]))
+            jt_q = jt_times(jnp.concatenate([q_y, pad]))
             a = b.free * flat(kkt_banded.solve(fac, *split(b.free * (q_x + jt_q / options.delta_c))))
-            j_a = jax.jvp(cons, (x,), (a,))[1][:me]
-            return a, (j_a - q_y) / options.delta_c
+            return a, (j_times(a)[:me] - q_y) / options.delta_c
 
         # iterative refinement towards the unregularised system [K J_h^T; J_h 0] (dx, dy) = (rhs, -h)
         dx, dy = regularised_solve(rhs, -h)
         for _ in range(options.refinement_steps):
-            (jt_dy,) = vjp(jnp.concatenate([dy, pad]))
-            res_x = rhs - b.free * (flat(kkt_banded.matvec(k_full, *split(dx))) + jt_dy)
-            res_y = -h - jax.jvp(cons, (x,), (dx,))[1][:me]
+            res_x = rhs - k_times(dx) - b.free * jt_times(jnp.concatenate([dy, pad]))
+            res_y = -h - j_times(dx)[:me]
             ax, ay = regularised_solve(res_x, res_y)
             dx, dy = dx + ax, dy + ay
-        _, j_dx = jax.jvp(cons, (x,), (dx,))
+        j_dx = j_times(dx)
         ds = -r_g - j_dx[me:]
         dlam = mu / s - state.lam - sigma_s * ds
         dzl = b.has_lower * (mu / gl - state.z_lower - state.z_lower / gl * dx)
@@ -383,8 +384,6 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             blocked = jnp.any((theta_t >= filter_theta) & (phi_t >= filter_phi))
             ok = (jnp.isfinite(theta_t) & jnp.isfinite(phi_t) & (theta_t <= loop.theta_max) & ~blocked
                   & jnp.where(switching, armijo, sufficient))
-            if DEBUG:
-                jax.debug.print("     trial a {a:.2e} tht {tt:.3e} th {th:.3e} dphi {dp:.3e} gpd {g:.3e} sw {sw} arm {ar} suf {su} blk {bl}", a=alpha, tt=theta_t, th=theta, dp=phi_t-phi, g=grad_phi_d, sw=switching, ar=armijo, su=sufficient, bl=blocked)
             return ok, switching & armijo
 
         def ls_cond(carry):
@@ -423,13 +422,6 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                                    Status.INFEASIBLE, Status.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
         go = status == _RUNNING
-        if DEBUG:
-            hdx = jax.jvp(lambda z: lagrangian_gradient(z, state.y, state.lam), (x,), (dx,))[1]
-            (jtd,) = vjp(jnp.concatenate([dy, dlam]))
-            lin_res = b.free * (hdx + jtd - dzl + dzu + grad_f + jt_mult - state.z_lower + state.z_upper + delta_w * dx)
-            jax.debug.print("   linres {r:.2e} |dx| {dxn:.2e} |dy| {dyn:.2e} |dlam| {dl:.2e} lammax {lm:.2e} smin {sm:.2e}", r=jnp.max(jnp.abs(lin_res)), dxn=jnp.max(jnp.abs(dx)), dyn=jnp.max(jnp.abs(dy)), dl=jnp.max(jnp.abs(dlam)), lm=jnp.max(state.lam), sm=jnp.min(s))
-            jax.debug.print("it {i} f {f:.8f} th {th:.2e} e0 {e0:.2e} du {du:.2e} mu {mu:.1e} dw {dw:.1e} ap {ap:.2e} a {a:.2e} ad {ad:.2e} tr {tr} st {st} ls {ls}",
-                            i=loop.iteration, f=f, th=theta, e0=e0, du=dual_inf, mu=mu, dw=delta_w, ap=alpha_primal, a=alpha, ad=alpha_dual, tr=trials, st=status, ls=accepted)
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(
             x=keep(x_new, x), state=keep(stepped, state), filter_theta=filter_theta, filter_phi=filter_phi,
