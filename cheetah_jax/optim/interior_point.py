@@ -108,7 +108,7 @@ class IpOptions(NamedTuple):
     delta_w_max: float = 1e40
     max_backtracks: int = 40
     filter_size: int = 32  # static
-    refinement_steps: int = 2  # static: refinement steps towards the unregularised Newton system
+    refinement_steps: int = 1  # static: refinement steps towards the unregularised Newton system
 
 
 class IpState(NamedTuple):
@@ -190,9 +190,19 @@ def _fraction_to_boundary(tau, values, steps, mask):
     return jnp.minimum(1.0, jnp.min(ratio, initial=1.0))
 
 
+def cold_start(nlp: StagedNlp, options: IpOptions = IpOptions(), bounds: tuple[Any, Any] | None = None) -> IpState:
+    """Ipopt's default start: y = 0, lam = 1, bound multipliers 1, mu = mu_init (slacks are set by solve)."""
+    b = _bounds(*((nlp.lower, nlp.upper) if bounds is None else bounds), options)
+    dtype = jnp.result_type(float)
+    n_ineq = nlp.structure.n_rows - nlp.n_equalities
+    return IpState(slack=jnp.ones(n_ineq, dtype), y=jnp.zeros(nlp.n_equalities, dtype), lam=jnp.ones(n_ineq, dtype),
+                   z_lower=b.has_lower, z_upper=b.has_upper, mu=jnp.asarray(options.mu_init, dtype))
+
+
 def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), start: IpState | None = None,
           bounds: tuple[Any, Any] | None = None) -> Solution:
-    """Run the interior point from ``x0`` (and ``start``'s multipliers, if given). Pure: jit- and vmap-able.
+    """Run the interior point from ``x0`` and ``start``'s multipliers and mu (default :func:`cold_start`; a
+    ``Solution.state`` warm-starts, best with a small mu). Pure: jit- and vmap-able.
 
     ``bounds`` = (lower, upper) replaces the NLP's bounds (e.g. per batch member); equal bounds fix a variable.
     """
@@ -204,14 +214,10 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
     dtype = jnp.result_type(float)
     relax = options.bound_relax  # rows g <= 0 relaxed to g <= relax
     x0 = _push_inside(b, jnp.asarray(x0, dtype), options)
-    if start is None:
-        g0 = nlp.inequalities(x0, params)
-        start = IpState(slack=jnp.maximum(relax - g0, options.bound_push), y=jnp.zeros(me, dtype),
-                        lam=jnp.ones(mi, dtype), z_lower=b.has_lower * 1.0, z_upper=b.has_upper * 1.0,
-                        mu=jnp.asarray(options.mu_init, dtype))
-    else:
-        g0 = nlp.inequalities(x0, params)
-        start = start._replace(slack=jnp.maximum(relax - g0, jnp.minimum(options.bound_push, start.mu)))
+    start = cold_start(nlp, options, bounds) if start is None else start
+    # slacks always from the start point: s = -g(x0) pushed to at least min(bound_push, mu)
+    slack = jnp.maximum(relax - nlp.inequalities(x0, params), jnp.minimum(options.bound_push, start.mu))
+    start = start._replace(slack=slack)
     mu_min = options.tol / 10.0
 
     def lagrangian_gradient(x, y, lam):
@@ -267,23 +273,24 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         def attempt(delta):
             return kkt_banded.factor(mask_matrix(add_diagonal(m0, jnp.full(n, delta, dtype))))
 
-        fac0, ok0 = attempt(jnp.asarray(0.0, dtype))
-        first = jnp.where(delta_last == 0.0, options.delta_w_init,
-                          jnp.maximum(1e-20, delta_last / 3.0))
+        first = jnp.where(delta_last == 0.0, options.delta_w_init, jnp.maximum(1e-20, delta_last / 3.0))
+        growth = jnp.where(delta_last == 0.0, 100.0, 8.0)
 
         def cond(carry):
             _, ok, delta, _ = carry
             return ~ok & (delta <= options.delta_w_max)
 
         def body(carry):
-            fac, _, delta, tried = carry
-            delta = jnp.where(tried, delta * jnp.where(delta_last == 0.0, 100.0, 8.0), delta)
+            _, _, delta, tries = carry
+            delta = jnp.where(tries == 0, 0.0, jnp.where(tries == 1, first, delta * growth))
             fac, ok = attempt(delta)
-            return fac, ok, delta, jnp.asarray(True)
+            return fac, ok, delta, tries + 1
 
+        empty = kkt_banded.BandedFactor(jnp.zeros_like(m0.diag), jnp.zeros_like(m0.diag),
+                                        jnp.zeros_like(jnp.swapaxes(m0.border, 1, 2)), jnp.zeros_like(m0.corner))
         fac, ok, delta, _ = jax.lax.while_loop(
-            cond, body, (fac0, ok0, jnp.where(ok0, 0.0, first), jnp.asarray(False)))
-        return fac, ok, jnp.where(ok0, 0.0, delta)
+            cond, body, (empty, jnp.asarray(False), jnp.asarray(0.0, dtype), jnp.asarray(0)))
+        return fac, ok, delta
 
     def iterate(loop: _Loop) -> _Loop:
         x, state = loop.x, loop.state

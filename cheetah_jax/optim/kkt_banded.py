@@ -54,8 +54,8 @@ def factor(m: BandedMatrix) -> tuple[BandedFactor, jnp.ndarray]:
         sub_prev, border_prev = carry
         d, o, c = inputs
         lkk = jnp.linalg.cholesky(d - sub_prev @ sub_prev.T)
-        sub = solve_triangular(lkk, o, lower=True).T  # O^T L^{-T}
-        border = solve_triangular(lkk, c - sub_prev @ border_prev.T, lower=True).T
+        both = solve_triangular(lkk, jnp.concatenate([o, c - sub_prev @ border_prev.T], axis=1), lower=True).T
+        sub, border = both[:b], both[b:]  # O^T L^{-T} and (C^T - R_{k-1} P_{k-1}^T) L^{-T}
         return (sub, border), (lkk, sub, border)
 
     init = (jnp.zeros((b, b), m.diag.dtype), jnp.zeros((g, b), m.diag.dtype))

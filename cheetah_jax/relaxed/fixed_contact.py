@@ -123,11 +123,21 @@ def schedule_bounds(fcp: FixedContactProgram, schedule) -> tuple[np.ndarray, np.
     return fcp.to_x(lower), fcp.to_x(upper)
 
 
-def batch_solver(fcp: FixedContactProgram, options: IpOptions = IpOptions()):
-    """A jitted ``(x0, contacts, lower, upper) -> Solution``, every argument batched (B, ...); one compile per B."""
-    def one(x0, contact, lower, upper):
+def batch_solver(fcp: FixedContactProgram, options: IpOptions = IpOptions(), lanes: int | None = 1):
+    """A jitted ``(x0, contacts, lower, upper) -> Solution``, every argument batched (B, ...); one compile per B.
+
+    ``lanes`` schedules are solved side by side by ``vmap`` and the groups one after another (``lax.map``);
+    ``lanes=None`` vmaps the whole batch. A vmapped while loop runs until its slowest member stops, and on
+    CPU the lanes do not share work, so one lane (a loop over schedules inside the compiled call) is fastest
+    there; wider lanes are for accelerators.
+    """
+    def one(args):
+        x0, contact, lower, upper = args
         return interior_point.solve(fcp.nlp, x0, contact, options, bounds=(lower, upper))
-    return jax.jit(jax.vmap(one))
+
+    if lanes is None:
+        return jax.jit(jax.vmap(lambda *args: one(args)))
+    return jax.jit(lambda *args: jax.lax.map(one, args, batch_size=lanes))
 
 
 def initial_points(fcp: FixedContactProgram, schedules) -> np.ndarray:

@@ -1,0 +1,66 @@
+"""Fixed-contact NLPs by the JAX interior point agree with Ipopt on the tiny grid, and certify (x64)."""
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+from cheetah_jax import program  # noqa: E402
+from cheetah_jax.config import load_plan_config, resolve_plan_config  # noqa: E402
+from cheetah_jax.optim.solution import Status  # noqa: E402
+from cheetah_jax.relaxed import fixed_contact as fc  # noqa: E402
+
+from conftest import CONFIGS, make_config  # noqa: E402
+
+SEQUENCES = ("DD", "DH", "FF")  # two feasible schedules (Ipopt: 0.268232, 0.267745) and one Ipopt calls infeasible
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    cfg = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml"))
+    problem = program.Problem.from_config(cfg)
+    return cfg, problem, fc.fixed_contact_program(problem)
+
+
+def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
+    """One batched solve of three schedules (one compile), each against Ipopt from the same guess."""
+    from cheetah_jax.solvers import nlp
+
+    cfg, problem, fcp = tiny
+    schedules = [program.parse_sequence(s) for s in SEQUENCES]
+    result = fc.solve_schedules(fcp, schedules)
+    checks = fc.certify(cfg, result)
+    casadi_nlp = nlp.build_nlp(problem)
+    solver = nlp.ipopt(casadi_nlp)
+    bounds = program.variable_bounds(problem)
+    ipopt = [nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, s) for s in schedules]
+    for i in range(2):  # feasible: Ipopt's cost or lower, certified, in a comparable number of iterations
+        assert ipopt[i].success
+        assert Status(int(result.status[i])) is Status.CONVERGED
+        assert checks[i].ok, checks[i].summary()
+        assert result.cost[i] <= ipopt[i].objective * (1 + 1e-4)
+        assert result.iterations[i] <= 2 * ipopt[i].iterations
+        lower, upper = fc.schedule_bounds(fcp, schedules[i])  # the pinned-row bounds keep Ipopt's optimum
+        x = fcp.to_x(ipopt[i].variables)
+        assert np.all(x >= lower - 1e-6) and np.all(x <= upper + 1e-6)
+    assert not ipopt[2].success  # infeasible: a clear status, never certified
+    assert Status(int(result.status[2])) is Status.INFEASIBLE
+    assert not checks[2].ok
+
+
+def test_round_trip_of_the_stage_order(tiny):
+    _, problem, fcp = tiny
+    schedule = program.parse_sequence("DH")
+    guess = program.initial_guess(problem, schedule)
+    back = fcp.to_variables(fcp.to_x(guess), schedule)
+    for part, expected in zip(back, guess):
+        np.testing.assert_array_equal(part, expected)
+
+
+def test_periodic_task_carries_its_first_knot_as_globals():
+    problem = program.Problem.from_config(make_config(task="periodic", phases=2, knots=2))
+    fcp = fc.fixed_contact_program(problem)
+    structure = fcp.nlp.structure
+    assert structure.n_stages == problem.n_knots - 1
+    assert structure.n_globals == structure.stage_size + problem.n_phases
