@@ -24,9 +24,10 @@ value, then x100 / x8) until the block Cholesky succeeds.
 
 **Step length.** Fraction to the boundary ``tau = max(0.99, 1 - mu)`` for the primal (x, s) and the dual
 (z, lam) steps separately, then Ipopt's filter line search on ``(theta, phi)`` = (l1 constraint violation,
-barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. There is no
-feasibility restoration phase: a line search that cannot go on while the constraints are violated ends with
-``Status.INFEASIBLE``.
+barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. When every
+trial is rejected, Ipopt's soft restoration step: the full primal-dual step is taken if it reduces the
+barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
+cannot go on while the constraints are violated ends with ``Status.INFEASIBLE``.
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -405,7 +406,26 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
 
         alpha, accepted, f_type, trials = jax.lax.while_loop(
             ls_cond, ls_body, (alpha_primal, tiny_step, jnp.asarray(True), jnp.asarray(0)))
-        augment = accepted & ~f_type & ~tiny_step
+
+        # ---- soft restoration (Ipopt's): when the filter rejects every trial, take the primal-dual step anyway
+        # if it reduces the barrier problem's primal-dual error E_mu
+        alpha_soft = jnp.minimum(alpha_primal, alpha_dual)
+
+        def soft_step_reduces_error(_):
+            x_t, s_t = x + alpha_soft * dx, s + alpha_soft * ds
+            state_t = IpState(s_t, state.y + alpha_soft * dy, state.lam + alpha_soft * dlam,
+                              state.z_lower + alpha_soft * dzl, state.z_upper + alpha_soft * dzu, mu)
+            grad_t = jax.grad(nlp.objective)(x_t, params)
+            c_t, vjp_t = jax.vjp(cons, x_t)
+            (jt_t,) = vjp_t(jnp.concatenate([state_t.y, state_t.lam]))
+            e_t = errors(x_t, s_t, c_t, grad_t, jt_t, state_t, mu)[0]
+            return jnp.isfinite(e_t) & (e_t <= 0.9999 * errors(x, s, c, grad_f, jt_mult, state, mu)[0])
+
+        soft = jax.lax.cond(accepted, lambda _: jnp.asarray(False), soft_step_reduces_error, None)
+        alpha = jnp.where(soft, alpha_soft, alpha)
+        alpha_dual = jnp.where(soft, alpha_soft, alpha_dual)
+        accepted = accepted | soft
+        augment = accepted & ~f_type & ~tiny_step & ~soft
         slot = filter_next % options.filter_size
         filter_theta = jnp.where(augment, filter_theta.at[slot].set((1 - gamma_theta) * theta), filter_theta)
         filter_phi = jnp.where(augment, filter_phi.at[slot].set(phi - gamma_phi * theta), filter_phi)

@@ -37,6 +37,11 @@ from cheetah_jax.program import JAX, Layout, Problem
 
 KNOT_FIELDS = ("body", "foot_pos", "foot_vel", "force")
 
+#: Interior-point options for these NLPs: Ipopt's defaults but mu_init = 1 (Ipopt: 0.1). Measured on
+#: configs/translate.toml (results/newton): with 1.0 every sequence Ipopt certified is certified at Ipopt's cost
+#: (within 1e-7) in fewer iterations; with 0.1 two of them end in another local optimum 2-3 % dearer.
+FIXED_CONTACT_OPTIONS = IpOptions(mu_init=1.0)
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class FixedContactProgram:
@@ -123,7 +128,7 @@ def schedule_bounds(fcp: FixedContactProgram, schedule) -> tuple[np.ndarray, np.
     return fcp.to_x(lower), fcp.to_x(upper)
 
 
-def batch_solver(fcp: FixedContactProgram, options: IpOptions = IpOptions(), lanes: int | None = 1):
+def batch_solver(fcp: FixedContactProgram, options: IpOptions = FIXED_CONTACT_OPTIONS, lanes: int | None = 1):
     """A jitted ``(x0, contacts, lower, upper) -> Solution``, every argument batched (B, ...); one compile per B.
 
     ``lanes`` schedules are solved side by side by ``vmap`` and the groups one after another (``lax.map``);
@@ -169,7 +174,7 @@ class FixedContactResult:
         return self.status == Status.CONVERGED
 
 
-def solve_schedules(fcp: FixedContactProgram, schedules, solver=None, options: IpOptions = IpOptions()
+def solve_schedules(fcp: FixedContactProgram, schedules, solver=None, options: IpOptions = FIXED_CONTACT_OPTIONS
                     ) -> FixedContactResult:
     """Solve every schedule (B, *contact_shape) from its initial guess in one batched call."""
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.problem.contact_shape)
