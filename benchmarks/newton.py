@@ -164,7 +164,8 @@ def main(argv=None) -> None:
         "n_max_iterations": sum(r["status"] == "MAX_ITERATIONS" for r in rows),
         "converged_but_rejected": [r["sequence"] for r in rows if r["status"] == "CONVERGED" and not r["certified"]],
         "best_sequence": best_row and best_row["sequence"], "best_cost": best_row and best_row["cost"],
-        "max_iterations_in_a_chunk": [max(r["iterations"] for r in rows[i:i + BATCH]) for i in range(0, len(rows), BATCH)],
+        "max_iterations_in_a_chunk": [max(r["iterations"] for r in rows[i:i + BATCH])
+                                      for i in range(0, len(rows), BATCH)],
         "load_average": _load_average(), "table": rows}
 
     # (d) against the committed Ipopt enumeration
@@ -217,7 +218,8 @@ def _write(out: Path, report: dict) -> None:
         f"| Ipopt-certified sequences certified by JAX within 1e-4 relative (or lower) | "
         f"{table['jax_certified_within_1e-4']} / {table['ipopt_certified']}, worst relative "
         f"{table['worst_relative']:.1e} | all |",
-        f"| solves per second at batch {report['batch']} | {report['throughput_batch64']['solves_per_s']:.1f} | >= 100 |",
+        f"| solves per second at batch {report['batch']} | "
+        f"{report['throughput_batch64']['solves_per_s']:.1f} | >= 100 |",
         "", *_notes(report), "",
         "`newton.json` holds every number, the per-sequence table and the load averages.", ""]
     (out / "README.md").write_text("\n".join(lines))

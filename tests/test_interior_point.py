@@ -246,5 +246,6 @@ def test_rows_reaching_past_the_next_stage_are_refused():
     def wrap(x, p):
         return jnp.array([x[0] - x[-2]])  # first stage tied to the last one
     with pytest.raises(ValueError, match="periodic"):
-        ip.staged_nlp(lambda x, p: jnp.sum(x ** 2), wrap, lambda x, p: jnp.zeros(0), -np.ones(6), np.ones(6), np.zeros(6), None,
+        ip.staged_nlp(lambda x, p: jnp.sum(x ** 2), wrap, lambda x, p: jnp.zeros(0), -np.ones(6), np.ones(6),
+                      np.zeros(6), None,
                       n_stages=3, stage_size=2)

@@ -379,7 +379,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         alpha_min = gamma_alpha * jnp.where(
             descent,
             jnp.where(theta <= loop.theta_min,
-                      jnp.minimum(jnp.minimum(gamma_theta, gamma_phi * theta / neg), delta * theta ** s_theta / neg ** s_phi),
+                      jnp.minimum(jnp.minimum(gamma_theta, gamma_phi * theta / neg),
+                                  delta * theta ** s_theta / neg ** s_phi),
                       jnp.minimum(gamma_theta, gamma_phi * theta / neg)),
             gamma_theta)
         tiny_step = jnp.max(jnp.abs(dx) / (1.0 + jnp.abs(x)), initial=0.0) < 10 * jnp.finfo(dtype).eps

@@ -58,14 +58,18 @@ class FixedContactProgram:
 
     def to_variables(self, x, contact) -> program.Variables:
         """Variables from stage-ordered ``x`` and the pinned contacts (works on JAX and NumPy arrays)."""
-        xp = jnp if isinstance(x, jax.Array) else np
-        z = xp.zeros(self.layout.size, dtype=x.dtype)
-        where = self.layout.slices["contact"]
-        if xp is jnp:
-            z = z.at[self.order].set(x).at[where].set(jnp.ravel(contact))
-        else:
-            z[self.order], z[where] = x, np.ravel(contact)
-        return self.layout.unflatten(z)
+        return _to_variables(self.layout, self.order, x, contact)
+
+
+def _to_variables(layout: Layout, order: np.ndarray, x, contact) -> program.Variables:
+    xp = jnp if isinstance(x, jax.Array) else np
+    z = xp.zeros(layout.size, dtype=x.dtype)
+    where = layout.slices["contact"]
+    if xp is jnp:
+        z = z.at[order].set(x).at[where].set(jnp.ravel(contact))
+    else:
+        z[order], z[where] = x, np.ravel(contact)
+    return layout.unflatten(z)
 
 
 def _stage_order(problem: Problem, layout: Layout, periodic: bool) -> tuple[np.ndarray, int, int]:
@@ -91,19 +95,18 @@ def fixed_contact_program(problem: Problem) -> FixedContactProgram:
     lower, upper = program.variable_bounds(problem)
     lo = np.asarray(layout.flatten(lower, np), float)[order]
     hi = np.asarray(layout.flatten(upper, np), float)[order]
-    draft = FixedContactProgram(problem, layout, order, None, (lower, upper))  # only its ordering is used below
 
     def objective(x, contact):
-        return program.objective(problem, draft.to_variables(x, contact), JAX)
+        return program.objective(problem, _to_variables(layout, order, x, contact), JAX)
 
     def equalities(x, contact):
-        return program.equality_residuals(problem, draft.to_variables(x, contact), JAX)
+        return program.equality_residuals(problem, _to_variables(layout, order, x, contact), JAX)
 
     def inequalities(x, contact):
-        return program.inequality_residuals(problem, draft.to_variables(x, contact), JAX)
+        return program.inequality_residuals(problem, _to_variables(layout, order, x, contact), JAX)
 
-    schedule = np.ones(problem.contact_shape)
-    x_example = draft.to_x(program.initial_guess(problem, schedule))
+    schedule = np.ones(problem.contact_shape)  # the row structure does not depend on the contact values
+    x_example = np.asarray(layout.flatten(program.initial_guess(problem, schedule), np), float)[order]
     n_stages = problem.n_knots - (1 if periodic else 0)
     nlp = interior_point.staged_nlp(objective, equalities, inequalities, lo, hi, x_example, jnp.asarray(schedule),
                                     n_stages=n_stages, stage_size=stage_size, n_globals=n_globals)
