@@ -43,7 +43,8 @@ def _setup(config: str, cache_dir: str):
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     from cheetah_jax import program
-    from cheetah_jax.config import load_plan_config, resolve_plan_config
+    from cheetah_jax.config import load_plan_config
+    from cheetah_jax.robot import resolve_plan_config
 
     cfg = resolve_plan_config(load_plan_config(config))
     return cfg, program.Problem.from_config(cfg)
@@ -107,7 +108,7 @@ def main(argv=None) -> None:
 
     cfg, problem = _setup(args.config, args.cache)
     from cheetah_jax import program
-    from cheetah_jax.optim.solution import Status
+    from cheetah_jax.optim.solution import OptimStatus
     from cheetah_jax.relaxed import fixed_contact as fc
     from cheetah_jax.solvers import nlp
     from cheetah_jax.solvers.enumerate import all_schedules
@@ -134,8 +135,8 @@ def main(argv=None) -> None:
         ipopt_times.append(ipopt_result.solve_time_s)
     report["single_solve"] = {
         "sequence": BEST_SEQUENCE, "jax_time_s_median": float(np.median(times)), "jax_times_s": times,
-        "jax_cost": float(one.cost[0]), "jax_status": Status(int(one.status[0])).name,
-        "jax_iterations": int(one.iterations[0]), "jax_certified": fc.certify(cfg, one)[0].ok,
+        "jax_cost": float(one.cost[0]), "jax_status": OptimStatus(int(one.status[0])).name,
+        "jax_iterations": int(one.iterations[0]), "jax_certified": fc.certify(fcp, one)[0].ok,
         "ipopt_time_s_median": float(np.median(ipopt_times)), "ipopt_cost": ipopt_result.objective,
         "ipopt_iterations": ipopt_result.iterations, "ipopt_status": ipopt_result.return_status,
         "load_average": _load_average()}
@@ -149,8 +150,8 @@ def main(argv=None) -> None:
         tic = time.perf_counter()
         result = fc.solve_schedules(fcp, schedules[start:start + BATCH], solver)
         chunk_times.append(time.perf_counter() - tic)
-        for i, check in enumerate(fc.certify(cfg, result)):
-            rows.append({"sequence": labels[start + i], "status": Status(int(result.status[i])).name,
+        for i, check in enumerate(fc.certify(fcp, result)):
+            rows.append({"sequence": labels[start + i], "status": OptimStatus(int(result.status[i])).name,
                          "iterations": int(result.iterations[i]), "cost": float(result.cost[i]),
                          "violation": float(result.violation[i]), "certified": bool(check.ok),
                          "max_violation": float(check.max_violation)})

@@ -7,8 +7,9 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax import program  # noqa: E402
-from cheetah_jax.config import load_plan_config, resolve_plan_config  # noqa: E402
-from cheetah_jax.optim.solution import Status  # noqa: E402
+from cheetah_jax.config import load_plan_config  # noqa: E402
+from cheetah_jax.robot import resolve_plan_config  # noqa: E402
+from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
 from cheetah_jax.relaxed import fixed_contact as fc  # noqa: E402
 
 from conftest import CONFIGS, make_config  # noqa: E402
@@ -30,14 +31,14 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
     cfg, problem, fcp = tiny
     schedules = [program.parse_sequence(s) for s in SEQUENCES]
     result = fc.solve_schedules(fcp, schedules)
-    checks = fc.certify(cfg, result)
+    checks = fc.certify(fcp, result)
     casadi_nlp = nlp.build_nlp(problem)
     solver = nlp.ipopt(casadi_nlp)
     bounds = program.variable_bounds(problem)
     ipopt = [nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, s) for s in schedules]
     for i in range(2):  # feasible: Ipopt's cost or lower, certified, in a comparable number of iterations
         assert ipopt[i].success
-        assert Status(int(result.status[i])) is Status.CONVERGED
+        assert OptimStatus(int(result.status[i])) is OptimStatus.CONVERGED
         assert checks[i].ok, checks[i].summary()
         assert result.cost[i] <= ipopt[i].objective * (1 + 1e-4)
         assert result.iterations[i] <= 2 * ipopt[i].iterations
@@ -45,7 +46,7 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
         x = fcp.to_x(ipopt[i].variables)
         assert np.all(x >= lower - 1e-6) and np.all(x <= upper + 1e-6)
     assert not ipopt[2].success  # infeasible: a clear status, never certified
-    assert Status(int(result.status[2])) is Status.INFEASIBLE
+    assert OptimStatus(int(result.status[2])) is OptimStatus.INFEASIBLE
     assert not checks[2].ok
 
 

@@ -9,13 +9,13 @@ jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax.optim import interior_point as ip  # noqa: E402
 from cheetah_jax.optim import kkt_banded, stages  # noqa: E402
-from cheetah_jax.optim.solution import Status  # noqa: E402
+from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
 
 INF = np.inf
 
 
-def status(sol) -> Status:
-    return Status(int(sol.status))
+def status(sol) -> OptimStatus:
+    return OptimStatus(int(sol.status))
 
 
 # ------------------------------------------------------------------------------------------ closed forms
@@ -50,7 +50,7 @@ def test_equality_qp_closed_form(qp_solver):
     c = np.array([1.0, -1.0])
     sol = qp_solver(np.zeros(4), q=-a, A=mat, c=c)
     y = np.linalg.solve(mat @ mat.T, mat @ a - c)
-    assert status(sol) is Status.CONVERGED
+    assert status(sol) is OptimStatus.CONVERGED
     np.testing.assert_allclose(sol.value, a - mat.T @ y, atol=1e-8)
     np.testing.assert_allclose(sol.state.y, y, atol=1e-6)
 
@@ -58,7 +58,7 @@ def test_equality_qp_closed_form(qp_solver):
 def test_inequality_from_infeasible_start(qp_solver):
     # min |x|^2 / 2  s.t.  x0 + x1 >= 1, from a point that violates it: (1/2, 1/2, 0, 0), multiplier 1/2
     sol = qp_solver([3.0, -3.0, 1.0, 1.0], G=[[-1.0, -1.0, 0, 0], [0, 0, 0, 0]], h=[-1.0, 1.0])
-    assert status(sol) is Status.CONVERGED
+    assert status(sol) is OptimStatus.CONVERGED
     np.testing.assert_allclose(sol.value, [0.5, 0.5, 0.0, 0.0], atol=1e-7)
     np.testing.assert_allclose(sol.state.lam, [0.5, 0.0], atol=1e-6)
 
@@ -68,7 +68,7 @@ def test_bounds_one_sided_and_fixed(qp_solver):
     t = np.array([2.0, -1.0, 5.0, 0.0])
     sol = qp_solver([0.0, 4.0, 0.0, 7.0], lower=[-INF, 0.0, 3.0, -INF], upper=[1.0, INF, 3.0, INF],
                     Q=2 * np.eye(4), q=-2 * t)
-    assert status(sol) is Status.CONVERGED
+    assert status(sol) is OptimStatus.CONVERGED
     np.testing.assert_allclose(sol.value, [1.0, 0.0, 3.0, 0.0], atol=1e-7)
     np.testing.assert_allclose(sol.state.z_upper[0], 2.0, atol=1e-6)  # the cost's slope at each active bound
     np.testing.assert_allclose(sol.state.z_lower[1], 2.0, atol=1e-6)
@@ -78,7 +78,7 @@ def test_infeasible_problem_has_a_clear_status(qp_solver):
     # x0 + x1 = 1 and x0 + x1 <= -1 cannot both hold
     sol = qp_solver([3.0, -3.0, 0.0, 0.0], A=[[1.0, 1.0, 0, 0], [0, 0, 0, 0]], c=[1.0, 0.0],
                     G=[[1.0, 1.0, 0, 0], [0, 0, 0, 0]], h=[-1.0, 1.0])
-    assert status(sol) is Status.INFEASIBLE
+    assert status(sol) is OptimStatus.INFEASIBLE
     assert "infeasible" in status(sol).message
     assert float(sol.stats.violation) > 0.5
 
@@ -92,7 +92,7 @@ def test_hs071_known_optimum():
     nlp = ip.staged_nlp(hs071, lambda x, p: jnp.array([jnp.sum(x ** 2) - 40.0]),
                         lambda x, p: jnp.array([25.0 - jnp.prod(x)]), [1.0] * 4, [5.0] * 4, x0, None)
     sol = jax.jit(lambda x: ip.solve(nlp, x))(jnp.asarray(x0))
-    assert status(sol) is Status.CONVERGED
+    assert status(sol) is OptimStatus.CONVERGED
     np.testing.assert_allclose(float(sol.objective), 17.0140173, rtol=1e-7)
     np.testing.assert_allclose(sol.value, [1.0, 4.74299963, 3.82114999, 1.37940829], atol=1e-6)
     assert int(sol.stats.iterations) <= 15  # Ipopt: 8
@@ -215,7 +215,7 @@ def test_banded_solve_equals_dense_solve(toy_solver):
     assert dense_nlp.structure.n_stages == 1
     dense = ip.solve(dense_nlp, jnp.asarray(TOY_X0), 1.0)
     banded = toy_solver(jnp.asarray(TOY_X0), 1.0)
-    assert status(banded) is Status.CONVERGED and status(dense) is Status.CONVERGED
+    assert status(banded) is OptimStatus.CONVERGED and status(dense) is OptimStatus.CONVERGED
     np.testing.assert_allclose(banded.value, dense.value, atol=1e-7)
     np.testing.assert_allclose(float(banded.objective), float(dense.objective), rtol=1e-9)
     assert float(banded.stats.violation) <= 1e-8
@@ -227,7 +227,7 @@ def test_vmap_equals_a_loop_and_is_deterministic(toy_banded, toy_solver):
     batched = jax.jit(jax.vmap(lambda x, t: ip.solve(toy_banded, x, t)))(x0, targets)  # the default cold start
     for i, target in enumerate(targets):
         single = toy_solver(x0[i], target)
-        assert status(single) is Status.CONVERGED
+        assert status(single) is OptimStatus.CONVERGED
         np.testing.assert_allclose(batched.value[i], single.value, atol=1e-10)
         assert int(batched.stats.iterations[i]) == int(single.stats.iterations)
     again = toy_solver(x0[1], targets[1])
@@ -237,7 +237,7 @@ def test_vmap_equals_a_loop_and_is_deterministic(toy_banded, toy_solver):
 def test_warm_start_from_solution_is_quick(toy_banded, toy_solver):
     cold = toy_solver(jnp.asarray(TOY_X0), 1.2)
     warm = toy_solver(cold.value, 1.2, cold.state._replace(mu=jnp.asarray(1e-6)))
-    assert status(warm) is Status.CONVERGED
+    assert status(warm) is OptimStatus.CONVERGED
     assert int(warm.stats.iterations) < int(cold.stats.iterations) / 2
     np.testing.assert_allclose(float(warm.objective), float(cold.objective), rtol=1e-7)
 

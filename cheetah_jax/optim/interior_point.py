@@ -27,7 +27,7 @@ value, then x100 / x8) until the block Cholesky succeeds.
 barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. When every
 trial is rejected, Ipopt's soft restoration step: the full primal-dual step is taken if it reduces the
 barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
-cannot go on while the constraints are violated ends with ``Status.INFEASIBLE``.
+cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``.
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -50,7 +50,7 @@ import numpy as np
 
 from cheetah_jax.optim import kkt_banded, stages
 from cheetah_jax.optim.kkt_banded import BandedMatrix
-from cheetah_jax.optim.solution import Solution, Stats, Status
+from cheetah_jax.optim.solution import Solution, Stats, OptimStatus
 
 _RUNNING = -1
 
@@ -442,12 +442,12 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         lam = jnp.clip(state.lam + alpha_dual * dlam, mu / (kappa * s_new), kappa * mu / s_new)
         stepped = IpState(s_new, state.y + alpha * dy, lam, zl, zu, mu)
 
-        status = jnp.where(converged, Status.CONVERGED,
-                           jnp.where(~finite_now, Status.NONFINITE,
-                                     jnp.where(~fac_ok, Status.REGULARISATION_FAILED,
+        status = jnp.where(converged, OptimStatus.CONVERGED,
+                           jnp.where(~finite_now, OptimStatus.NONFINITE,
+                                     jnp.where(~fac_ok, OptimStatus.REGULARISATION_FAILED,
                                                jnp.where(~accepted,
                                                          jnp.where(viol > options.constr_viol_tol,
-                                                                   Status.INFEASIBLE, Status.LINE_SEARCH_FAILED),
+                                                                   OptimStatus.INFEASIBLE, OptimStatus.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
         go = status == _RUNNING
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
@@ -466,7 +466,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         evaluations=jnp.asarray(0), status=jnp.asarray(_RUNNING, jnp.int32), dual_inf=jnp.asarray(jnp.inf, dtype),
         violation=jnp.asarray(jnp.inf, dtype))
     out = jax.lax.while_loop(lambda lp: (lp.status == _RUNNING) & (lp.iteration < options.max_iter), iterate, init)
-    status = jnp.where(out.status == _RUNNING, Status.MAX_ITERATIONS, out.status).astype(jnp.int32)
+    status = jnp.where(out.status == _RUNNING, OptimStatus.MAX_ITERATIONS, out.status).astype(jnp.int32)
     c = nlp.constraints(out.x, params)
     violation = jnp.maximum(jnp.max(jnp.abs(c[:me]), initial=0.0), jnp.max(jnp.maximum(c[me:], 0.0), initial=0.0))
     return Solution(value=out.x, objective=nlp.objective(out.x, params), state=out.state,

@@ -47,13 +47,13 @@ _MESSAGES = {
         "the constraints may be locally infeasible: try more outer iterations, a larger "
         "penalty growth, or other initial guesses"
     ),
-    Status.INFEASIBLE: (
+    OptimStatus.INFEASIBLE: (
         "locally infeasible: the line search could not reduce the constraint violation any further (the "
         "interior point has no feasibility restoration phase); for a fixed contact schedule the schedule most "
         "likely cannot meet the task; otherwise try another initial guess, or check that the bounds and "
         "constraints admit a point"
     ),
-    Status.REGULARISATION_FAILED: (
+    OptimStatus.REGULARISATION_FAILED: (
         "the Newton matrix stayed indefinite under the largest Hessian regularisation (or holds NaN): check "
         "the model's second derivatives for NaN, remove redundant or contradictory constraints, or rescale "
         "the variables"

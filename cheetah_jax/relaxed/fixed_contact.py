@@ -32,8 +32,9 @@ import numpy as np
 from cheetah_jax import program
 from cheetah_jax.optim import interior_point
 from cheetah_jax.optim.interior_point import IpOptions, StagedNlp
-from cheetah_jax.optim.solution import Solution, Status
+from cheetah_jax.optim.solution import OptimStatus, Solution
 from cheetah_jax.program import JAX, Layout, Problem
+from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 
 KNOT_FIELDS = ("body", "foot_pos", "foot_vel", "force")
 
@@ -167,14 +168,14 @@ class FixedContactResult:
     schedules: np.ndarray  # (B, *contact_shape)
     variables: list[program.Variables]
     cost: np.ndarray  # (B,)
-    status: np.ndarray  # (B,) Status codes
+    status: np.ndarray  # (B,) OptimStatus codes
     iterations: np.ndarray  # (B,)
     violation: np.ndarray  # (B,) largest violation of h = 0, g <= 0
     solution: Solution  # the raw batched solution (multipliers in .state for warm starts)
 
     @property
     def converged(self) -> np.ndarray:
-        return self.status == Status.CONVERGED
+        return self.status == OptimStatus.CONVERGED
 
 
 def solve_schedules(fcp: FixedContactProgram, schedules, solver=None, options: IpOptions = FIXED_CONTACT_OPTIONS
@@ -190,11 +191,6 @@ def solve_schedules(fcp: FixedContactProgram, schedules, solver=None, options: I
         violation=np.asarray(sol.stats.violation), solution=sol)
 
 
-def certify(cfg, result: FixedContactResult, tol: float | None = None) -> list:
-    """The verifier's verdict on every schedule's plan against the binary-contact program (tolerance 1e-5)."""
-    from cheetah_jax.plan import make_plan
-    from cheetah_jax.verify import DEFAULT_TOL, verify
-
-    tol = DEFAULT_TOL if tol is None else tol
-    return [verify(make_plan(cfg, v, "feasible", float(cost), {}), tol)
-            for v, cost in zip(result.variables, result.cost)]
+def certify(fcp: FixedContactProgram, result: FixedContactResult, tol: float = DEFAULT_TOL) -> list[Verification]:
+    """The verifier's verdict on every schedule's plan against the binary-contact program."""
+    return [verify_variables(fcp.problem, v, tol) for v in result.variables]
