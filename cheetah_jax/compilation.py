@@ -32,3 +32,21 @@ def enable_compilation_cache(path: str | Path | None = None) -> Path | None:
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     return folder
+
+
+def compile_with_notice(jitted, args: tuple, what: str, **static) -> tuple[object, float]:
+    """``jitted`` lowered and compiled for ``args``, with a line before and after on the ``cheetah_jax`` log (a
+    first compile can take a minute: the user should know what the wait is); returns it and the seconds taken."""
+    import logging
+    import time
+
+    import jax
+
+    log = logging.getLogger("cheetah_jax.compilation")
+    cached = " (kept in the compilation cache for next time)" if jax.config.jax_compilation_cache_dir else ""
+    log.info("compiling %s ...%s", what, cached)
+    started = time.perf_counter()
+    compiled = jitted.lower(*args, **static).compile()
+    elapsed = time.perf_counter() - started
+    log.info("compiled in %.1f s", elapsed)
+    return compiled, elapsed

@@ -21,17 +21,22 @@ from cheetah_jax.plan import load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SOLVERS = {
-    "relaxed": [],
-    "ipopt": ["solver.relaxed.starts=2", "task.distance=0.1"],  # a task its two starts solve
-    "fixed_schedule": ["solver.fixed_schedule.schedule='DD'"],
-    "enumerate": ["solver.enumerate.workers=2"],  # sequences finish in any order; the answer must not depend on it
+SOLVERS = {  # test id -> (solver, overrides)
+    "relaxed": ("relaxed", []),
+    "ipopt": ("ipopt", ["solver.relaxed.starts=2", "task.distance=0.1"]),  # a task its two starts solve
+    "fixed_schedule": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'"]),
+    "fixed_schedule-jax": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'",
+                                              "solver.fixed_schedule.backend='jax'"]),
+    # sequences finish in any order; the answer must not depend on it
+    "enumerate": ("enumerate", ["solver.enumerate.workers=2"]),
+    "enumerate-jax": ("enumerate", ["solver.enumerate.backend='jax'", "solver.enumerate.batch=8"]),
 }
 
 
-def plan_variables(out: Path, solver: str):
+def plan_variables(out: Path, case: str):
     """The status and variables (a ``Variables`` of arrays, or None) of one ``cheetah-jax plan`` process."""
-    settings = ["solver.seed=3", "solver.time_limit=120", *SOLVERS[solver]]
+    solver, extra = SOLVERS[case]
+    settings = ["solver.seed=3", "solver.time_limit=120", *extra]
     overrides = [arg for item in settings for arg in ("--set", item)]
     done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / "tiny.toml"),
                            "--solver", solver, "--out", str(out), *overrides], capture_output=True, text=True,
@@ -41,10 +46,10 @@ def plan_variables(out: Path, solver: str):
     return plan.status, plan.variables
 
 
-@pytest.mark.parametrize("solver", sorted(SOLVERS))
-def test_same_config_and_seed_give_the_same_plan_to_the_last_bit(tmp_path, solver):
-    status, first = plan_variables(tmp_path / "first", solver)
-    again, second = plan_variables(tmp_path / "second", solver)
+@pytest.mark.parametrize("case", sorted(SOLVERS))
+def test_same_config_and_seed_give_the_same_plan_to_the_last_bit(tmp_path, case):
+    status, first = plan_variables(tmp_path / "first", case)
+    again, second = plan_variables(tmp_path / "second", case)
     assert status == again and first is not None and second is not None  # `plan` exits 1 without a plan
     for name, a, b in zip(first._fields, first, second):
         np.testing.assert_array_equal(np.asarray(a, float), np.asarray(b, float), err_msg=name)

@@ -1,5 +1,7 @@
 """Fixed-contact NLPs by the JAX interior point agree with Ipopt on the tiny grid, and certify (x64)."""
 
+import time
+
 import jax
 import numpy as np
 import pytest
@@ -8,8 +10,8 @@ jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax import program  # noqa: E402
 from cheetah_jax.config import load_plan_config  # noqa: E402
-from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
+from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.relaxed import fixed_contact as fc  # noqa: E402
 
 from conftest import CONFIGS, make_config  # noqa: E402
@@ -65,3 +67,51 @@ def test_periodic_task_carries_its_first_knot_as_globals():
     structure = fcp.nlp.structure
     assert structure.n_stages == problem.n_knots - 1
     assert structure.n_globals == structure.stage_size + problem.n_phases
+
+
+@pytest.fixture(scope="module")
+def enumerations():
+    """The tiny grid's 16 sequences enumerated by both backends (JAX in batches of 8: two compiled calls)."""
+    from cheetah_jax.solvers.run import run_solver
+
+    overrides = ["solver.name='enumerate'", "solver.enumerate.batch=8", "solver.enumerate.workers=2"]
+    return {backend: run_solver(load_plan_config(CONFIGS / "tiny.toml",
+                                                 [*overrides, f"solver.enumerate.backend='{backend}'"]))
+            for backend in ("ipopt", "jax")}
+
+
+def test_jax_enumeration_certifies_what_ipopt_certifies_at_its_cost(enumerations):
+    ipopt, jax_plan = enumerations["ipopt"], enumerations["jax"]
+    assert jax_plan.solver.verification.ok and jax_plan.status == "feasible"
+    assert jax_plan.solver.compile_time_s is not None and jax_plan.solver.details["backend"] == "jax"
+    table = {row["sequence"]: row for row in jax_plan.solver.details["table"]}
+    assert len(table) == 16 and not any(row["status"] == "skipped (time limit)" for row in table.values())
+    for row in ipopt.solver.details["table"]:
+        if row["verified"]:
+            assert table[row["sequence"]]["verified"], row["sequence"]
+            assert table[row["sequence"]]["cost"] <= row["cost"] * (1 + 1e-4), row["sequence"]
+    assert jax_plan.objective <= ipopt.objective * (1 + 1e-4)
+
+
+def test_the_jax_fixed_schedule_backend_plans_what_ipopt_plans():
+    from cheetah_jax.solvers.run import run_solver
+
+    plans = {backend: run_solver(load_plan_config(CONFIGS / "tiny.toml", [
+        "solver.name='fixed_schedule'", "solver.fixed_schedule.schedule='DD'",
+        f"solver.fixed_schedule.backend='{backend}'"])) for backend in ("ipopt", "jax")}
+    assert all(p.solver.verification.ok for p in plans.values())
+    assert plans["jax"].objective == pytest.approx(plans["ipopt"].objective, rel=1e-4)
+
+
+def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
+    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.solvers.run import run_solver
+
+    real = fc.solve_schedules
+    monkeypatch.setattr(fc, "solve_schedules", lambda *a, **k: (time.sleep(1.5), real(*a, **k))[1])
+    plan = run_solver(load_plan_config(CONFIGS / "tiny.toml", [
+        "solver.name='enumerate'", "solver.enumerate.backend='jax'", "solver.enumerate.batch=8",
+        "solver.time_limit=1.0"]))
+    table = plan.solver.details["table"]
+    assert plan.status in ("time_limit", "no_solution") and "time limit of 1 s hit" in plan.solver.message
+    assert sum(row["status"] == "skipped (time limit)" for row in table) >= 8  # the second batch never started

@@ -50,14 +50,17 @@ class BonminOptions:
 class EnumerateOptions:
     """Enumeration of every contact sequence (:mod:`cheetah_jax.solvers.enumerate`), one Ipopt NLP each."""
 
-    workers: int = 0  # worker processes, 0 = os.cpu_count()
+    backend: Literal["ipopt", "jax"] = "ipopt"  # Ipopt per sequence in worker processes, or our JAX interior point
+    workers: int = 0  # Ipopt worker processes, 0 = os.cpu_count()
+    batch: int = 64  # JAX: sequences per compiled batch (the time limit is checked between batches)
     max_sequences: int = 4096  # refuse (with a clear message) above this many sequences, i.e. 4^6
-    max_iter: int = 3000  # Ipopt iterations per sequence
+    max_iter: int = 3000  # Ipopt (or interior-point) iterations per sequence
     max_seconds: float = 20.0  # Ipopt wall time per sequence (infeasible sequences can take long to be declared so)
 
     def validate(self) -> None:
-        if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1 or self.max_seconds <= 0:
-            raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences and max_iter >= 1, "
+        if self.workers < 0 or self.max_sequences < 1 or self.max_iter < 1 or self.max_seconds <= 0 \
+                or self.batch < 1:
+            raise ConfigError("solver.enumerate.workers must be >= 0, max_sequences, max_iter and batch >= 1, "
                               "max_seconds > 0")
 
 
@@ -117,6 +120,7 @@ class FixedScheduleOptions:
     """A hand-chosen contact schedule (:mod:`cheetah_jax.solvers.fixed_schedule`); Ipopt from ``[solver.ipopt]``."""
 
     schedule: str = ""  # one letter per phase: D both feet, F front only, H hind only, . flight (e.g. "H.F." a bound)
+    backend: Literal["ipopt", "jax"] = "ipopt"  # Ipopt ([solver.ipopt]) or our JAX interior point
 
     def validate(self) -> None:
         try:

@@ -194,3 +194,79 @@ def solve_schedules(fcp: FixedContactProgram, schedules, solver=None, options: I
 def certify(fcp: FixedContactProgram, result: FixedContactResult, tol: float = DEFAULT_TOL) -> list[Verification]:
     """The verifier's verdict on every schedule's plan against the binary-contact program."""
     return [verify_variables(fcp.problem, v, tol) for v in result.variables]
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkedSolve:
+    """Schedules solved in fixed-size compiled batches until a deadline.
+
+    ``results[i]`` is the result of chunk ``i`` (None for a chunk the deadline left unstarted); one compile serves
+    every chunk (the last is padded with copies of its final schedule, whose results are dropped).
+    """
+
+    chunk: int
+    results: list[FixedContactResult | None]
+    compile_time_s: float
+    solve_time_s: float
+
+    def rows(self):
+        """``(index, result, i)`` for every schedule solved: its index in the input and its place in ``result``."""
+        for c, result in enumerate(self.results):
+            if result is not None:
+                for i in range(len(result.cost)):
+                    yield c * self.chunk + i, result, i
+
+
+_COMPILED: dict[tuple, object] = {}
+
+
+def compiled_batch_solver(fcp: FixedContactProgram, chunk: int, options: IpOptions) -> tuple[object, float]:
+    """:func:`batch_solver` compiled for batches of ``chunk``, cached per problem (its numbers are constants of the
+    compiled program), chunk and options; returns it and the compile seconds (0 when cached)."""
+    leaves, treedef = jax.tree.flatten(fcp.problem)
+    key = (treedef, tuple(np.asarray(leaf).tobytes() for leaf in leaves), chunk, options)
+    if key not in _COMPILED:
+        from cheetah_jax.compilation import compile_with_notice
+
+        example = batch_inputs(fcp, [np.ones(fcp.problem.contact_shape)] * chunk)
+        problem = fcp.problem
+        _COMPILED[key] = compile_with_notice(
+            batch_solver(fcp, options), example,
+            f"the fixed-contact interior point for {problem.n_phases} x {problem.knots_per_phase} knots, "
+            f"batch {chunk}")
+        return _COMPILED[key]
+    return _COMPILED[key][0], 0.0
+
+
+def solve_until(fcp: FixedContactProgram, schedules, deadline: float, chunk: int = 64,
+                options: IpOptions = FIXED_CONTACT_OPTIONS, progress=None) -> ChunkedSolve:
+    """Solve ``schedules`` in compiled batches of ``chunk``; no batch starts after ``deadline`` (``time.time()``).
+
+    A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
+    is kept to within one batch's time. ``progress(done, total)`` is called after each batch.
+    """
+    import time
+
+    schedules = np.asarray(schedules, float).reshape((-1,) + fcp.problem.contact_shape)
+    chunk = max(1, min(chunk, len(schedules)))
+    compiled, compile_time = compiled_batch_solver(fcp, chunk, options)
+    results: list[FixedContactResult | None] = []
+    started = time.perf_counter()
+    for first in range(0, len(schedules), chunk):
+        if time.time() > deadline:
+            results.append(None)
+            continue
+        part = schedules[first:first + chunk]
+        padded = np.concatenate([part, np.repeat(part[-1:], chunk - len(part), axis=0)])
+        result = solve_schedules(fcp, padded, compiled, options)
+        results.append(_first(result, len(part)))
+        if progress is not None:
+            progress(min(first + chunk, len(schedules)), len(schedules))
+    return ChunkedSolve(chunk, results, compile_time, time.perf_counter() - started)
+
+
+def _first(result: FixedContactResult, n: int) -> FixedContactResult:
+    """The first ``n`` schedules of ``result``."""
+    return FixedContactResult(result.schedules[:n], result.variables[:n], result.cost[:n], result.status[:n],
+                              result.iterations[:n], result.violation[:n],
+                              jax.tree.map(lambda a: a[:n], result.solution))

@@ -8,13 +8,13 @@ so the result is deterministic for a seed.
 from __future__ import annotations
 
 import dataclasses
-import logging
 import time
 from typing import Any
 
 import jax
 import numpy as np
 
+from cheetah_jax.compilation import compile_with_notice
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import multistart, planner, polish
@@ -24,8 +24,6 @@ from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 
 #: How a start plan enters the batch (:func:`~cheetah_jax.relaxed.multistart.initial_guesses`).
 START_MODE = "replaces start 0, its contacts softened"
-
-log = logging.getLogger(__name__)
 
 _PATTERNS: dict[tuple, sj.Pattern] = {}
 _COMPILED: dict[tuple, Any] = {}
@@ -50,13 +48,10 @@ def compiled_batch(function, key: tuple, args: tuple, pattern: sj.Pattern, setti
     cache_key = (function.__name__, key, settings, shapes)
     if cache_key in _COMPILED:
         return _COMPILED[cache_key], 0.0
-    cached = " (kept in the compilation cache for next time)" if jax.config.jax_compilation_cache_dir else ""
-    log.info("compiling the relaxed program for %d x %d knots, batch %s ...%s", key[0], key[1],
-             " x ".join(str(n) for n in np.shape(args[-1])[:-1]), cached)
-    started = time.perf_counter()
-    _COMPILED[cache_key] = function.lower(*args, pattern=pattern, settings=settings).compile()
-    elapsed = time.perf_counter() - started
-    log.info("compiled in %.1f s", elapsed)
+    batch = " x ".join(str(n) for n in np.shape(args[-1])[:-1])
+    _COMPILED[cache_key], elapsed = compile_with_notice(
+        function, args, f"the relaxed program for {key[0]} x {key[1]} knots, batch {batch}",
+        pattern=pattern, settings=settings)
     return _COMPILED[cache_key], elapsed
 
 

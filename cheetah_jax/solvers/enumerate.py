@@ -1,11 +1,11 @@
-"""Enumeration: every per-phase contact sequence, each solved as a continuous NLP by Ipopt.
+"""Enumeration: every per-phase contact sequence, each solved as a continuous NLP (Ipopt, or our JAX interior point).
 
 With contact bits per phase there are ``4^P`` sequences ``s in {0,1}^(P x 2)``. For each, the contact entries
 are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous program
 
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 
-is solved by Ipopt from the deterministic guess ``initial_guess(problem, s)``; every plan Ipopt calls converged is
+is solved from the deterministic guess ``initial_guess(problem, s)``; every plan the NLP solver calls converged is
 re-checked by the verifier. The best verified plan is exact over the discrete choices but only locally optimal
 over the continuous ones (Ipopt is a local method on a nonconvex program), which the ``guarantee`` says.
 No sequence is skipped silently: every one has a row in ``details["table"]``, including those the time limit cut.
@@ -13,7 +13,10 @@ No sequence is skipped silently: every one has a row in ``details["table"]``, in
 ``max_wall_time`` is ``max_seconds`` or the time left, whichever is less
 (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus :func:`~cheetah_jax.solvers.nlp.deadline_slack` and the pool's shutdown;
 a solve the limit cut says ``time_limit`` (best plan so far) or ``no_solution`` with a message naming the limit.
-Sequences run in parallel processes; each gets the (picklable) problem and builds its NLP once.
+With ``backend = "ipopt"`` sequences run in parallel processes; each gets the (picklable) problem and builds its
+NLP once. With ``backend = "jax"`` every sequence goes through :func:`cheetah_jax.relaxed.fixed_contact.solve_until`:
+one compiled interior point, batches of ``batch`` sequences, no batch started after the deadline (a batch runs to
+its end, so the limit is kept to within one batch); a JAX row's ``time_s`` is its batch's time over the batch size.
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import SolverOutput, ignored_start
 from cheetah_jax.solvers.status import PlanStatus
 
-GUARANTEE = "exact over contact sequences; each fixed-contact NLP local (Ipopt)"
+GUARANTEE = {"ipopt": "exact over contact sequences; each fixed-contact NLP local (Ipopt)",
+             "jax": "exact over contact sequences; each fixed-contact NLP local (JAX interior point)"}
 
 SKIPPED = "skipped (time limit)"
 CUT = "cut (time limit)"
@@ -46,18 +50,42 @@ def all_schedules(n_phases: int) -> list[np.ndarray]:
 
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
-    from tqdm import tqdm
-
-    enumerate_options = options.enumerate
+    backend = options.enumerate.backend
     count = 4 ** problem.n_phases  # the config refused per-knot contacts and more than max_sequences
     schedules = all_schedules(problem.n_phases)
-    workers = min(enumerate_options.workers or os.cpu_count() or 1, count)
     deadline = time.time() + options.time_limit
+    solve_all = _solve_with_jax if backend == "jax" else _solve_with_ipopt
+    rows, solutions, extra, compile_time = solve_all(problem, options, schedules, tol, deadline)
+    details: dict[str, Any] = {"n_sequences": count, "backend": backend, **extra, "table": rows, **_summary(rows)}
+    start_use = ignored_start(start is not None, "every sequence starts from its deterministic initial guess")
+    guarantee = GUARANTEE[backend]
+    cut = details["n_skipped"] + details["n_cut"]
+    limit = (f"time limit of {options.time_limit:g} s hit: {details['n_cut']} sequences cut, "
+             f"{details['n_skipped']} of {count} not started" if cut else None)
+    if not solutions:
+        status = PlanStatus.NO_SOLUTION if cut else _no_plan_status(rows)
+        message = infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else limit
+        return SolverOutput(None, status, None, start=start_use, guarantee=guarantee, message=message,
+                            compile_time_s=compile_time, details=details)
+    best = min(sorted(solutions), key=lambda i: rows[i]["cost"])  # equal costs: the first sequence, in any run
+    details |= {"best_sequence": rows[best]["sequence"], "best_index": best}
+    variables = program.Layout(problem).unflatten(solutions[best])
+    return SolverOutput(variables, PlanStatus.TIME_LIMIT if cut else PlanStatus.FEASIBLE, rows[best]["cost"],
+                        start=start_use, guarantee=guarantee, message=limit, compile_time_s=compile_time,
+                        details=details)
+
+
+def _solve_with_ipopt(problem, options, schedules, tol, deadline):
+    """Ipopt on every sequence in worker processes: rows, verified solutions by index, extra details, no compile."""
+    from tqdm import tqdm
+
+    count = len(schedules)
+    workers = min(options.enumerate.workers or os.cpu_count() or 1, count)
     rows: list[dict[str, Any] | None] = [None] * count
     solutions: dict[int, np.ndarray] = {}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                initargs=(problem, enumerate_options, tol, deadline,
+                                                initargs=(problem, options.enumerate, tol, deadline,
                                                           nlp.deadline_slack(options.time_limit))) as pool:
         futures = {pool.submit(_solve_sequence, i, s): i for i, s in enumerate(schedules)}
         for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate", unit="seq",
@@ -69,21 +97,37 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                 rows[index], z = _row(schedules[index], f"{ERROR_PREFIX}{type(exc).__name__}: {exc}"), None
             if z is not None:
                 solutions[index] = z
-    details: dict[str, Any] = {"n_sequences": count, "workers": workers, "table": rows, **_summary(rows)}
-    start_use = ignored_start(start is not None, "every sequence starts from its deterministic initial guess")
-    cut = details["n_skipped"] + details["n_cut"]
-    limit = (f"time limit of {options.time_limit:g} s hit: {details['n_cut']} sequences cut, "
-             f"{details['n_skipped']} of {count} not started" if cut else None)
-    if not solutions:
-        status = PlanStatus.NO_SOLUTION if cut else _no_plan_status(rows)
-        message = infeasibility_message(problem, local=True) if status is PlanStatus.INFEASIBLE else limit
-        return SolverOutput(None, status, None, start=start_use, guarantee=GUARANTEE, message=message,
-                            details=details)
-    best = min(sorted(solutions), key=lambda i: rows[i]["cost"])  # equal costs: the first sequence, in any run
-    details |= {"best_sequence": rows[best]["sequence"], "best_index": best}
-    variables = program.Layout(problem).unflatten(solutions[best])
-    return SolverOutput(variables, PlanStatus.TIME_LIMIT if cut else PlanStatus.FEASIBLE, rows[best]["cost"],
-                        start=start_use, guarantee=GUARANTEE, message=limit, details=details)
+    return rows, solutions, {"workers": workers}, None
+
+
+def _solve_with_jax(problem, options, schedules, tol, deadline):
+    """The JAX interior point on every sequence, in compiled batches: rows, verified solutions, extra details,
+    compile seconds."""
+    import jax
+    from tqdm import tqdm
+
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.verify import verify_variables
+
+    layout = program.Layout(problem)
+    rows = [_row(s, SKIPPED) for s in schedules]
+    solutions: dict[int, np.ndarray] = {}
+    with jax.enable_x64(True), tqdm(total=len(schedules), desc="enumerate (jax)", unit="seq", leave=False) as bar:
+        fcp = fc.fixed_contact_program(problem)
+        run = fc.solve_until(fcp, schedules, deadline, chunk=options.enumerate.batch,
+                             progress=lambda done, total: bar.update(done - bar.n))
+    solved = sum(1 for _ in run.rows())
+    for index, result, i in run.rows():
+        converged = bool(result.status[i] == OptimStatus.CONVERGED)
+        check = verify_variables(problem, result.variables[i], tol)
+        rows[index] = _row(schedules[index], OptimStatus(int(result.status[i])).name.lower(), converged=converged,
+                           cost=float(result.cost[i]) if converged else None,
+                           time_s=round(run.solve_time_s / max(solved, 1), 4), iterations=int(result.iterations[i]),
+                           verified=converged and check.ok, max_violation=check.max_violation)
+        if rows[index]["verified"]:
+            solutions[index] = np.asarray(layout.flatten(result.variables[i], np), float)
+    return rows, solutions, {"batch": run.chunk, "batch_time_s": run.solve_time_s}, run.compile_time_s
 
 
 def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
@@ -102,8 +146,8 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, int]:
 def _no_plan_status(rows: list[dict[str, Any]]) -> PlanStatus:
     if any(r["status"].startswith(ERROR_PREFIX) for r in rows):
         return PlanStatus.ERROR
-    if all(r["status"] == "Infeasible_Problem_Detected" for r in rows):
-        return PlanStatus.INFEASIBLE  # Ipopt's local verdict on every sequence
+    if all(r["status"] in ("Infeasible_Problem_Detected", "infeasible") for r in rows):
+        return PlanStatus.INFEASIBLE  # the NLP solver's local verdict on every sequence
     return PlanStatus.NO_SOLUTION
 
 

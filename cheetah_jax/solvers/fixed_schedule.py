@@ -1,4 +1,5 @@
-"""A hand-chosen contact schedule ("fixed_schedule"): the program with its contact bits pinned, solved by Ipopt.
+"""A hand-chosen contact schedule ("fixed_schedule"): the program with its contact bits pinned, solved by Ipopt or
+by our JAX interior point (``[solver.fixed_schedule] backend``).
 
 With ``s`` the schedule ``[solver.fixed_schedule] schedule`` (letters per phase, :mod:`cheetah_jax.program.schedule`)
 the solver solves the continuous program
@@ -8,7 +9,9 @@ the solver solves the continuous program
 from ``initial_guess(problem, s)``: one row of the enumeration's table. It answers what a given gait costs, and
 makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
-of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit.
+of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
+(:mod:`cheetah_jax.relaxed.fixed_contact`) is bounded by its iteration limit once started, and reports its
+compile time apart.
 """
 
 from __future__ import annotations
@@ -20,20 +23,23 @@ from cheetah_jax.solvers import nlp as casadi_nlp
 from cheetah_jax.solvers.output import SolverOutput, ignored_start
 from cheetah_jax.solvers.status import PlanStatus
 
-GUARANTEE = "local (Ipopt) for the fixed contact schedule; no claim about other schedules"
+GUARANTEE = {"ipopt": "local (Ipopt) for the fixed contact schedule; no claim about other schedules",
+             "jax": "local (JAX interior point) for the fixed contact schedule; no claim about other schedules"}
 
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
-    """One Ipopt solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
-    started = time.perf_counter()
+    """One NLP solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
     label = options.fixed_schedule.schedule
+    start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
+    if options.fixed_schedule.backend == "jax":
+        return _solve_with_jax(problem, options, label, start_use)
+    started = time.perf_counter()
     nlp = casadi_nlp.build_nlp(problem)
     wall = max(options.time_limit - (time.perf_counter() - started), 1e-3)  # the NLP's build counts too
     solver = casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall)
     result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem),
                                              program.parse_sequence(label))
-    start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
-    common = dict(start=start_use, guarantee=GUARANTEE,
+    common = dict(start=start_use, guarantee=GUARANTEE["ipopt"],
                   details={"schedule": label, "return_status": result.return_status, "iterations": result.iterations})
     if result.return_status == "Maximum_WallTime_Exceeded":
         return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
@@ -45,3 +51,28 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                                     "the task (try another schedule, or solver enumerate to see which schedules are "
                                     "feasible)")
     return SolverOutput(result.variables, PlanStatus.FEASIBLE, result.objective, **common)
+
+
+def _solve_with_jax(problem: program.Problem, options, label: str, start_use) -> SolverOutput:
+    import jax
+
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.relaxed import fixed_contact as fc
+
+    with jax.enable_x64(True):
+        fcp = fc.fixed_contact_program(problem)
+        run = fc.solve_until(fcp, [program.parse_sequence(label)], time.time() + options.time_limit, chunk=1)
+    common = dict(start=start_use, guarantee=GUARANTEE["jax"], compile_time_s=run.compile_time_s)
+    result = run.results[0]
+    if result is None:
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common, details={"schedule": label},
+                            message=f"time limit of {options.time_limit:g} s spent building and compiling the "
+                                    "program: raise solver.time_limit (a second run loads the compiled program "
+                                    "from the cache)")
+    status = OptimStatus(int(result.status[0]))
+    details = {"schedule": label, "backend": "jax", "optim_status": status.name.lower(),
+               "iterations": int(result.iterations[0]), "solve_only_time_s": run.solve_time_s}
+    if status is not OptimStatus.CONVERGED:
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common, details=details,
+                            message=f"JAX interior point for schedule '{label}': {status.message}")
+    return SolverOutput(result.variables[0], PlanStatus.FEASIBLE, float(result.cost[0]), **common, details=details)
