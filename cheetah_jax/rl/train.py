@@ -196,7 +196,7 @@ def _loop_state(model: PPO | SAC, env: VecNormalize) -> dict:
             "last_obs": model._last_obs, "last_episode_starts": model._last_episode_starts,
             "last_original_obs": model._last_original_obs, "returns": env.returns,
             "monitor": (monitor.episode_returns, monitor.episode_lengths, monitor.episode_count),
-            "brax": (brax._state, brax._key, brax.episode_steps)}
+            "brax": brax.snapshot()}
 
 
 def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> None:
@@ -208,7 +208,7 @@ def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> Non
     model._last_obs, model._last_episode_starts = state["last_obs"], state["last_episode_starts"]
     model._last_original_obs, env.returns = state["last_original_obs"], state["returns"]
     monitor.episode_returns, monitor.episode_lengths, monitor.episode_count = state["monitor"]
-    brax._state, brax._key, brax.episode_steps = state["brax"]
+    brax.restore(state["brax"])
 
 
 def _model_bytes(model: PPO | SAC) -> bytes:

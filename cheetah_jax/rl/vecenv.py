@@ -99,6 +99,15 @@ class BraxVecEnv(VecEnv):
             raise RuntimeError("call reset() before reading the state")
         return self._state
 
+    def snapshot(self) -> tuple:
+        """Everything the next steps depend on (Brax states, key, episode step counts), for a checkpoint."""
+        return self._state, self._key, self.episode_steps.copy()
+
+    def restore(self, snapshot: tuple) -> None:
+        """Continue exactly where :meth:`snapshot` was taken."""
+        self._state, self._key, steps = snapshot
+        self.episode_steps = np.array(steps)
+
     def _next_keys(self) -> jax.Array:
         self._key, key = jax.random.split(self._key)
         return jax.random.split(key, self.num_envs)
