@@ -10,7 +10,7 @@ import pytest
 from cheetah_jax.cli import main as cli_main
 from cheetah_jax.plan import Plan, load_plan, make_plan, save_plan
 from cheetah_jax.program import NUMPY, Variables, objective, torque
-from cheetah_jax.solvers.output import SolverReport
+from cheetah_jax.solvers.output import SolverOutput, SolverReport, StartUse
 from cheetah_jax.solvers.status import PlanStatus
 from cheetah_jax.verify import verify
 
@@ -146,16 +146,16 @@ def test_a_tampered_time_axis_fails_timing(stand, tmp_path):
 
 
 def test_run_solver_downgrades_a_claim_the_verifier_rejects(config_factory, monkeypatch):
-    from cheetah_jax.solvers import run as solvers
+    from cheetah_jax.solvers import run as solver_run
     from cheetah_jax.program import initial_guess
 
     def overconfident(problem, options, start, tol):
-        return solvers.SolverOutput(initial_guess(problem), PlanStatus.OPTIMAL, None,
-                                    start=solvers.StartUse(False), details={"note": "claims too much"})
+        return SolverOutput(initial_guess(problem), PlanStatus.OPTIMAL, None,
+                            start=StartUse(False), details={"note": "claims too much"})
 
-    monkeypatch.setattr(solvers, "get_solver", lambda name: overconfident)  # in place of the config's solver
+    monkeypatch.setattr(solver_run, "get_solver", lambda name: overconfident)  # in place of the config's solver
     cfg = config_factory()
-    plan = solvers.run_solver(cfg)
+    plan = solver_run.run_solver(cfg)
     assert plan.status == PlanStatus.FAILED_VERIFICATION.value
     assert plan.solver.claimed_status == "optimal"
     assert plan.solver.verification.ok is False
@@ -172,7 +172,7 @@ def test_plans_written_before_the_scip_bound_option_changed_still_load(stand, tm
 
 
 def test_run_solver_gives_the_solver_its_tolerance_and_zero_means_zero(stand, monkeypatch):
-    from cheetah_jax.solvers import run as solvers
+    from cheetah_jax.solvers import run as solver_run
     from cheetah_jax.verify import verify_variables
 
     seen = []
@@ -181,11 +181,11 @@ def test_run_solver_gives_the_solver_its_tolerance_and_zero_means_zero(stand, mo
         seen.append(tol)
         v = standing_variables(problem)
         assert verify_variables(problem, v, tol).ok  # standing still satisfies every row exactly
-        return solvers.SolverOutput(v, PlanStatus.FEASIBLE, None, start=solvers.StartUse(False))
+        return SolverOutput(v, PlanStatus.FEASIBLE, None, start=StartUse(False))
 
-    monkeypatch.setattr(solvers, "get_solver", lambda name: recording)  # in place of the config's solver
+    monkeypatch.setattr(solver_run, "get_solver", lambda name: recording)  # in place of the config's solver
     cfg, _ = stand
     for tol, expected in ((None, 1e-5), (0.0, 0.0), (1e-3, 1e-3)):
-        plan = solvers.run_solver(cfg, tol=tol)
+        plan = solver_run.run_solver(cfg, tol=tol)
         assert seen[-1] == expected and plan.solver.verification.tol == expected
     assert plan.status == PlanStatus.FEASIBLE.value
