@@ -40,3 +40,19 @@ def test_deadline_ipopt_caps_each_call_by_the_time_left_and_rebuilds_at_most_onc
     assert ipopt.solver() == 2  # within the slack: reused
     ipopt.deadline = time.time() - 0.1
     assert ipopt.solver() is None
+
+
+def test_a_crash_inside_bonmins_process_comes_back_as_an_error_result(monkeypatch):
+    import multiprocessing
+
+    from cheetah_jax.solvers import bonmin
+    from cheetah_jax.solvers.status import PlanStatus
+
+    def broken(*args):
+        raise RuntimeError("Invalid options were detected by BONMIN.")
+
+    monkeypatch.setattr(bonmin, "_solve_here", broken)
+    receive, send = multiprocessing.Pipe(duplex=False)
+    bonmin._solve_in_child(send, None, None, None, 1e-5, 0.0)
+    out = receive.recv()
+    assert out.status is PlanStatus.ERROR and "Invalid options" in out.error and "RuntimeError" in out.traceback

@@ -148,6 +148,9 @@ class SolverConfig:
     def validate(self) -> None:
         require_positive(self.time_limit, "solver.time_limit")
         require_positive(self.gap_limit, "solver.gap_limit", allow_zero=True)
+        if self.gap_limit > 1e20:
+            raise ConfigError(f"solver.gap_limit = {self.gap_limit:g} is beyond what the solvers accept (1e20): it is "
+                              "a relative gap, 0.01 meaning 1 %")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -87,7 +87,11 @@ def _start_use(start: program.Variables | None) -> StartUse:
 
 def _solve_in_child(send, problem: program.Problem, options, start: program.Variables | None, tol: float,
                     deadline: float) -> None:
-    send.send(_solve_here(problem, options, start, tol, deadline))
+    try:
+        out = _solve_here(problem, options, start, tol, deadline)
+    except Exception as exc:  # reported through the pipe like any result, not printed by the child
+        out = SolverOutput.crash(exc, start is not None)
+    send.send(out)
     send.close()
 
 

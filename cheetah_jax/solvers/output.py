@@ -99,6 +99,15 @@ class SolverOutput:
     traceback: str | None = None
     details: dict[str, Any] = dataclasses.field(default_factory=dict)
 
+    @classmethod
+    def crash(cls, exc: BaseException, start_given: bool) -> SolverOutput:
+        """A solver that raised: a result to report (with the traceback), not a reason to lose the run."""
+        import traceback
+
+        start = StartUse(start_given, accepted=False, reason="the solver crashed")
+        return cls(None, PlanStatus.ERROR, None, start=start, error=f"{type(exc).__name__}: {exc}",
+                   traceback="".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+
 
 @dataclasses.dataclass(frozen=True)
 class VerificationSummary:

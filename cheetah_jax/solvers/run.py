@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import importlib
 import time
-import traceback
 from typing import Callable
 
 import numpy as np
@@ -25,7 +24,7 @@ from cheetah_jax.config import ConfigError, PlanConfig
 from cheetah_jax.plan import Plan, make_plan
 from cheetah_jax.program import NUMPY, Problem, Variables, objective
 from cheetah_jax.robot import resolve_plan_config
-from cheetah_jax.solvers.output import SolverOutput, SolverReport, StartUse, VerificationSummary
+from cheetah_jax.solvers.output import SolverOutput, SolverReport, VerificationSummary
 from cheetah_jax.solvers.status import PlanStatus
 from cheetah_jax.verify import DEFAULT_TOL, verify
 
@@ -61,9 +60,7 @@ def run_solver(cfg: PlanConfig, start: Plan | None = None, tol: float | None = N
     try:
         out = solve(problem, cfg.solver, start_variables, tol)
     except Exception as exc:  # a crash is a result to report, not a reason to lose the run
-        out = SolverOutput(None, PlanStatus.ERROR, None,
-                           start=StartUse(start_variables is not None, accepted=False, reason="the solver crashed"),
-                           error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        out = SolverOutput.crash(exc, start_variables is not None)
     report = SolverReport.of(cfg.solver.name, time.perf_counter() - started, out)
     variables = out.variables
     if variables is not None:
