@@ -53,6 +53,7 @@ IMPOSSIBLE = [
     ["solver.name='enumerate'", "grid.contact_per='knot'"],
     ["solver.name='enumerate'", "grid.phases=7", "task.duration=2.0"],
     ["solver.gap_limit=1e30"],  # once reached Bonmin, whose child process printed a traceback
+    ["robot.max_body_speed=1e308"],  # once overflowed the big-M height in every enumeration worker
 ]
 #: Solvers a fast case may run for real, with the limit that keeps it short.
 FAST_SOLVERS = ["fixed_schedule", "ipopt", "scip", "enumerate", "bonmin"]

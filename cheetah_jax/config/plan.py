@@ -28,6 +28,15 @@ SOLVER_NAMES: tuple[str, ...] = typing.get_args(SolverName)
 
 
 # --------------------------------------------------------------------------------------------------- sections
+#: Upper ends of the physically sensible robot values (a bound far beyond them only ruins the big-M numerics).
+ROBOT_LIMITS: dict[str, tuple[float, str]] = {
+    "mass": (1e4, "kg"), "pitch_inertia": (1e4, "kg m^2"), "gravity": (100.0, "m/s^2"), "friction": (10.0, ""),
+    "leg_reach_front": (10.0, "m"), "leg_reach_hind": (10.0, "m"), "max_force_body_weights": (100.0, "body weights"),
+    "max_foot_speed": (100.0, "m/s"), "max_body_speed": (100.0, "m/s"), "max_pitch": (3.1416, "rad"),
+    "max_pitch_rate": (1000.0, "rad/s"),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class RobotConfig:
     """Single-rigid-body robot; every ``None`` is derived from the MJCF (see :mod:`cheetah_jax.robot`)."""
@@ -66,6 +75,10 @@ class RobotConfig:
             raise ConfigError(f"robot.box_fraction = {list(self.box_fraction)} must have both fractions > 0")
         for name in ("max_force_body_weights", "max_foot_speed", "max_body_speed", "max_pitch", "max_pitch_rate"):
             require_positive(getattr(self, name), f"robot.{name}")
+        for name, (most, unit) in ROBOT_LIMITS.items():
+            value = getattr(self, name)
+            if value is not None and value > most:
+                raise ConfigError(f"robot.{name} = {value:g} is beyond any half-cheetah: at most {most:g} {unit}")
         if self.mjcf is not None and not Path(self.mjcf).is_file():
             raise ConfigError(f"robot.mjcf = '{self.mjcf}': no such file; give a path to an MJCF or leave it out")
 

@@ -80,6 +80,7 @@ def _solve_with_ipopt(problem, options, schedules, tol, deadline):
     from tqdm import tqdm
 
     count = len(schedules)
+    program.variable_bounds(problem)  # a problem whose numbers overflow fails here, not in every worker's start-up
     workers = min(options.enumerate.workers or os.cpu_count() or 1, count)
     rows: list[dict[str, Any] | None] = [None] * count
     solutions: dict[int, np.ndarray] = {}
