@@ -88,3 +88,10 @@ def test_help_lists_every_verb_of_the_mission():
     out = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "--help"], capture_output=True, text=True).stdout
     for verb in ("plan", "verify", "run", "compare", "demos", "train", "evaluate"):
         assert verb in out
+
+
+def test_the_config_names_exactly_the_registered_solvers():
+    from cheetah_jax.config import SOLVER_NAMES
+    from cheetah_jax.solvers.run import SOLVERS
+
+    assert set(SOLVER_NAMES) == set(SOLVERS)

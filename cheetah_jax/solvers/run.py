@@ -33,8 +33,8 @@ SOLVERS: dict[str, str] = {
     "ipopt": "cheetah_jax.solvers.ipopt_relaxed:solve",  # the same relaxed program and homotopy, Ipopt/CasADi
     "scip": "cheetah_jax.solvers.scip:solve",  # global MINLP branch-and-bound (PySCIPOpt)
     "bonmin": "cheetah_jax.solvers.bonmin:solve",  # NLP branch-and-bound, Ipopt at the nodes (CasADi)
-    "enumerate": "cheetah_jax.solvers.enumerate:solve",  # every contact sequence, one Ipopt NLP each
-    "fixed_schedule": "cheetah_jax.solvers.fixed_schedule:solve",  # one hand-chosen contact schedule, Ipopt
+    "enumerate": "cheetah_jax.solvers.enumerate:solve",  # every contact sequence, one NLP each (Ipopt or JAX)
+    "fixed_schedule": "cheetah_jax.solvers.fixed_schedule:solve",  # one hand-chosen schedule (Ipopt or JAX)
 }
 
 
