@@ -1,4 +1,5 @@
-"""The single-rigid-body robot, with every default derived from the Brax half-cheetah MJCF.
+"""The single-rigid-body robot, with every default derived from the MJCF of the RL environment it plans for
+(``robot.model``: Brax's stock ``halfcheetah`` or ``halfcheetah_v5`` on Gymnasium's model; ``robot.mjcf`` for another).
 
 The planner models the cheetah as one rigid body (mass m, pitch inertia I about the centre of mass r) with two
 massless point feet. So that plans fit the robot the RL part runs, the numbers come from the model itself,
@@ -29,12 +30,24 @@ from cheetah_jax.io import silence_fd
 _FEET = {"front": ("fthigh", "ffoot"), "hind": ("bthigh", "bfoot")}
 
 
-def brax_half_cheetah_xml() -> Path:
-    """Brax's half-cheetah MJCF, located without importing brax (whose import is slow and noisy)."""
-    spec = importlib.util.find_spec("brax")
+#: Where each RL environment's MJCF lives: (package, path inside it). Both models have the same bodies, masses and
+#: geometry (they differ in which geoms collide and in the contact solver), so they give the same robot numbers.
+MODEL_XML = {"halfcheetah": ("brax", "envs/assets/half_cheetah.xml"),
+             "halfcheetah_v5": ("gymnasium", "envs/mujoco/assets/half_cheetah.xml")}
+
+
+def model_xml(model: str = "halfcheetah") -> Path:
+    """The MJCF of the RL environment ``model``, located without importing its package (slow and noisy)."""
+    package, inside = MODEL_XML[model]
+    spec = importlib.util.find_spec(package)
     if spec is None or not spec.submodule_search_locations:
-        raise ConfigError("brax is not installed: install the project (pip install -e .) or set robot.mjcf")
-    return Path(next(iter(spec.submodule_search_locations))) / "envs" / "assets" / "half_cheetah.xml"
+        raise ConfigError(f"{package} is not installed: install the project (pip install -e .) or set robot.mjcf")
+    return Path(next(iter(spec.submodule_search_locations))) / inside
+
+
+def brax_half_cheetah_xml() -> Path:
+    """Brax's half-cheetah MJCF (the stock ``halfcheetah`` environment's)."""
+    return model_xml("halfcheetah")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +106,7 @@ def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
 
 def resolve_robot(cfg: RobotConfig) -> RobotConfig:
     """Return ``cfg`` with every ``None`` replaced by the value derived from the MJCF."""
-    geo = mjcf_geometry(cfg.mjcf)
+    geo = mjcf_geometry(cfg.mjcf or str(model_xml(cfg.model)))
     com = np.array(cfg.com_offset if cfg.com_offset is not None else geo.com_offset)
     values: dict[str, object] = {
         "mass": geo.mass, "pitch_inertia": geo.pitch_inertia, "gravity": geo.gravity,

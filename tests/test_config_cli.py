@@ -95,3 +95,14 @@ def test_the_config_names_exactly_the_registered_solvers():
     from cheetah_jax.solvers.run import SOLVERS
 
     assert set(SOLVER_NAMES) == set(SOLVERS)
+
+
+def test_the_robot_numbers_come_from_the_chosen_environments_model():
+    from cheetah_jax.robot import model_xml
+
+    assert "gymnasium" in str(model_xml("halfcheetah_v5")) and "brax" in str(model_xml("halfcheetah"))
+    stock = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    v5 = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", ["robot.model='halfcheetah_v5'"])).robot
+    assert v5.model == "halfcheetah_v5"
+    for name in ("mass", "pitch_inertia", "hip_front", "leg_reach_hind", "box_size"):  # same bodies, same numbers
+        assert getattr(v5, name) == pytest.approx(getattr(stock, name)), name

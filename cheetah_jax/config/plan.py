@@ -41,7 +41,8 @@ ROBOT_LIMITS: dict[str, tuple[float, str]] = {
 class RobotConfig:
     """Single-rigid-body robot; every ``None`` is derived from the MJCF (see :mod:`cheetah_jax.robot`)."""
 
-    mjcf: str | None = None  # path to the MJCF; None = brax's half_cheetah.xml
+    model: Literal["halfcheetah", "halfcheetah_v5"] = "halfcheetah"  # the RL environment whose MJCF gives the numbers
+    mjcf: str | None = None  # path to another MJCF (overrides model)
     mass: float | None = None  # kg, total mass of the model
     pitch_inertia: float | None = None  # kg m^2, composite inertia about the CoM at q = 0
     gravity: float | None = None  # m/s^2
