@@ -18,7 +18,7 @@ from conftest import CONFIGS
 LIMIT = 3.0
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "scip", "bonmin", "enumerate"])
+@pytest.mark.parametrize("solver", ["relaxed", "ipopt", "scip", "bonmin", "enumerate"])
 def test_a_solver_stops_at_its_time_limit_and_says_so(solver):
     cfg = plan_config_from_dict(load_toml(CONFIGS / "translate.toml"))  # 4 phases x 10 knots: minutes of work
     options = dataclasses.replace(cfg.solver, name=solver, time_limit=LIMIT,
@@ -42,17 +42,21 @@ def test_deadline_ipopt_caps_each_call_by_the_time_left_and_rebuilds_at_most_onc
     assert ipopt.solver() is None
 
 
-def test_a_crash_inside_bonmins_process_comes_back_as_an_error_result(monkeypatch):
-    import multiprocessing
+def _raise_invalid_options(*args):
+    raise RuntimeError("Invalid options were detected by BONMIN.")
 
-    from cheetah_jax.solvers import bonmin
+
+def test_a_crash_inside_a_solvers_child_process_comes_back_as_an_error_result():
+    from cheetah_jax.solvers.child import solve_before
     from cheetah_jax.solvers.status import PlanStatus
 
-    def broken(*args):
-        raise RuntimeError("Invalid options were detected by BONMIN.")
-
-    monkeypatch.setattr(bonmin, "_solve_here", broken)
-    receive, send = multiprocessing.Pipe(duplex=False)
-    bonmin._solve_in_child(send, None, None, None, 1e-5, 0.0)
-    out = receive.recv()
+    out = solve_before(_raise_invalid_options, (), time.time() + 30.0, 1.0, lambda: None, start_given=False)
     assert out.status is PlanStatus.ERROR and "Invalid options" in out.error and "RuntimeError" in out.traceback
+
+
+def test_a_child_past_its_deadline_is_stopped_and_says_so():
+    from cheetah_jax.solvers.child import solve_before
+
+    started = time.time()
+    out = solve_before(time.sleep, (60.0,), started + 1.0, 0.5, lambda: "timed out", start_given=False)
+    assert out == "timed out" and time.time() - started < 10.0

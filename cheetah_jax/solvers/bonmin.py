@@ -10,15 +10,14 @@ through its ``guarantee``; a plan Bonmin calls optimal is reported as FEASIBLE.
 Time limit: Bonmin checks its ``time_limit`` only between nodes, and one node's Ipopt solve can run far past it
 (114-660 s on a 60 s limit in the comparison). Ipopt's ``max_wall_time`` does reach the node NLPs, but Bonmin
 reads a node cut by it as infeasible and prunes it, so a tight node cap falsifies the search. Bonmin therefore
-runs in a spawned child process, given the time left as its own ``time_limit`` (so it stops with its incumbent
-when it can), and killed at ``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack` from the start
+runs in a spawned child process (:mod:`cheetah_jax.solvers.child`), given the time left as its own ``time_limit``
+(so it stops with its incumbent when it can), and killed at ``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack` from the start
 of :func:`solve`: the solve ends by then, and a killed one says ``no_solution`` (the incumbent dies with the
 child) with a message naming the limit.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 
 import casadi
@@ -26,6 +25,7 @@ import casadi
 from cheetah_jax import program
 from cheetah_jax.io import silence_fd
 from cheetah_jax.solvers import nlp
+from cheetah_jax.solvers.child import solve_before
 from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import SolverOutput, StartUse
 from cheetah_jax.solvers.status import PlanStatus
@@ -57,42 +57,17 @@ def bonmin_options(solver_cfg, options, time_limit: float) -> dict:
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     """Bonmin in a child process that is killed if it runs past the limit (see the module's notes)."""
     deadline = time.time() + options.time_limit
-    context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
-    receive, send = context.Pipe(duplex=False)
-    child = context.Process(target=_solve_in_child, args=(send, problem, options, start, tol, deadline),
-                            name="bonmin", daemon=True)
-    child.start()
-    send.close()
-    try:
-        if receive.poll(max(deadline + nlp.deadline_slack(options.time_limit) - time.time(), 0.0)):
-            try:
-                return receive.recv()
-            except EOFError:
-                child.join()
-                raise RuntimeError(f"Bonmin's process ended without an answer (exit code {child.exitcode})") from None
-        return SolverOutput(
-            None, PlanStatus.NO_SOLUTION, None,
-            start=_start_use(start), guarantee=GUARANTEE,
+    return solve_before(
+        _solve_here, (problem, options, start, tol, deadline), deadline, nlp.deadline_slack(options.time_limit),
+        lambda: SolverOutput(
+            None, PlanStatus.NO_SOLUTION, None, start=_start_use(start), guarantee=GUARANTEE,
             message=f"time limit of {options.time_limit:g} s hit: Bonmin was still inside a node solve and was "
-                    "stopped; its incumbent, if any, is lost (raise solver.time_limit)")
-    finally:
-        child.kill()
-        child.join()
-        receive.close()
+                    "stopped; its incumbent, if any, is lost (raise solver.time_limit)"),
+        start is not None)
 
 
 def _start_use(start: program.Variables | None) -> StartUse:
     return StartUse(True, accepted=True, mode="initial point of the root NLP") if start is not None else StartUse(False)
-
-
-def _solve_in_child(send, problem: program.Problem, options, start: program.Variables | None, tol: float,
-                    deadline: float) -> None:
-    try:
-        out = _solve_here(problem, options, start, tol, deadline)
-    except Exception as exc:  # reported through the pipe like any result, not printed by the child
-        out = SolverOutput.crash(exc, start is not None)
-    send.send(out)
-    send.close()
 
 
 def _solve_here(problem: program.Problem, options, start: program.Variables | None, tol: float,

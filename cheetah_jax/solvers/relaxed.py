@@ -2,14 +2,24 @@
 
 Runs in float64 (the verifier's tolerance is 1e-5 on scaled rows; float32 polish stalls near 1e-4).
 Status FEASIBLE only when a candidate passes the verifier; otherwise NO_SOLUTION with what failed.
+
+Time limit: the whole batch (homotopy, polish, every start) is one compiled XLA call that cannot be stopped
+inside, so the planner runs in a child process (:mod:`cheetah_jax.solvers.child`) killed at
+``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack`; a killed solve says ``no_solution`` with a
+message naming the limit (the compile counts: a second process loads it from the compilation cache).
 """
 
 from __future__ import annotations
 
+import time
+
 import jax
 
+from cheetah_jax.compilation import enable_compilation_cache
 from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import search
+from cheetah_jax.solvers.child import solve_before
+from cheetah_jax.solvers.nlp import deadline_slack
 from cheetah_jax.solvers.output import SolverOutput, StartUse
 from cheetah_jax.solvers.status import PlanStatus
 
@@ -17,13 +27,28 @@ GUARANTEE = "local (gradient methods on a relaxation); feasibility certified by 
 
 
 def solve(problem: Problem, options, start: Variables | None, tol: float) -> SolverOutput:
+    deadline = time.time() + options.time_limit
+    return solve_before(
+        _solve_here, (problem, options, start, tol), deadline, deadline_slack(options.time_limit),
+        lambda: SolverOutput(
+            None, PlanStatus.NO_SOLUTION, None, start=_start_use(start), guarantee=GUARANTEE,
+            message=f"time limit of {options.time_limit:g} s hit: the relaxed planner's compiled batch was still "
+                    "running and was stopped (raise solver.time_limit, or lower solver.relaxed.starts)"),
+        start is not None)
+
+
+def _start_use(start: Variables | None) -> StartUse:
+    return StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False)
+
+
+def _solve_here(problem: Problem, options, start: Variables | None, tol: float) -> SolverOutput:
+    enable_compilation_cache()  # this runs in a fresh process: the cache folder comes from the environment
     relaxed = options.relaxed
     with jax.enable_x64(True):
         best, report = search.plan(problem, relaxed, options.seed, start, tol)
     compile_time = report.pop("compile_time_s")
     common = dict(
-        start=StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False),
-        guarantee=GUARANTEE, compile_time_s=compile_time,
+        start=_start_use(start), guarantee=GUARANTEE, compile_time_s=compile_time,
         details={"options": {"inner": relaxed.inner, "starts": relaxed.starts}, **report})
     if best is None:
         closest = min(report["starts"], key=lambda r: r["max_violation"])
