@@ -34,9 +34,16 @@ def enable_compilation_cache(path: str | Path | None = None) -> Path | None:
     return folder
 
 
-def compile_with_notice(jitted, args: tuple, what: str, **static) -> tuple[object, float]:
-    """``jitted`` lowered and compiled for ``args``, with a line before and after on the ``cheetah_jax`` log (a
-    first compile can take a minute: the user should know what the wait is); returns it and the seconds taken."""
+_COMPILED: dict[object, object] = {}
+
+
+def compile_once(key, jitted, args: tuple, what: str, **static) -> tuple[object, float]:
+    """``jitted`` lowered and compiled for ``args`` once per ``key`` in this process (hashable: it must name
+    everything the compiled program depends on), with a line before and after on the ``cheetah_jax`` log (a
+    first compile can take a minute: the user should know what the wait is); returns it and the seconds the
+    compile took (0 when this process had it already)."""
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
     import logging
     import time
 
@@ -46,7 +53,7 @@ def compile_with_notice(jitted, args: tuple, what: str, **static) -> tuple[objec
     cached = " (kept in the compilation cache for next time)" if jax.config.jax_compilation_cache_dir else ""
     log.info("compiling %s ...%s", what, cached)
     started = time.perf_counter()
-    compiled = jitted.lower(*args, **static).compile()
+    _COMPILED[key] = jitted.lower(*args, **static).compile()
     elapsed = time.perf_counter() - started
     log.info("compiled in %.1f s", elapsed)
-    return compiled, elapsed
+    return _COMPILED[key], elapsed

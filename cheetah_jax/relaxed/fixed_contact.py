@@ -217,25 +217,18 @@ class ChunkedSolve:
                     yield c * self.chunk + i, result, i
 
 
-_COMPILED: dict[tuple, object] = {}
-
-
 def compiled_batch_solver(fcp: FixedContactProgram, chunk: int, options: IpOptions) -> tuple[object, float]:
     """:func:`batch_solver` compiled for batches of ``chunk``, cached per problem (its numbers are constants of the
     compiled program), chunk and options; returns it and the compile seconds (0 when cached)."""
-    leaves, treedef = jax.tree.flatten(fcp.problem)
-    key = (treedef, tuple(np.asarray(leaf).tobytes() for leaf in leaves), chunk, options)
-    if key not in _COMPILED:
-        from cheetah_jax.compilation import compile_with_notice
+    from cheetah_jax.compilation import compile_once
 
-        example = batch_inputs(fcp, [np.ones(fcp.problem.contact_shape)] * chunk)
-        problem = fcp.problem
-        _COMPILED[key] = compile_with_notice(
-            batch_solver(fcp, options), example,
-            f"the fixed-contact interior point for {problem.n_phases} x {problem.knots_per_phase} knots, "
-            f"batch {chunk}")
-        return _COMPILED[key]
-    return _COMPILED[key][0], 0.0
+    problem = fcp.problem
+    leaves, treedef = jax.tree.flatten(problem)
+    key = ("fixed_contact", treedef, tuple(np.asarray(leaf).tobytes() for leaf in leaves), chunk, options)
+    example = batch_inputs(fcp, [np.ones(problem.contact_shape)] * chunk)
+    return compile_once(key, batch_solver(fcp, options), example,
+                        f"the fixed-contact interior point for {problem.n_phases} x {problem.knots_per_phase} knots, "
+                        f"batch {chunk}")
 
 
 def solve_until(fcp: FixedContactProgram, schedules, deadline: float, chunk: int = 64,

@@ -14,7 +14,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from cheetah_jax.compilation import compile_with_notice
+from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import multistart, planner, polish
@@ -26,7 +26,6 @@ from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 START_MODE = "replaces start 0, its contacts softened"
 
 _PATTERNS: dict[tuple, sj.Pattern] = {}
-_COMPILED: dict[tuple, Any] = {}
 
 
 def structure_key(problem: Problem) -> tuple:
@@ -45,14 +44,10 @@ def constraint_pattern(problem: Problem, scale: tr.Scaling, u) -> sj.Pattern:
 def compiled_batch(function, key: tuple, args: tuple, pattern: sj.Pattern, settings: planner.Settings):
     """``function`` compiled for ``args``' shapes (cached); returns it and the compile time (0 on a cache hit)."""
     shapes = tuple((np.shape(a), np.asarray(a).dtype.str) for a in jax.tree.leaves(args))
-    cache_key = (function.__name__, key, settings, shapes)
-    if cache_key in _COMPILED:
-        return _COMPILED[cache_key], 0.0
     batch = " x ".join(str(n) for n in np.shape(args[-1])[:-1])
-    _COMPILED[cache_key], elapsed = compile_with_notice(
-        function, args, f"the relaxed program for {key[0]} x {key[1]} knots, batch {batch}",
-        pattern=pattern, settings=settings)
-    return _COMPILED[cache_key], elapsed
+    return compile_once((function.__name__, key, settings, shapes), function, args,
+                        f"the relaxed program for {key[0]} x {key[1]} knots, batch {batch}",
+                        pattern=pattern, settings=settings)
 
 
 @dataclasses.dataclass
