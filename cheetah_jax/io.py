@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -127,3 +128,9 @@ def silence_fd(fd: int, enabled: bool = True):
         os.dup2(saved, fd)
         os.close(saved)
         os.close(devnull)
+
+
+def log_progress(level: int = logging.INFO) -> None:
+    """Print the ``cheetah_jax`` loggers' progress lines (compiles, resumes, evaluations) on stderr, time-stamped."""
+    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("cheetah_jax").setLevel(level)

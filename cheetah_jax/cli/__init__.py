@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import sys
 
 from cheetah_jax.compilation import enable_compilation_cache
 from cheetah_jax.config import ConfigError
+from cheetah_jax.io import log_progress
 
 VERBS: dict[str, str] = {
     "plan": "solve one planning config and write DIR/plan.json",
@@ -50,8 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     enable_compilation_cache()
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(logging.INFO)  # progress of long runs, on stderr
+    log_progress()
     try:
         return int(module.main(args) or 0)
     except ConfigError as exc:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import jax
 import jax.numpy as jnp
@@ -238,8 +239,6 @@ def solve_until(fcp: FixedContactProgram, schedules, deadline: float, chunk: int
     A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
     is kept to within one batch's time. ``progress(done, total)`` is called after each batch.
     """
-    import time
-
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.problem.contact_shape)
     chunk = max(1, min(chunk, len(schedules)))
     compiled, compile_time = compiled_batch_solver(fcp, chunk, options)

@@ -14,6 +14,7 @@ import multiprocessing
 import time
 from typing import Callable
 
+from cheetah_jax.io import log_progress
 from cheetah_jax.solvers.output import SolverOutput
 
 
@@ -43,8 +44,7 @@ def solve_before(target: Callable[..., SolverOutput], args: tuple, deadline: flo
 
 
 def _run(send, target, args: tuple, start_given: bool, log_level: int) -> None:
-    logging.basicConfig(format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("cheetah_jax").setLevel(log_level)
+    log_progress(log_level)
     try:
         out = target(*args)
     except Exception as exc:  # reported through the pipe like any result
