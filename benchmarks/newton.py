@@ -59,7 +59,7 @@ def _compile_only(config: str, cache_dir: str, options) -> dict:
 
     fcp = fc.fixed_contact_program(problem)
     build = time.perf_counter() - tic
-    inputs = fc.batch_inputs(fcp, all_schedules(problem.n_phases)[:BATCH])
+    inputs = fc.batch_inputs(fcp, problem, all_schedules(problem.n_phases)[:BATCH])
     tic = time.perf_counter()
     fc.batch_solver(fcp, options).lower(*inputs).compile()
     return {"build_s": build, "compile_s": time.perf_counter() - tic}
@@ -120,11 +120,11 @@ def main(argv=None) -> None:
     # (b) one solve after compile, against Ipopt on the same sequence
     best = program.parse_sequence(BEST_SEQUENCE)
     single = fc.batch_solver(fcp, options)
-    fc.solve_schedules(fcp, [best], single)
+    fc.solve_schedules(fcp, problem, [best], single)
     times = []
     for _ in range(5):
         tic = time.perf_counter()
-        one = fc.solve_schedules(fcp, [best], single)
+        one = fc.solve_schedules(fcp, problem, [best], single)
         times.append(time.perf_counter() - tic)
     casadi_nlp = nlp.build_nlp(problem)
     ipopt = nlp.ipopt(casadi_nlp)
@@ -136,21 +136,21 @@ def main(argv=None) -> None:
     report["single_solve"] = {
         "sequence": BEST_SEQUENCE, "jax_time_s_median": float(np.median(times)), "jax_times_s": times,
         "jax_cost": float(one.cost[0]), "jax_status": OptimStatus(int(one.status[0])).name,
-        "jax_iterations": int(one.iterations[0]), "jax_certified": fc.certify(fcp, one)[0].ok,
+        "jax_iterations": int(one.iterations[0]), "jax_certified": fc.certify(problem, one)[0].ok,
         "ipopt_time_s_median": float(np.median(ipopt_times)), "ipopt_cost": ipopt_result.objective,
         "ipopt_iterations": ipopt_result.iterations, "ipopt_status": ipopt_result.return_status,
         "load_average": _load_average()}
 
     # (c) every sequence, in batched calls of BATCH
     solver = fc.batch_solver(fcp, options)
-    fc.solve_schedules(fcp, schedules[:BATCH], solver)  # compile outside the timing
+    fc.solve_schedules(fcp, problem, schedules[:BATCH], solver)  # compile outside the timing
     rows, chunk_times = [], []
     tic_all = time.perf_counter()
     for start in range(0, len(schedules), BATCH):
         tic = time.perf_counter()
-        result = fc.solve_schedules(fcp, schedules[start:start + BATCH], solver)
+        result = fc.solve_schedules(fcp, problem, schedules[start:start + BATCH], solver)
         chunk_times.append(time.perf_counter() - tic)
-        for i, check in enumerate(fc.certify(fcp, result)):
+        for i, check in enumerate(fc.certify(problem, result)):
             rows.append({"sequence": labels[start + i], "status": OptimStatus(int(result.status[i])).name,
                          "iterations": int(result.iterations[i]), "cost": float(result.cost[i]),
                          "violation": float(result.violation[i]), "certified": bool(check.ok),

@@ -32,8 +32,8 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
 
     cfg, problem, fcp = tiny
     schedules = [program.parse_sequence(s) for s in SEQUENCES]
-    result = fc.solve_schedules(fcp, schedules)
-    checks = fc.certify(fcp, result)
+    result = fc.solve_schedules(fcp, problem, schedules)
+    checks = fc.certify(problem, result)
     casadi_nlp = nlp.build_nlp(problem)
     solver = nlp.ipopt(casadi_nlp)
     bounds = program.variable_bounds(problem)
@@ -44,7 +44,7 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
         assert checks[i].ok, checks[i].summary()
         assert result.cost[i] <= ipopt[i].objective * (1 + 1e-4)
         assert result.iterations[i] <= 2 * ipopt[i].iterations
-        lower, upper = fc.schedule_bounds(fcp, schedules[i])  # the pinned-row bounds keep Ipopt's optimum
+        lower, upper = fc.schedule_bounds(fcp, problem, schedules[i])  # the pinned-row bounds keep Ipopt's optimum
         x = fcp.to_x(ipopt[i].variables)
         assert np.all(x >= lower - 1e-6) and np.all(x <= upper + 1e-6)
     assert not ipopt[2].success  # infeasible: a clear status, never certified

@@ -82,6 +82,11 @@ class Problem:
     def contact_shape(self) -> tuple[int, int]:
         return (self.n_phases, 2) if self.contact_per == "phase" else (self.n_knots, 2)
 
+    @property
+    def structure(self) -> tuple:
+        """The static fields: what a compiled program depends on besides the numbers (which are traced leaves)."""
+        return tuple(getattr(self, name) for name in _STATIC)
+
     # ---------------------------------------------------------------- derived physics
     @property
     def body_weight(self):

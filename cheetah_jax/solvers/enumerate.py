@@ -116,7 +116,7 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     solutions: dict[int, np.ndarray] = {}
     with jax.enable_x64(True), tqdm(total=len(schedules), desc="enumerate (jax)", unit="seq", leave=False) as bar:
         fcp = fc.fixed_contact_program(problem)
-        run = fc.solve_until(fcp, schedules, deadline, chunk=options.enumerate.batch,
+        run = fc.solve_until(fcp, problem, schedules, deadline, chunk=options.enumerate.batch,
                              progress=lambda done, total: bar.update(done - bar.n))
     solved = sum(1 for _ in run.rows())
     for index, result, i in run.rows():

@@ -61,7 +61,7 @@ def _solve_with_jax(problem: program.Problem, options, label: str, start_use) ->
 
     with jax.enable_x64(True):
         fcp = fc.fixed_contact_program(problem)
-        run = fc.solve_until(fcp, [program.parse_sequence(label)], time.time() + options.time_limit, chunk=1)
+        run = fc.solve_until(fcp, problem, [program.parse_sequence(label)], time.time() + options.time_limit, chunk=1)
     common = dict(start=start_use, guarantee=GUARANTEE["jax"], compile_time_s=run.compile_time_s)
     result = run.results[0]
     if result is None:

@@ -1,0 +1,205 @@
+"""The planning program in stage order for the interior point, its contacts fixed or relaxed.
+
+The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the variables ordered by knot:
+
+    x = [w_0, w_1, ..., w_N, globals],   w_k = (body_k (6), foot_pos_k (4), foot_vel_k (4), force_k (4)[, c_k (2)]),
+
+* **fixed contacts** (:func:`fixed_program`): the contacts are a parameter, not variables; the functions take
+  ``params = FixedParams(problem, contact)``;
+* **relaxed contacts** (:func:`relaxed_program`): the contacts are variables in ``[0, 1]``, in their knot's stage
+  (``contact_per = "knot"``) or among the globals (``"phase"``); the functions take
+  ``params = RelaxedParams(problem, weight, tau)``, the homotopy's weight on ``sum c (1 - c)`` and, with the
+  Scholtes continuation, the bound ``tau`` on the contact products (:func:`scholtes_rows`).
+
+The globals are the phase durations, the per-phase contacts when relaxed, and for a periodic task knot 0 (the
+periodic rows tie knot N to knot 0, which would reach across every stage), so its stages are knots 1..N.
+
+**The task's numbers are traced.** The residuals read the numbers from the :class:`~cheetah_jax.program.Problem`
+in ``params``, so one compiled solver serves every task of one structure (``Problem.structure``: grid,
+contact resolution, scheme, task kind, terrain), and a batch may mix tasks. Programs are built once per
+structure in a process (:func:`fixed_program`, :func:`relaxed_program` cache them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cheetah_jax import program
+from cheetah_jax.optim import interior_point
+from cheetah_jax.optim.interior_point import StagedNlp
+from cheetah_jax.program import JAX, Layout, Problem
+
+KNOT_FIELDS = ("body", "foot_pos", "foot_vel", "force")
+Continuation = Literal["penalty", "scholtes"]
+
+
+class FixedParams(NamedTuple):
+    problem: Problem
+    contact: Any  # contact_shape, 0/1
+
+
+class RelaxedParams(NamedTuple):
+    problem: Problem
+    weight: Any  # homotopy weight on sum c (1 - c)
+    tau: Any  # Scholtes bound on the contact products (unused by the penalty continuation)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StagedProgram:
+    """The stage-ordered NLP of one problem structure; ``order[i]`` is the flat-layout index of ``x[i]``."""
+
+    example: Problem  # the task it was built from: its structure is the program's, its numbers are examples
+    kind: str  # "fixed" or "relaxed-<continuation>"
+    layout: Layout
+    order: np.ndarray
+    nlp: StagedNlp
+
+    @property
+    def structure(self) -> tuple:
+        return self.example.structure
+
+    def to_x(self, variables: program.Variables) -> np.ndarray:
+        return np.asarray(self.layout.flatten(variables, np), float)[self.order]
+
+    def to_variables(self, x, contact=None) -> program.Variables:
+        """Variables from stage-ordered ``x`` (and the contacts, for a fixed-contact program); JAX or NumPy."""
+        return _to_variables(self.layout, self.order, x, contact)
+
+    def bounds(self, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+        """Stage-ordered :func:`~cheetah_jax.program.variable_bounds` of one task."""
+        return tuple(self.to_x(side) for side in program.variable_bounds(problem))
+
+
+def _to_variables(layout: Layout, order: np.ndarray, x, contact=None) -> program.Variables:
+    xp = jnp if isinstance(x, jax.Array) else np
+    z = xp.zeros(layout.size, dtype=x.dtype)
+    if xp is jnp:
+        z = z.at[order].set(x)
+        if contact is not None:
+            z = z.at[layout.slices["contact"]].set(jnp.ravel(contact))
+    else:
+        z[order] = x
+        if contact is not None:
+            z[layout.slices["contact"]] = np.ravel(contact)
+    return layout.unflatten(z)
+
+
+def _stage_order(problem: Problem, layout: Layout, relaxed: bool) -> tuple[np.ndarray, int, int]:
+    """Flat indices in stage order, the stage size and the number of globals."""
+    def indices(name, row):
+        start, size = layout.slices[name].start, math.prod(layout.shapes._asdict()[name][1:])
+        return list(range(start + row * size, start + (row + 1) * size))
+
+    knot_contacts = relaxed and problem.contact_per == "knot"
+    per_knot = [sum((indices(name, k) for name in KNOT_FIELDS), []) + (indices("contact", k) if knot_contacts else [])
+                for k in range(problem.n_knots)]
+    phase_contacts = list(range(layout.slices["contact"].start, layout.slices["contact"].stop)) \
+        if relaxed and not knot_contacts else []
+    durations = list(range(layout.slices["durations"].start, layout.slices["durations"].stop))
+    periodic = problem.task_kind == "periodic"
+    stage_knots = per_knot[1:] if periodic else per_knot
+    globals_ = (per_knot[0] if periodic else []) + phase_contacts + durations
+    return np.array(sum(stage_knots, []) + globals_), len(per_knot[0]), len(globals_)
+
+
+def scholtes_rows(problem: Problem, v: program.Variables, tau):
+    """Scholtes-style products of a contact and what it switches, each ``<= tau`` (per knot and foot):
+
+        c gap / M_h,    (1 - c) F_n / M_f,    c |Pdot|^2 / M_v^2.
+
+    With binary contacts they are zero whenever the big-M rows hold, so they only cut fractional contacts:
+    as ``tau -> 0`` a half-contact can neither push nor fly nor slide, which drives ``c`` to 0 or 1.
+    """
+    c = program.contact_per_knot(problem, v.contact)
+    nx, ny = problem.terrain.normal(v.foot_pos[..., 0], JAX)
+    normal_force = v.force[..., 0] * nx + v.force[..., 1] * ny
+    gap = v.foot_pos[..., 1] - problem.terrain.height(v.foot_pos[..., 0], JAX)
+    speed = jnp.sum(v.foot_vel ** 2, axis=-1)
+    rows = jnp.stack([c * gap / problem.big_m_height, (1.0 - c) * normal_force / problem.big_m_force,
+                      c * speed / problem.big_m_velocity ** 2], axis=-1)
+    return rows.ravel() - tau
+
+
+def _build(problem: Problem, kind: str) -> StagedProgram:
+    layout = Layout(problem)
+    relaxed = kind != "fixed"
+    order, stage_size, n_globals = _stage_order(problem, layout, relaxed)
+    lower, upper = program.variable_bounds(problem)
+    lo, hi = (np.asarray(layout.flatten(side, np), float)[order] for side in (lower, upper))
+    schedule = np.ones(problem.contact_shape)  # the row structure does not depend on the contact values
+    guess = program.initial_guess(problem, schedule)
+
+    if relaxed:
+        def variables(x, params):
+            return _to_variables(layout, order, x)
+
+        def objective(x, params: RelaxedParams):
+            c = variables(x, params).contact
+            return (program.objective(params.problem, variables(x, params), JAX)
+                    + params.weight * jnp.sum(c * (1.0 - c)))
+
+        def inequalities(x, params: RelaxedParams):
+            v = variables(x, params)
+            rows = program.inequality_residuals(params.problem, v, JAX)
+            if kind == "relaxed-scholtes":
+                rows = jnp.concatenate([rows, scholtes_rows(params.problem, v, params.tau)])
+            return rows
+
+        params_example = RelaxedParams(problem, 1.0, 1.0)
+        x_example = np.asarray(layout.flatten(guess._replace(contact=np.full(problem.contact_shape, 0.5)), np),
+                               float)[order]
+    else:
+        def variables(x, params: FixedParams):
+            return _to_variables(layout, order, x, params.contact)
+
+        def objective(x, params: FixedParams):
+            return program.objective(params.problem, variables(x, params), JAX)
+
+        def inequalities(x, params: FixedParams):
+            return program.inequality_residuals(params.problem, variables(x, params), JAX)
+
+        params_example = FixedParams(problem, jnp.asarray(schedule))
+        x_example = np.asarray(layout.flatten(guess, np), float)[order]
+
+    def equalities(x, params):
+        return program.equality_residuals(params.problem, variables(x, params), JAX)
+
+    n_stages = problem.n_knots - (1 if problem.task_kind == "periodic" else 0)
+    nlp = interior_point.staged_nlp(objective, equalities, inequalities, lo, hi, x_example, params_example,
+                                    n_stages=n_stages, stage_size=stage_size, n_globals=n_globals)
+    return StagedProgram(problem, kind, layout, order, nlp)
+
+
+_PROGRAMS: dict[tuple, StagedProgram] = {}
+
+
+def _cached(problem: Problem, kind: str) -> StagedProgram:
+    key = (problem.structure, kind)
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = _build(problem, kind)
+    return _PROGRAMS[key]
+
+
+def fixed_program(problem: Problem) -> StagedProgram:
+    """The fixed-contact program of ``problem``'s structure (built once per structure in this process)."""
+    return _cached(problem, "fixed")
+
+
+def relaxed_program(problem: Problem, continuation: Continuation = "penalty") -> StagedProgram:
+    """The relaxed program (contacts in [0, 1]) of ``problem``'s structure, with the rows of ``continuation``."""
+    return _cached(problem, f"relaxed-{continuation}")
+
+
+def stack_problems(problems) -> Problem:
+    """A batch of problems of one structure as one Problem with a leading axis on every numeric leaf."""
+    structures = {p.structure for p in problems}
+    if len(structures) != 1:
+        raise ValueError("a batch needs problems of one structure (grid, contact resolution, scheme, task kind, "
+                         "terrain)")
+    return jax.tree.map(lambda *leaves: np.stack([np.asarray(leaf, float) for leaf in leaves]), *problems)
