@@ -114,7 +114,7 @@ def throughput(bench: dict) -> list[dict]:
                 search.stack_trees([p.box for p in prepared]), np.stack([p.starts for p in prepared]))
         pattern = search.constraint_pattern(mine[0][1], prepared[0].scale, prepared[0].starts[0])
         settings = planner.settings_from_options(options)
-        compiled, compile_time = search.compiled_batch(planner.solve_tasks, search.structure_key(mine[0][1]), args,
+        compiled, compile_time = search.compiled_batch(planner.solve_tasks, mine[0][1].structure, args,
                                                        pattern, settings)
         started = time.perf_counter()
         candidates = jax.block_until_ready(compiled(*args))

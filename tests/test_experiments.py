@@ -64,9 +64,6 @@ def quick_run(tmp_path_factory):
     keep = {"relaxed", "scip", "scip_from_relaxed", "enumerate"}
     cfg = dataclasses.replace(
         cfg, tasks=cfg.tasks[:1], solvers=tuple(s for s in cfg.solvers if s.label in keep),
-        # 60 s: the relaxed planner keeps its limit, and with an empty compilation cache (a fresh CI machine) its
-        # first compile on a busy machine took longer than 20 s
-        quick=dataclasses.replace(cfg.quick, set=cfg.quick.set + ("solver.time_limit=60.0",)),
         experiment=dataclasses.replace(cfg.experiment, workers=2))
     run_dir = new_run_dir(tmp_path_factory.mktemp("results"), "compare-quick")
     assert compare.run(cfg, run_dir) == 0

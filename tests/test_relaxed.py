@@ -1,5 +1,6 @@
-"""The relaxed planner on the tiny instance (2 phases x 3 knots): homotopy, certification, batching,
-determinism, sensitivity, the Ipopt peer and the CLI. One compiled batch is shared by the module."""
+"""The relaxed planner on the tiny instance (2 phases x 3 knots): both pipelines (interior-point stages and
+schedule search; first-order homotopy and polish), certification, batching, determinism, the time limit,
+sensitivity, the Ipopt peer and the CLI. Compiled programs are shared by the module."""
 
 import dataclasses
 
@@ -29,34 +30,76 @@ def tiny():
     return cfg, Problem.from_config(cfg)
 
 
+def first_order(cfg, **changes):
+    return dataclasses.replace(cfg.solver.relaxed, inner="lbfgs", **changes)
+
+
 @pytest.fixture(scope="module")
 def planned(tiny):
+    """Both pipelines on the tiny task: {inner: (best, report)}."""
     cfg, problem = tiny
-    return search.plan(problem, cfg.solver.relaxed, seed=0)
+    return {inner: search.plan(problem, dataclasses.replace(cfg.solver.relaxed, inner=inner), seed=0)
+            for inner in ("newton", "lbfgs")}
 
 
-def test_homotopy_makes_contacts_binary(planned):
-    _, report = planned
+def test_first_order_homotopy_makes_contacts_binary(planned):
+    _, report = planned["lbfgs"]
     final = np.array(report["final_non_integrality"])
     # sum c (1 - c) over the 4 contacts; 1e-6 means every contact within ~1e-6 of 0 or 1
     assert final.min() <= 1e-6
     assert np.all(final <= 1.0)
 
 
-def test_polished_plan_verifies(tiny, planned):
+@pytest.mark.parametrize("inner", ["newton", "lbfgs"])
+def test_best_plan_verifies(tiny, planned, inner):
     _, problem = tiny
-    best, report = planned
-    assert best is not None and report["certified"] >= 1
+    best, report = planned[inner]
+    assert best is not None and report["certified"] >= 1 and not report["cut"]
     assert verify_variables(problem, best.variables).ok
     assert set(np.unique(best.variables.contact)) <= {0.0, 1.0}
-    uncertified = [row for row in report["starts"] if not row["verified"]]
-    assert all(row["failed_groups"] for row in uncertified)
+    rows = report["schedules" if inner == "newton" else "starts"]
+    assert all(row["failed_groups"] for row in rows if not row["verified"])
 
 
-def test_same_seed_gives_identical_plan(tiny, planned):
+def test_newton_pipeline_finds_the_enumerations_best_plan(tiny, planned):
+    """The schedule search's best certified plan is the cheapest of all 16 sequences (Ipopt enumeration)."""
+    from cheetah_jax.solvers import nlp
+    from cheetah_jax.solvers.enumerate import all_schedules
+    from cheetah_jax import program
+
+    _, problem = tiny
+    best, report = planned["newton"]
+    casadi_nlp = nlp.build_nlp(problem)
+    solver = nlp.ipopt(casadi_nlp)
+    bounds = program.variable_bounds(problem)
+    costs = [r.objective for r in (nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, s)
+                                   for s in all_schedules(problem.n_phases))
+             if r.success and verify_variables(problem, r.variables).ok]
+    assert best.objective <= min(costs) * (1 + 1e-4)
+    assert report["roundings"] and report["schedules"][0]["schedule"] in report["roundings"]
+
+
+def test_scholtes_continuation_certifies(tiny):
     cfg, problem = tiny
-    again, _ = search.plan(problem, cfg.solver.relaxed, seed=0)
-    best, _ = planned
+    options = dataclasses.replace(cfg.solver.relaxed, continuation="scholtes", starts=2)
+    best, report = search.plan(problem, options, seed=0)
+    assert best is not None and verify_variables(problem, best.variables).ok
+    assert report["stages_run"] == options.penalty_stages
+
+
+def test_newton_pipeline_stops_at_the_deadline_with_what_it_has(tiny, planned):
+    import time
+
+    cfg, problem = tiny
+    _, report = search.plan(problem, cfg.solver.relaxed, seed=0, deadline=time.time() - 1.0)
+    assert report["cut"] and report["stages_run"] == 0 and report["schedules"] == []
+
+
+@pytest.mark.parametrize("inner", ["newton", "lbfgs"])
+def test_same_seed_gives_identical_plan(tiny, planned, inner):
+    cfg, problem = tiny
+    again, _ = search.plan(problem, dataclasses.replace(cfg.solver.relaxed, inner=inner), seed=0)
+    best, _ = planned[inner]
     for a, b in zip(best.variables, again.variables):
         np.testing.assert_array_equal(a, b)
 
@@ -66,7 +109,7 @@ def test_batched_equals_one_at_a_time(tiny):
     # rounded schedule is infeasible then diverge chaotically in the polish. What must agree: the rounded
     # schedules, which starts are certified, and the certified plans.
     cfg, problem = tiny
-    options = cfg.solver.relaxed
+    options = first_order(cfg)
     prepared = search.prepare(problem, options, 0)
     pattern = search.constraint_pattern(problem, prepared.scale, prepared.starts[0])
     args = (problem, prepared.scale, prepared.box, jnp.asarray(prepared.starts))
@@ -87,7 +130,7 @@ def test_batched_equals_one_at_a_time(tiny):
 
 def test_sensitivity_matches_finite_differences(tiny, planned):
     _, problem = tiny
-    best, _ = planned
+    best, _ = planned["newton"]
     solution, scale = sensitivity.solve_fixed_contacts(problem, best.variables)
     assert float(solution.stats.violation) <= 1e-8
     gradient = sensitivity.cost_gradient(problem, scale, solution)
@@ -139,4 +182,6 @@ def test_bad_relaxed_option_is_a_config_error():
     with pytest.raises(ConfigError, match="solver.relaxed.starts"):
         load_plan_config(CONFIG, ["solver.relaxed.starts=0"])
     with pytest.raises(ConfigError, match="solver.relaxed.inner"):
-        load_plan_config(CONFIG, ["solver.relaxed.inner='newton'"])
+        load_plan_config(CONFIG, ["solver.relaxed.inner='bfgs'"])
+    with pytest.raises(ConfigError, match="solver.relaxed.tau_end"):
+        load_plan_config(CONFIG, ["solver.relaxed.tau_end=1.0", "solver.relaxed.tau_start=0.1"])

@@ -68,7 +68,10 @@ class EnumerateOptions:
 class RelaxedOptions:
     """The relaxed planner (:mod:`cheetah_jax.relaxed`); the schedule fields also drive the Ipopt peer."""
 
-    inner: Literal["lbfgs", "adam"] = "lbfgs"  # inner gradient method of the augmented Lagrangian
+    inner: Literal["newton", "lbfgs", "adam"] = "newton"  # newton: interior-point stages (second order); lbfgs,
+    # adam: augmented-Lagrangian stages and polish (first order)
+    continuation: Literal["penalty", "scholtes"] = "penalty"  # newton: the penalty on c (1 - c) alone, or with
+    # Scholtes rows (contact x gap, (1 - contact) x force, contact x foot speed^2 <= tau, tau shrinking)
     starts: int = 8  # multi-start initial guesses solved as one batch; the best certified plan wins
     vmap_width: int = 0  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
     start_noise: float = 0.1  # size of the seeded perturbation of each extra start (fraction of each bound range)
@@ -86,18 +89,32 @@ class RelaxedOptions:
     newton_steps: int = 4  # Gauss-Newton feasibility-projection steps at the end (0 = none)
     lbfgs_memory: int = 10  # stored pairs of L-BFGS
     adam_learning_rate: float = 0.01  # step size of Adam
+    tau_start: float = 0.1  # scholtes: bound on the contact products at the first stage
+    tau_end: float = 1e-4  # ... at the last stage (geometric in between)
+    stage_iterations: int = 100  # newton: interior-point iterations per homotopy stage
+    stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of a stage
+    warm_mu: float = 0.01  # newton: barrier parameter a warm-started stage restarts from (at least)
+    search_flips: int = 2  # schedule search: bit flips of the rounded contacts to consider (0: the rounding only)
+    search_width: int = 16  # schedule search: fixed-contact NLPs solved (nearest to the relaxed contacts first)
+    search_iterations: int = 150  # schedule search: interior-point iterations per fixed-contact NLP
+    search_rounds: int = 3  # schedule search: rounds; after the first, flips of the best certified schedule priced by
+    # its own multipliers (stops early when a round finds nothing cheaper)
 
     def validate(self) -> None:
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",
-                     "polish_inner_iters", "lbfgs_memory"):
+                     "polish_inner_iters", "lbfgs_memory", "stage_iterations", "search_width", "search_iterations",
+                     "search_rounds"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 1")
-        for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate", "sqp_regularization"):
+        for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate", "sqp_regularization",
+                     "tau_start", "tau_end", "stage_tolerance", "warm_mu"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be > 0")
         if self.penalty_end < self.penalty_start:
             raise ConfigError("solver.relaxed.penalty_end must be >= solver.relaxed.penalty_start (the weight rises)")
-        for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width"):
+        if self.tau_end > self.tau_start:
+            raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
+        for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

@@ -1,8 +1,18 @@
-"""Host side of the relaxed planner: build the batch, run it, certify every candidate, keep the best.
+"""Host side of the relaxed planner: build the batch of starts, run it, certify every candidate, keep the best.
+
+Two pipelines, by ``[solver.relaxed] inner``:
+
+* ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.newton_homotopy`),
+  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): rounds of fixed-contact
+  NLPs (:mod:`~cheetah_jax.relaxed.fixed_contact`), the first on the relaxation's roundings and their cheapest
+  flips, the next on the flips of the best certified schedule. The deadline is checked between stages and
+  between rounds, so a cut run returns the best plan certified by then.
+* ``"lbfgs"``, ``"adam"`` (:func:`plan_first_order`): the first-order homotopy and polish of every start in one
+  compiled call (:mod:`~cheetah_jax.relaxed.planner`).
 
 A candidate counts only if :func:`cheetah_jax.verify.verify_variables` passes on it (binary contacts, every
-group within the run's verifier tolerance); among those the lowest objective wins, ties broken by start index,
-so the result is deterministic for a seed.
+group within the run's verifier tolerance); among those the lowest objective wins, ties broken by order, so the
+result is deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -16,8 +26,10 @@ import numpy as np
 
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
+from cheetah_jax import program
+from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem, Variables
-from cheetah_jax.relaxed import multistart, planner, polish
+from cheetah_jax.relaxed import fixed_contact, multistart, newton_homotopy, planner, polish, schedule_search, staged
 from cheetah_jax.relaxed import sparse_jacobian as sj
 from cheetah_jax.relaxed import transcription as tr
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
@@ -28,14 +40,9 @@ START_MODE = "replaces start 0, its contacts softened"
 _PATTERNS: dict[tuple, sj.Pattern] = {}
 
 
-def structure_key(problem: Problem) -> tuple:
-    return (problem.n_phases, problem.knots_per_phase, problem.contact_per, problem.scheme, problem.task_kind,
-            problem.terrain)
-
-
 def constraint_pattern(problem: Problem, scale: tr.Scaling, u) -> sj.Pattern:
     """The Jacobian pattern of the constraint rows, computed once per problem structure."""
-    key = structure_key(problem)
+    key = problem.structure
     if key not in _PATTERNS:
         _PATTERNS[key] = sj.jacobian_pattern(lambda z: polish.constraint_residual(problem, scale, z), np.asarray(u))
     return _PATTERNS[key]
@@ -68,7 +75,7 @@ def prepare(problem: Problem, options: RelaxedOptions, seed: int, start: Variabl
 
 @dataclasses.dataclass
 class Certified:
-    index: int  # start index
+    index: int  # start index (first-order), row of the schedule table (newton)
     variables: Variables
     objective: float
     verification: Verification
@@ -91,13 +98,83 @@ def certify(prepared: Prepared, candidates: planner.Candidate, tol: float = DEFA
 
 
 def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
-         tol: float = DEFAULT_TOL) -> tuple[Certified | None, dict]:
-    """Solve one task with a batch of starts; return the best candidate certified at ``tol`` and a report."""
+         tol: float = DEFAULT_TOL, deadline: float = np.inf) -> tuple[Certified | None, dict]:
+    """Solve one task with a batch of starts; return the best candidate certified at ``tol`` and a report (its
+    ``cut`` says whether the deadline (``time.time()``) stopped the work early)."""
+    if options.inner == "newton":
+        return plan_newton(problem, options, seed, start, tol, deadline)
+    return plan_first_order(problem, options, seed, start, tol)
+
+
+def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
+                tol: float = DEFAULT_TOL, deadline: float = np.inf) -> tuple[Certified | None, dict]:
+    prepared = prepare(problem, options, seed, start)
+    relaxed = staged.relaxed_program(problem, options.continuation)
+    x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
+    homotopy = newton_homotopy.run(problem, options, x0, deadline)
+    fixed = staged.fixed_program(problem)
+    ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=options.search_iterations)
+    rotations = schedule_search.rotations_equivalent(problem)
+    width = options.search_width
+    best, rows, solved, compile_time, solve_time = None, [], set(), homotopy.compile_time_s, 0.0
+    verify_time, cut = 0.0, homotopy.stages_run < options.penalty_stages
+    contacts, gradient = homotopy.contacts, homotopy.contact_gradient
+    for round_ in range(options.search_rounds):
+        batch = schedule_search.candidates(problem, contacts, gradient, options.search_flips, width, solved)
+        if len(batch) == 0:
+            break
+        if time.time() > deadline:
+            cut = True
+            break
+        run = fixed_contact.solve_until(fixed, problem, batch, deadline, chunk=1, options=ip)
+        compile_time, solve_time = compile_time + run.compile_time_s, solve_time + run.solve_time_s
+        cut = cut or any(result is None for result in run.results)
+        improved = False
+        started = time.perf_counter()
+        for index, result, i in run.rows():
+            solved.add(schedule_search.canonical(batch[index], rotations))
+            check = verify_variables(problem, result.variables[i], tol)
+            value = float(result.cost[i])
+            rows.append({"round": round_, "schedule": program.sequence_label(batch[index]),
+                         "status": OptimStatus(int(result.status[i])).name.lower(),
+                         "iterations": int(result.iterations[i]), "objective": value, "verified": check.ok,
+                         "max_violation": check.max_violation, "failed_groups": check.failed_groups})
+            if check.ok and (best is None or value < best.objective):
+                best, improved = Certified(len(rows) - 1, result.variables[i], value, check), True
+                best_point = (result.solution, i, batch[index])
+        verify_time += time.perf_counter() - started
+        if not improved:
+            break
+        solution, i, schedule = best_point
+        contacts = schedule[None]
+        gradient = staged.contact_gradient(fixed, problem, np.asarray(solution.value[i])[None],
+                                           np.asarray(solution.state.y[i])[None],
+                                           np.asarray(solution.state.lam[i])[None], contact=schedule[None])
+    report: dict[str, Any] = {
+        "compile_time_s": compile_time,
+        "batch_time_s": homotopy.solve_time_s + solve_time,
+        "homotopy_time_s": homotopy.solve_time_s,
+        "search_time_s": solve_time,
+        "verify_time_s": verify_time,
+        "cut": cut,
+        "stages_run": homotopy.stages_run,
+        "homotopy_iterations": homotopy.iterations.sum(axis=0).astype(int).tolist(),
+        "final_non_integrality": (homotopy.non_integrality[-1].tolist() if homotopy.stages_run else None),
+        "roundings": sorted({program.sequence_label(c >= 0.5) for c in homotopy.contacts}),
+        "schedules": rows,
+        "certified": sum(r["verified"] for r in rows),
+        "best_schedule": None if best is None else rows[best.index]["schedule"],
+    }
+    return best, report
+
+
+def plan_first_order(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
+                     tol: float = DEFAULT_TOL) -> tuple[Certified | None, dict]:
     prepared = prepare(problem, options, seed, start)
     pattern = constraint_pattern(problem, prepared.scale, prepared.starts[0])
     settings = planner.settings_from_options(options)
     args = (problem, prepared.scale, prepared.box, jax.numpy.asarray(prepared.starts))
-    compiled, compile_time = compiled_batch(planner.solve_starts, structure_key(problem), args, pattern, settings)
+    compiled, compile_time = compiled_batch(planner.solve_starts, problem.structure, args, pattern, settings)
     started = time.perf_counter()
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
@@ -110,6 +187,7 @@ def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables 
         "starts": rows,
         "certified": sum(r["verified"] for r in rows),
         "best_start": None if best is None else best.index,
+        "cut": False,
         "evaluations": np.asarray(candidates.evaluations).tolist(),
         "final_non_integrality": np.asarray(candidates.non_integrality[:, -1]).tolist(),
     }
@@ -123,7 +201,7 @@ def stack_trees(trees):
 def plan_tasks(problems: list[Problem], options: RelaxedOptions, seed: int,
                tol: float = DEFAULT_TOL) -> tuple[list[Certified | None], dict]:
     """Solve tasks of one structure in one compiled call (vmapped over tasks and starts); certify each at ``tol``."""
-    keys = {structure_key(problem) for problem in problems}
+    keys = {problem.structure for problem in problems}
     if len(keys) != 1:
         raise ValueError("plan_tasks needs tasks of one structure (grid, contact resolution, task kind, terrain)")
     prepared = [prepare(problem, options, seed) for problem in problems]

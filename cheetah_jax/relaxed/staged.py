@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cheetah_jax import program
+from cheetah_jax.compilation import compile_once
 from cheetah_jax.optim import interior_point
 from cheetah_jax.optim.interior_point import StagedNlp
 from cheetah_jax.program import JAX, Layout, Problem
@@ -196,6 +197,12 @@ def relaxed_program(problem: Problem, continuation: Continuation = "penalty") ->
     return _cached(problem, f"relaxed-{continuation}")
 
 
+def numeric(problem: Problem) -> Problem:
+    """``problem`` with every numeric leaf a float64 array, so every task of a structure meets one compiled program
+    (Python floats would be traced as weakly typed values, a different signature)."""
+    return jax.tree.map(lambda leaf: np.asarray(leaf, float), problem)
+
+
 def stack_problems(problems) -> Problem:
     """A batch of problems of one structure as one Problem with a leading axis on every numeric leaf."""
     structures = {p.structure for p in problems}
@@ -203,3 +210,31 @@ def stack_problems(problems) -> Problem:
         raise ValueError("a batch needs problems of one structure (grid, contact resolution, scheme, task kind, "
                          "terrain)")
     return jax.tree.map(lambda *leaves: np.stack([np.asarray(leaf, float) for leaf in leaves]), *problems)
+
+
+def contact_gradient(sp: StagedProgram, problem: Problem, x, y, lam, contact=None) -> np.ndarray:
+    """``d/dc (J + y^T h + lam^T g)`` (B, *contact_shape) at each point of the batch ``x`` (B, n) with its
+    multipliers, the program's own rows only (a relaxed program's penalty and Scholtes rows left out): the
+    first-order change of the cost, the rows priced by their multipliers, when the contacts move. ``contact``
+    (B, *contact_shape) gives a fixed-contact program's contacts."""
+    n_rows = np.size(program.inequality_residuals(sp.example, program.initial_guess(sp.example), np))
+    where = sp.layout.slices["contact"]
+
+    def gradient(problem, x, y, lam, contact):
+        z = jnp.zeros(sp.layout.size, x.dtype).at[sp.order].set(x)
+        if contact is not None:
+            z = z.at[where].set(jnp.ravel(contact))
+
+        def lagrangian(z):
+            v = sp.layout.unflatten(z)
+            return (program.objective(problem, v, JAX) + jnp.dot(y, program.equality_residuals(problem, v, JAX))
+                    + jnp.dot(lam[:n_rows], program.inequality_residuals(problem, v, JAX)))
+
+        return jax.grad(lagrangian)(z)[where].reshape(sp.layout.shapes.contact)
+
+    args = (numeric(problem), jnp.asarray(x), jnp.asarray(y), jnp.asarray(lam),
+            None if contact is None else jnp.asarray(contact, float))
+    batched = jax.jit(jax.vmap(gradient, in_axes=(None, 0, 0, 0, None if contact is None else 0)))
+    compiled, _ = compile_once(("contact_gradient", sp.structure, sp.kind, len(x)), batched, args,
+                               "the program's contact gradient")
+    return np.asarray(compiled(*args))

@@ -3,10 +3,12 @@
 Runs in float64 (the verifier's tolerance is 1e-5 on scaled rows; float32 polish stalls near 1e-4).
 Status FEASIBLE only when a candidate passes the verifier; otherwise NO_SOLUTION with what failed.
 
-Time limit: the whole batch (homotopy, polish, every start) is one compiled XLA call that cannot be stopped
-inside, so the planner runs in a child process (:mod:`cheetah_jax.solvers.child`) killed at
-``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack`; a killed solve says ``no_solution`` with a
-message naming the limit (the compile counts: a second process loads it from the compilation cache).
+Time limit: the Newton pipeline checks the deadline between homotopy stages and between search rounds and
+returns the best plan certified by then (``time_limit``). A compiled call cannot be stopped inside, and the
+first-order pipeline is one call for the whole batch, so the planner also runs in a child process
+(:mod:`cheetah_jax.solvers.child`) killed at ``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack`;
+a killed solve says ``no_solution`` with a message naming the limit (the compile counts: a second process loads
+it from the compilation cache).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ GUARANTEE = "local (gradient methods on a relaxation); feasibility certified by 
 def solve(problem: Problem, options, start: Variables | None, tol: float) -> SolverOutput:
     deadline = time.time() + options.time_limit
     return solve_before(
-        _solve_here, (problem, options, start, tol), deadline, deadline_slack(options.time_limit),
+        _solve_here, (problem, options, start, tol, deadline), deadline, deadline_slack(options.time_limit),
         lambda: SolverOutput(
             None, PlanStatus.NO_SOLUTION, None, start=_start_use(start), guarantee=GUARANTEE,
             message=f"time limit of {options.time_limit:g} s hit: the relaxed planner's compiled batch was still "
@@ -41,20 +43,30 @@ def _start_use(start: Variables | None) -> StartUse:
     return StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False)
 
 
-def _solve_here(problem: Problem, options, start: Variables | None, tol: float) -> SolverOutput:
+def _solve_here(problem: Problem, options, start: Variables | None, tol: float, deadline: float) -> SolverOutput:
     enable_compilation_cache()  # this runs in a fresh process: the cache folder comes from the environment
     relaxed = options.relaxed
     with jax.enable_x64(True):
-        best, report = search.plan(problem, relaxed, options.seed, start, tol)
+        best, report = search.plan(problem, relaxed, options.seed, start, tol, deadline)
     compile_time = report.pop("compile_time_s")
     common = dict(
         start=_start_use(start), guarantee=GUARANTEE, compile_time_s=compile_time,
-        details={"options": {"inner": relaxed.inner, "starts": relaxed.starts}, **report})
+        details={"options": {"inner": relaxed.inner, "continuation": relaxed.continuation,
+                             "starts": relaxed.starts}, **report})
+    limit = f"time limit of {options.time_limit:g} s hit" if report["cut"] else None
     if best is None:
-        closest = min(report["starts"], key=lambda r: r["max_violation"])
+        candidates = report.get("schedules", report.get("starts", []))
+        if not candidates:
+            return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
+                                message=f"{limit} before any candidate was solved ({compile_time:.0f} s of it "
+                                        "compiling): raise solver.time_limit (a second run loads the compiled "
+                                        "programs from the cache)")
+        closest = min(candidates, key=lambda r: r["max_violation"])
         return SolverOutput(
             None, PlanStatus.NO_SOLUTION, None, **common,
-            message=f"none of {relaxed.starts} starts verified; the closest (start {closest['start']}) violates "
-                    f"{', '.join(closest['failed_groups'])} by up to {closest['max_violation']:.2e}: try more starts "
-                    "(solver.relaxed.starts), more iterations, or another seed")
-    return SolverOutput(best.variables, PlanStatus.FEASIBLE, best.objective, **common)
+            message=f"{limit + ': ' if limit else ''}none of {len(candidates)} candidates verified; the closest "
+                    f"violates {', '.join(closest['failed_groups'])} by up to {closest['max_violation']:.2e}: try "
+                    "more starts (solver.relaxed.starts), a wider schedule search (solver.relaxed.search_width), "
+                    "or another seed")
+    return SolverOutput(best.variables, PlanStatus.TIME_LIMIT if limit else PlanStatus.FEASIBLE, best.objective,
+                        **common, message=limit)

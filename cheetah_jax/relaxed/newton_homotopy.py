@@ -1,0 +1,120 @@
+"""The contact homotopy with interior-point Newton stages (``[solver.relaxed] inner = "newton"``, the default).
+
+With contacts relaxed to ``c in [0, 1]`` stage ``s`` of ``S`` solves the relaxed program
+(:func:`cheetah_jax.relaxed.staged.relaxed_program`)
+
+    min  J(z) + w_s sum_j c_j (1 - c_j)    s.t. the program's rows  [and, for "scholtes", products <= tau_s]
+
+by :func:`cheetah_jax.optim.interior_point.solve` with exact Hessians and banded Newton steps. The weight ``w_s``
+rises geometrically from ``penalty_start`` to ``penalty_end`` (as in the first-order homotopy,
+:mod:`cheetah_jax.relaxed.homotopy`); the Scholtes continuation adds the rows of
+:func:`~cheetah_jax.relaxed.staged.scholtes_rows` with ``tau_s`` shrinking geometrically from ``tau_start`` to
+``tau_end``. The concave penalty makes the Hessian indefinite while contacts are fractional: the interior
+point's inertia correction handles that (as Ipopt does for the Ipopt peer, :mod:`cheetah_jax.solvers.ipopt_relaxed`).
+
+Each stage starts from the previous stage's point and multipliers, the barrier parameter restarted at
+``warm_mu`` (the next stage's problem differs, a barrier near zero would stall at the old optimum's active
+set). A stage is one compiled call over the batch of starts (one after another inside it, which is fastest
+on a CPU); the host loop between stages checks the deadline, so a homotopy the time limit cuts still hands its
+latest point to the schedule search (:mod:`cheetah_jax.relaxed.schedule_search`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cheetah_jax.compilation import compile_once
+from cheetah_jax.config import RelaxedOptions
+from cheetah_jax.optim import interior_point
+from cheetah_jax.optim.interior_point import IpOptions
+from cheetah_jax.program import Problem
+from cheetah_jax.relaxed import staged
+from cheetah_jax.relaxed.staged import RelaxedParams, StagedProgram
+
+
+def stage_values(options: RelaxedOptions) -> list[tuple[float, float]]:
+    """(weight, tau) of every stage; tau is inert (1) for the penalty continuation."""
+    weights = np.geomspace(options.penalty_start, options.penalty_end, options.penalty_stages)
+    taus = (np.geomspace(options.tau_start, options.tau_end, options.penalty_stages)
+            if options.continuation == "scholtes" else np.ones(options.penalty_stages))
+    return [(float(w), float(t)) for w, t in zip(weights, taus)]
+
+
+def stage_options(options: RelaxedOptions) -> IpOptions:
+    return IpOptions(tol=options.stage_tolerance, constr_viol_tol=options.stage_tolerance,
+                     max_iter=options.stage_iterations, mu_init=options.warm_mu)
+
+
+def stage_solver(sp: StagedProgram, options: IpOptions):
+    """A jitted ``(problem, x (B, n), state (B, ...), weight, tau, lower, upper) -> Solution`` (batched over B)."""
+    def one(args, problem, weight, tau, lower, upper):
+        x, state = args
+        return interior_point.solve(sp.nlp, x, RelaxedParams(problem, weight, tau), options, start=state,
+                                    bounds=(lower, upper))
+
+    def batch(problem, x, state, weight, tau, lower, upper):
+        return jax.lax.map(lambda args: one(args, problem, weight, tau, lower, upper), (x, state))
+
+    return jax.jit(batch)
+
+
+class HomotopyRun(NamedTuple):
+    """The homotopy's last point for every start and how it went (host arrays)."""
+
+    x: np.ndarray  # (B, n) stage-ordered
+    contacts: np.ndarray  # (B, *contact_shape) relaxed contacts at the last stage run
+    contact_gradient: np.ndarray  # (B, *contact_shape) d/dc of the program's Lagrangian there (no penalty)
+    non_integrality: np.ndarray  # (stages run, B) sum c (1 - c) after each stage
+    iterations: np.ndarray  # (stages run, B) interior-point iterations
+    status: np.ndarray  # (stages run, B) OptimStatus codes
+    stages_run: int
+    compile_time_s: float
+    solve_time_s: float
+
+
+def warm_state(state, mu: float):
+    """A solution's interior-point state, its barrier parameter raised to at least ``mu`` for the next stage."""
+    return state._replace(mu=jnp.maximum(state.mu, mu))
+
+
+def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: float = np.inf) -> HomotopyRun:
+    """All stages from the stage-ordered starts ``x0`` (B, n); no stage starts after ``deadline`` (time.time())."""
+    sp = staged.relaxed_program(problem, options.continuation)
+    ip = stage_options(options)
+    numbers = staged.numeric(problem)
+    lower, upper = (jnp.asarray(side) for side in sp.bounds(problem))
+    cold = interior_point.cold_start(sp.nlp, ip, (lower, upper))
+    x = jnp.asarray(x0)
+    state = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (len(x0),) + jnp.shape(leaf)), cold)
+    one = jnp.asarray(1.0)
+    compiled, compile_time = compile_once(
+        ("newton_homotopy", problem.structure, sp.kind, ip, len(x0)), stage_solver(sp, ip),
+        (numbers, x, state, one, one, lower, upper),
+        f"the relaxed interior point for {problem.n_phases} x {problem.knots_per_phase} knots, batch {len(x0)}")
+    non_integrality, iterations, status, started = [], [], [], time.perf_counter()
+    for weight, tau in stage_values(options):
+        if time.time() > deadline:
+            break
+        sol = jax.block_until_ready(compiled(numbers, x, state, jnp.asarray(weight), jnp.asarray(tau), lower, upper))
+        x, state = sol.value, warm_state(sol.state, options.warm_mu)
+        c = _contacts(sp, np.asarray(x))
+        non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
+        iterations.append(np.asarray(sol.stats.iterations))
+        status.append(np.asarray(sol.status))
+    gradient = staged.contact_gradient(sp, numbers, x, state.y, state.lam)
+    x = np.asarray(x)
+
+    def rows(values):
+        return np.stack(values) if values else np.zeros((0, len(x0)))
+
+    return HomotopyRun(x, _contacts(sp, x), gradient, rows(non_integrality), rows(iterations), rows(status),
+                       stages_run=len(status), compile_time_s=compile_time, solve_time_s=time.perf_counter() - started)
+
+
+def _contacts(sp: StagedProgram, x: np.ndarray) -> np.ndarray:
+    return np.stack([np.asarray(sp.to_variables(xi).contact) for xi in x])
