@@ -1,5 +1,11 @@
 """The warm-start study: RL from scratch against RL warm-started from planned demonstrations.
 
+Conditions (:data:`CONDITIONS`, ``warmstart.condition`` of each training config, see :mod:`cheetah_jax.rl.train`):
+``scratch``; ``clone`` (behaviour-cloning initialisation only, the first study's "warm"); ``dapg`` (PPO: the clone
+plus a decaying cloning term); ``rlpd`` (SAC: the clone plus critic pre-training and a demonstration share of
+every batch). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
+against the plain clone and against scratch. Runs saved before the conditions (condition "warm") read as ``clone``.
+
     cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
     cheetah-jax run configs/warmstart.toml --resume RUN_DIR       # continue it (finished runs are kept)
 
@@ -11,7 +17,7 @@ learning curves (mean and std over seeds of the deterministic evaluation return 
 last evaluation); for every run the first evaluated step with return >= ``R*``; final returns; both
 conditions' final policies evaluated again in Brax and in Gymnasium MuJoCo ``HalfCheetah-v5``; the best
 run of each condition copied to ``best_<algo>_<condition>.zip`` / ``.pkl``; all in ``summary.json``, with the
-tables in ``README.md``.
+tables in ``README.md``; the goal is judged for every warm condition against scratch.
 """
 
 from __future__ import annotations
@@ -22,18 +28,18 @@ import io
 import json
 import logging
 from pathlib import Path
-from typing import Literal
-
 import numpy as np
 
 from cheetah_jax.config import ConfigError, load_section
 from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
-from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, TrainConfig, load_train_config, train
+from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condition, TrainConfig, load_train_config,
+                                   train)
 
 REPORT_FILE = "README.md"
-CONDITIONS = ("scratch", "warm")
+CONDITIONS = ("scratch", "clone", "dapg", "rlpd")
+LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 log = logging.getLogger("cheetah_jax.warmstart")
 
@@ -47,7 +53,7 @@ class ExperimentSection:
 @dataclasses.dataclass(frozen=True)
 class StudySpec:
     config: str  # a training config, e.g. configs/train_ppo.toml
-    conditions: tuple[Literal["scratch", "warm"], ...] = CONDITIONS
+    conditions: tuple[Condition, ...] = ("scratch", "clone")  # those that apply to the config's algorithm
     seeds: tuple[int, ...] = (0, 1, 2)
     set: tuple[str, ...] = ()  # overrides of the training config
 
@@ -96,7 +102,7 @@ def train_configs(cfg: WarmstartConfig, run_dir: Path) -> list[TrainConfig]:
     for study in cfg.studies:
         for condition in study.conditions:
             for seed in study.seeds:
-                overrides = [*study.set, f"run.seed={seed}", f"warmstart.enabled={str(condition == 'warm').lower()}",
+                overrides = [*study.set, f"run.seed={seed}", f"warmstart.condition='{condition}'",
                              f"run.out_dir='{run_dir / 'runs'}'"]
                 try:
                     configs.append(load_train_config(study.config, overrides))
@@ -125,7 +131,8 @@ def load_runs(runs_dir: Path) -> list[dict]:
     for path in sorted(runs_dir.glob(f"*/{PROGRESS_FILE}")):
         progress = json.loads(path.read_text())
         runs.append({"dir": path.parent, "algo": progress["config"]["run"]["algo"], "seed": progress["config"]["run"]["seed"],
-                     "condition": progress["condition"], "progress": progress})
+                     "condition": LEGACY_CONDITIONS.get(progress["condition"], progress["condition"]),
+                     "progress": progress})
     return runs
 
 
@@ -165,7 +172,7 @@ def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) 
         ax.axhline(demo, color="grey", ls=":", lw=1, label=f"demonstration return {demo:.0f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation return (1000 steps, deterministic)")
-    ax.set_title(f"{algo.upper()} on the Brax half-cheetah: warm start vs scratch (mean ± std over seeds)")
+    ax.set_title(f"{algo.upper()} on the Brax half-cheetah: warm starts vs scratch (mean ± std over seeds)")
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
@@ -199,7 +206,7 @@ def report(results: Path, episodes: int, seed: int) -> None:
             log.warning("%s: no scratch runs yet, skipped", algo)
             continue
         target = float(curves["scratch"][1][:, -1].mean())
-        demo = demo_return(by_condition.get("warm", []))
+        demo = demo_return([r for c, rs in by_condition.items() if c != "scratch" for r in rs])
         algo_summary = {"scratch_final_return": target, "demonstration_return": demo, "conditions": {}}
         for condition, condition_runs in by_condition.items():
             steps, returns = curves[condition]
@@ -234,8 +241,8 @@ def report(results: Path, episodes: int, seed: int) -> None:
                 **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
                    for sim in SIMULATORS},
             }
-        if "warm" in algo_summary["conditions"]:
-            algo_summary["goal"] = goal(algo_summary["conditions"], int(curves["scratch"][0][-1]))
+        algo_summary["goal"] = {c: goal(algo_summary["conditions"], c, int(curves["scratch"][0][-1]))
+                                for c in algo_summary["conditions"] if c != "scratch"}
         summary[algo] = algo_summary
         plot(algo, curves, target, demo, results / f"curves_{algo}.png")
     text = io.StringIO()
@@ -246,9 +253,10 @@ def report(results: Path, episodes: int, seed: int) -> None:
     atomic_write_text(results / "README.md", readme(summary, notes.read_text() if notes.is_file() else ""))
 
 
-def goal(conditions: dict, budget: int) -> dict:
-    """The issue's goal: the warm mean curve reaches R* within a fifth of the scratch budget, and ends higher."""
-    warm, scratch = conditions["warm"], conditions["scratch"]
+def goal(conditions: dict, condition: str, budget: int) -> dict:
+    """The issue's goal for a warm ``condition``: its mean curve reaches R* within a fifth of the scratch budget,
+    and it ends higher than scratch."""
+    warm, scratch = conditions[condition], conditions["scratch"]
     steps = warm["mean_curve_steps_to_scratch_final"]
     fast = steps is not None and steps <= budget / 5
     higher = warm["final_return_mean"] > scratch["final_return_mean"]
@@ -256,9 +264,9 @@ def goal(conditions: dict, budget: int) -> dict:
             "reached_in_a_fifth": fast, "ends_higher": higher, "met": fast and higher}
 
 
-def goal_line(g: dict) -> str:
-    return (f"Goal (the warm mean curve reaches R* within {g['fifth_of_budget']:.0f} steps, a fifth of {g['budget']}, "
-            f"and ends higher): **{'met' if g['met'] else 'missed'}**. The warm mean curve reaches R* at "
+def goal_line(condition: str, g: dict) -> str:
+    return (f"Goal for `{condition}` (its mean curve reaches R* within {g['fifth_of_budget']:.0f} steps, a fifth of "
+            f"{g['budget']}, and ends higher): **{'met' if g['met'] else 'missed'}**. Its mean curve reaches R* at "
             f"{_fmt(g['warm_steps_to_scratch_final'])} steps; it ends higher: {'yes' if g['ends_higher'] else 'no'}.")
 
 
@@ -278,8 +286,7 @@ def readme(summary: dict, notes: str) -> str:
         lines += [f"## {algo.upper()}", "", f"![curves](curves_{algo}.png)", "",
                   f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean of the scratch seeds' last "
                   f"evaluation); demonstrations' mean episode return: {_fmt(s['demonstration_return'])}.", ""]
-        if "goal" in s:
-            lines += [goal_line(s["goal"]), ""]
+        lines += [line for condition, g in s["goal"].items() for line in (goal_line(condition, g), "")]
         lines += ["| run | env steps | wall s | final eval return | steps to R* | Brax return (speed m/s) | "
                   "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|"]

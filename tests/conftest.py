@@ -1,4 +1,5 @@
-"""Shared fixtures: float64 JAX everywhere, headless MuJoCo rendering, and resolved problems built once per session."""
+"""Shared fixtures: float64 JAX everywhere, headless MuJoCo rendering, resolved problems built once per session, and
+synthetic demonstrations for the RL tests."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports MuJoCo (via brax): GIFs without a display
 
 import jax
+import numpy as np
 import pytest
 
 from cheetah_jax.compilation import enable_compilation_cache  # noqa: E402
@@ -55,3 +57,20 @@ def problem_factory():
 
 def replace(obj, **changes):
     return dataclasses.replace(obj, **changes)
+
+
+def write_synthetic_demos(directory, files=2, steps=300, seed=0):
+    """Demonstrations whose action is a fixed smooth function of the observation (a learnable 'expert')."""
+    rng = np.random.default_rng(seed)
+    weights = rng.normal(size=(17, 6)) / np.sqrt(17)
+    for k in range(files):
+        obs = rng.normal(size=(steps + 1, 17)).astype(np.float32) * np.linspace(0.2, 3.0, 17)
+        actions = np.tanh(obs[:-1] / np.linspace(0.2, 3.0, 17) @ weights)
+        np.savez(directory / f"demo_{k}.npz", obs=obs[:-1], actions=actions, rewards=1.0 + 0.1 * rng.normal(size=steps),
+                 next_obs=obs[1:], dones=np.zeros(steps, dtype=bool))
+    return sorted(str(p) for p in directory.glob("demo_*.npz"))
+
+
+@pytest.fixture(scope="session")
+def demo_paths(tmp_path_factory):
+    return write_synthetic_demos(tmp_path_factory.mktemp("demos"))

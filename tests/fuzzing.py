@@ -153,7 +153,7 @@ def file_cases(rng: random.Random, out: Path) -> list[Case]:
     cases.append(Case("demos/unverified_plan", ("demos", str(demos_bad_plan))))
     for name, text in (("unknown_section", "[runn]\nseed = 1\n"), ("bad_type", "[run]\nseed = 'one'\n"),
                        ("zero_envs", "[run]\nnum_envs = 0\n"), ("not_toml", "[run\n"),
-                       ("bad_demos", f'[warmstart]\nenabled = true\ndemos = ["{out / "missing*.npz"}"]\n')):
+                       ("bad_demos", f'[warmstart]\ncondition = "clone"\ndemos = ["{out / "missing*.npz"}"]\n')):
         path = out / f"train_{name}.toml"
         path.write_text(text)
         cases.append(Case(f"train/{name}", ("train", str(path))))

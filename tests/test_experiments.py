@@ -111,10 +111,11 @@ def test_the_warmstart_study_is_an_experiment_kind_with_a_quick_variant():
     full = study.load(raw, quick=False)
     run_dir = Path("results/warmstart/20261215T000000Z")  # only named: train_configs creates nothing
     runs = study.train_configs(full, run_dir)
-    assert {(c.run.algo, c.condition) for c in runs} == {(a, c) for a in ("ppo", "sac") for c in ("scratch", "warm")}
-    assert len(runs) == 12 and all(c.run_dir.parent == run_dir / "runs" for c in runs)
+    assert {(c.run.algo, c.condition) for c in runs} == {(a, c) for a, warm in (("ppo", "dapg"), ("sac", "rlpd"))
+                                                         for c in ("scratch", "clone", warm)}
+    assert len(runs) == 18 and all(c.run_dir.parent == run_dir / "runs" for c in runs)
     quick = study.train_configs(study.load(raw, quick=True), run_dir)
-    assert len(quick) == 4 and all(c.run.total_timesteps == 2000 and c.run.seed == 0 for c in quick)
+    assert len(quick) == 6 and all(c.run.total_timesteps == 2000 and c.run.seed == 0 for c in quick)
     raw["studies"][0]["set"] = ["run.num_envz=2"]
     with pytest.raises(ConfigError, match="studies 'configs/train_ppo.toml' .*unknown key 'run.num_envz'"):
         study.load(raw, quick=False)

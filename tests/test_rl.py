@@ -1,38 +1,23 @@
-"""Warm-start RL: discounted returns, behaviour cloning, a tiny resumable training run, deterministic evaluation."""
+"""Warm-start RL: discounted returns, behaviour cloning, the DAPG term and RLPD's demonstration batches and critic
+pre-training, tiny resumable training runs (bit-exact for the new conditions), deterministic evaluation."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 
 import numpy as np
 import pytest
 from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
 from cheetah_jax.config import ConfigError
-from cheetah_jax.rl import bc
+from cheetah_jax.rl import bc, demo_rl
 from cheetah_jax.rl.evaluate import evaluate_policy, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
 from cheetah_jax.rl.vecenv import BraxVecEnv
-
-
-
-def write_synthetic_demos(directory, files=2, steps=300, seed=0):
-    """Demonstrations whose action is a fixed smooth function of the observation (a learnable 'expert')."""
-    rng = np.random.default_rng(seed)
-    weights = rng.normal(size=(17, 6)) / np.sqrt(17)
-    for k in range(files):
-        obs = rng.normal(size=(steps + 1, 17)).astype(np.float32) * np.linspace(0.2, 3.0, 17)
-        actions = np.tanh(obs[:-1] / np.linspace(0.2, 3.0, 17) @ weights)
-        np.savez(directory / f"demo_{k}.npz", obs=obs[:-1], actions=actions, rewards=1.0 + 0.1 * rng.normal(size=steps),
-                 next_obs=obs[1:], dones=np.zeros(steps, dtype=bool))
-    return sorted(str(p) for p in directory.glob("demo_*.npz"))
-
-
-@pytest.fixture(scope="module")
-def demo_paths(tmp_path_factory):
-    return write_synthetic_demos(tmp_path_factory.mktemp("demos"))
 
 
 @pytest.fixture(scope="module")
@@ -86,12 +71,98 @@ def test_sac_replay_buffer_is_prefilled_with_demo_transitions(venv, demo_paths):
     model = SAC("MlpPolicy", VecNormalize(venv), seed=0, device="cpu", buffer_size=1000,
                 policy_kwargs=dict(net_arch=[32]))
     demos = bc.load_demos(demo_paths)
-    assert bc.prefill_replay_buffer(model, demos) == 600
+    assert bc.add_transitions(model.replay_buffer, demos) == 600
     assert model.replay_buffer.size() == 300  # per env slot
     np.testing.assert_allclose(model.replay_buffer.observations[:300].reshape(600, 17), demos.obs)
 
 
-def tiny_config(tmp_path, demo_paths, total, algo="ppo"):
+def _demo_nll(model, env, demos) -> float:
+    """Mean negative log-likelihood of all demonstration actions under the policy (a deterministic measurement)."""
+    import torch as th
+    with th.no_grad():
+        dist = model.policy.get_distribution(th.as_tensor(env.normalize_obs(demos.obs)))
+        return float(-dist.log_prob(th.as_tensor(demos.actions)).mean())
+
+
+def test_the_dapg_term_decays_changes_the_update_and_vanishes_at_lambda0_zero(venv, demo_paths):
+    import torch as th
+    env = VecNormalize(venv)
+    model = demo_rl.DAPG("MlpPolicy", env, seed=0, device="cpu", n_steps=32, batch_size=16, n_epochs=2,
+                         policy_kwargs=dict(net_arch=[32, 32]))
+    demos = bc.load_demos(demo_paths)
+    model.demo_term = demo_rl.DemoTerm.create(demos, demo_rl.DAPGConfig(lambda0=0.0), seed=0)
+    model.learn(64)  # a filled rollout buffer and a logger; one update at lambda0 = 0
+    start = (copy.deepcopy(model.policy.state_dict()), copy.deepcopy(model.policy.optimizer.state_dict()),
+             np.random.get_state())
+
+    def update(train, lambda0=1.0, lambda1=0.95):
+        policy, optimizer, numpy_rng = start
+        model.policy.load_state_dict(policy)
+        model.policy.optimizer.load_state_dict(copy.deepcopy(optimizer))  # Adam would update a loaded state in place
+        np.random.set_state(numpy_rng)  # the rollout buffer's minibatch order
+        model.demo_term = demo_rl.DemoTerm.create(demos, demo_rl.DAPGConfig(lambda0, lambda1, 8), seed=1)
+        train()
+        return [p.detach().clone() for p in model.policy.parameters()], _demo_nll(model, env, demos)
+
+    plain, plain_nll = update(lambda: PPO.train(model))
+    zero, _ = update(model.train, lambda0=0.0)
+    assert all(th.equal(a, b) for a, b in zip(plain, zero))  # lambda0 = 0: exactly PPO's update
+    with_bc, with_bc_nll = update(model.train)
+    assert not all(th.equal(a, b) for a, b in zip(plain, with_bc))
+    assert with_bc_nll < plain_nll, (plain_nll, with_bc_nll)  # the term pulls towards the demonstrations
+
+    model.demo_term = demo_rl.DemoTerm.create(demos, demo_rl.DAPGConfig(2.0, 0.5, 8), seed=1)
+    terms = []
+    model.demo_nll = lambda: terms.append(model.demo_term.weight) or demo_rl.DAPG.demo_nll(model)
+    for _ in range(3):
+        model.train()
+    del model.demo_nll
+    minibatches = 2 * (64 // 16)  # n_epochs x rollout / batch_size: one term per PPO minibatch
+    assert terms == [2.0] * minibatches + [1.0] * minibatches + [0.5] * minibatches
+    assert model.demo_term.updates == 3 and model.logger.name_to_value["train/bc_weight"] == 0.5
+
+
+def _rlpd_model(venv, demo_paths, demo_ratio, **kwargs):
+    model = SAC("MlpPolicy", VecNormalize(venv, norm_reward=False), seed=0, device="cpu", buffer_size=200,
+                batch_size=64, policy_kwargs=dict(net_arch=[32, 32]), replay_buffer_class=demo_rl.DemoMixReplayBuffer,
+                replay_buffer_kwargs=dict(demo_ratio=demo_ratio), **kwargs)
+    model.set_logger(configure(None, []))
+    assert model.replay_buffer.set_demonstrations(bc.load_demos(demo_paths)) == 600
+    return model
+
+
+def test_every_rlpd_batch_holds_the_configured_demo_share(venv, demo_paths):
+    model = _rlpd_model(venv, demo_paths, demo_ratio=0.25)
+    online = np.full((2, 17), 5.0, dtype=np.float32)
+    for _ in range(50):  # online transitions: reward -10, demonstrations' rewards are about +1
+        model.replay_buffer.add(online, online, np.zeros((2, 6)), np.full(2, -10.0), np.zeros(2), [{}, {}])
+    assert model.replay_buffer.size() == 50 and model.replay_buffer.demos.size() == 600  # kept apart
+    batches = []
+    sample = model.replay_buffer.sample
+    model.replay_buffer.sample = lambda n, env=None: batches.append(sample(n, env)) or batches[-1]
+    model.train(gradient_steps=3, batch_size=64)  # SAC's own update draws its batches from the mixed buffer
+    assert len(batches) == 3
+    for batch in batches:
+        rewards = batch.rewards.flatten().numpy()
+        assert len(rewards) == 64 and (rewards[:16] > 0).all() and (rewards[16:] == -10.0).all()
+    demos = bc.load_demos(demo_paths)  # demonstrations come normalised like the online data
+    normalised = model.get_vec_normalize_env().normalize_obs(demos.obs)
+    assert all(np.isclose(normalised, row, atol=1e-6).all(axis=1).any() for row in batches[0].observations[:16].numpy())
+
+
+def test_critic_pretraining_lowers_the_td_error_on_the_demos_and_leaves_the_actor(venv, demo_paths):
+    """A short horizon (gamma 0.5) and a small entropy weight, so 300 steps reach the TD fixed point and the
+    sampled targets' noise stays small: the TD loss then falls from about r^2 to the fitting error."""
+    import torch as th
+    model = _rlpd_model(venv, demo_paths, demo_ratio=0.5, gamma=0.5, ent_coef=0.01)
+    actor = copy.deepcopy(model.actor.state_dict())
+    info = demo_rl.pretrain_critic(model, demo_rl.RLPDConfig(critic_steps=300))
+    assert info["after"]["td_loss"] < 0.2 * info["before"]["td_loss"], info
+    assert info["after"]["q_mean"] == pytest.approx(1.0 / (1 - 0.5), rel=0.2)  # rewards about 1
+    assert all(th.equal(actor[k], v) for k, v in model.actor.state_dict().items())
+
+
+def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
     return TrainConfig(
         run=RunConfig(name=f"tiny_{algo}", algo=algo, total_timesteps=total, num_envs=2, max_episode_steps=50,
                       out_dir=str(tmp_path), eval_every=256, eval_episodes=2, checkpoint_every=256,
@@ -99,7 +170,7 @@ def tiny_config(tmp_path, demo_paths, total, algo="ppo"):
         ppo=dataclasses.replace(TrainConfig().ppo, n_steps=64, batch_size=64, n_epochs=2),
         sac=dataclasses.replace(TrainConfig().sac, buffer_size=2000, learning_starts=64, batch_size=32,
                                 gradient_steps=1),
-        warmstart=WarmStartConfig(enabled=True, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2)),
+        warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2)),
     )
 
 
@@ -108,7 +179,7 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
     cfg = tiny_config(tmp_path, demo_paths, 512, algo)
     progress = train(cfg)
     run_dir = cfg.run_dir
-    assert run_dir.name == f"tiny_{algo}_warm_s0"
+    assert run_dir.name == f"tiny_{algo}_clone_s0"
     for name in (POLICY_FILE, STATS_FILE, PROGRESS_FILE):
         assert (run_dir / name).is_file()
     saved = json.loads((run_dir / PROGRESS_FILE).read_text())
@@ -135,6 +206,45 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
         assert "<html" in (tmp_path / "rollout.html").read_text()
 
 
+def _evaluations(progress: dict) -> list[tuple]:
+    return [(e["timesteps"], e["mean_return"], e["std_return"], e["mean_forward_speed"]) for e in progress["evaluations"]]
+
+
+@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd")])
+def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupted_run(tmp_path, demo_paths, algo,
+                                                                                     condition):
+    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer: resuming from it
+    reproduces the uninterrupted run's evaluations exactly."""
+    cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
+    cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
+        cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
+        rlpd=demo_rl.RLPDConfig(critic_steps=20)))
+    reference = _evaluations(train(cfg))
+    assert [row[0] for row in reference] == [0, 256, 512, 768]
+    stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
+    train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=512)))
+    assert _evaluations(train(stopped)) == reference
+
+
+def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):
+    from cheetah_jax.config import config_to_dict
+    from cheetah_jax.rl.train import _without_budget
+    for condition, enabled in (("clone", True), ("scratch", False)):
+        current = config_to_dict(tiny_config(tmp_path, demo_paths, 128, condition=condition))
+        old_keys = {k: v for k, v in current["warmstart"].items() if k not in ("condition", "dapg", "rlpd")}
+        old = {**current, "warmstart": {**old_keys, "enabled": enabled},
+               "sac": {k: v for k, v in current["sac"].items() if k != "ent_coef"}}
+        assert _without_budget(old) == _without_budget(current)
+
+
+def test_conditions_must_fit_the_algorithm(tmp_path):
+    from cheetah_jax.config import apply_overrides, load_section
+    with pytest.raises(ConfigError, match="'dapg' does not apply to run.algo = 'sac'.*'rlpd'"):
+        load_section(TrainConfig, apply_overrides({}, ["run.algo='sac'", "warmstart.condition='dapg'"]), "config")
+    with pytest.raises(ConfigError, match="unknown key 'warmstart.enabled'"):
+        load_section(TrainConfig, {"warmstart": {"enabled": True}}, "config")
+
+
 def test_resuming_with_another_config_is_refused(tmp_path, demo_paths):
     cfg = tiny_config(tmp_path, demo_paths, 128)
     train(cfg)
@@ -157,9 +267,9 @@ def test_the_study_report_judges_the_goal_from_the_mean_curves():
     assert study.steps_to_reach(evaluations, 50.0) == 100 and study.steps_to_reach(evaluations, 91.0) is None
     scratch = {"final_return_mean": 100.0, "mean_curve_steps_to_scratch_final": 1000}
     fast_and_higher = {"final_return_mean": 120.0, "mean_curve_steps_to_scratch_final": 200}
-    assert study.goal({"scratch": scratch, "warm": fast_and_higher}, budget=1000)["met"]
+    assert study.goal({"scratch": scratch, "dapg": fast_and_higher}, "dapg", budget=1000)["met"]
     slow = {**fast_and_higher, "mean_curve_steps_to_scratch_final": 400}
     lower = {**fast_and_higher, "final_return_mean": 90.0}
     never = {**fast_and_higher, "mean_curve_steps_to_scratch_final": None}
     for warm in (slow, lower, never):
-        assert not study.goal({"scratch": scratch, "warm": warm}, budget=1000)["met"]
+        assert not study.goal({"scratch": scratch, "dapg": warm}, "dapg", budget=1000)["met"]

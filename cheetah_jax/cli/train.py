@@ -10,7 +10,7 @@ from cheetah_jax.cli.arguments import add_overrides
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="training config (TOML), e.g. configs/train_ppo.toml")
-    add_overrides(parser, "run.seed=1 --set warmstart.enabled=true")
+    add_overrides(parser, "run.seed=1 --set warmstart.condition=clone")
 
 
 def main(args: argparse.Namespace) -> int:

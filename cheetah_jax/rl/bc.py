@@ -21,8 +21,9 @@ Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by s
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
 tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``: cloned
 that way, the actor reached a held-out MSE of 0.006 and a closed-loop return of -24; by squared error
-0.0005 and 1518, against the demonstrations' 1608.) The replay buffer is prefilled with the raw
-demonstration transitions (SB3 normalises samples with ``VecNormalize``).
+0.0005 and 1518, against the demonstrations' 1608.) In the ``clone`` condition the replay buffer is prefilled
+with the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``); what the ``dapg`` and
+``rlpd`` conditions add after cloning is :mod:`cheetah_jax.rl.demo_rl`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 
@@ -203,9 +205,9 @@ def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
     return history
 
 
-def prefill_replay_buffer(model: SAC, demos: Demos) -> int:
-    """Add the raw demonstration transitions to SAC's replay buffer (segment ends are truncations, not terminals)."""
-    buffer = model.replay_buffer
+def add_transitions(buffer: ReplayBuffer, demos: Demos) -> int:
+    """Add the raw demonstration transitions to an SB3 replay buffer, ``buffer.n_envs`` at a time (segment ends are
+    truncations, not terminals); returns how many were added (a whole number of rows)."""
     n_envs = buffer.n_envs
     count = (len(demos.rewards) // n_envs) * n_envs
     not_done = np.zeros(n_envs, dtype=bool)

@@ -1,22 +1,31 @@
 """Train a PPO or SAC policy on the Brax half-cheetah, from scratch or warm-started from demonstrations.
 
+The condition (``warmstart.condition``) is one of
+  ``scratch``  RL alone;
+  ``clone``    behaviour-cloning initialisation (``cheetah_jax.rl.bc``; SAC: the demonstrations also prefill the
+               replay buffer), the first study's "warm";
+  ``dapg``     (PPO) the clone, then PPO with a decaying behaviour-cloning term (``cheetah_jax.rl.demo_rl.DAPG``);
+  ``rlpd``     (SAC) the clone, critic pre-training on the demonstrations, then a fixed demonstration share of
+               every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``).
+Every warm condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
+(networks, entropy settings, update ratio, normalisation) is the same config for all conditions.
+
 Read top to bottom: the typed config, then :func:`train`, which
   1. builds the vectorised Brax env ``run.env`` (``BraxVecEnv`` -> ``VecMonitor`` -> ``VecNormalize``),
   2. resumes from the run directory's checkpoint if there is one, else creates the model and, for a
-     warm start, behaviour-clones it on the demonstrations (``cheetah_jax.rl.bc``),
+     warm start, behaviour-clones it on the demonstrations and sets up what its condition adds,
   3. learns, evaluating the deterministic policy every ``eval_every`` steps and checkpointing at the first
      rollout boundary after every ``checkpoint_every`` steps, with TensorBoard logs under ``tensorboard/``.
 
 A checkpoint is one file, ``checkpoint.pkl``, written atomically: the model, the VecNormalize statistics, SAC's
-replay buffer, the progress, and what SB3's own files leave out: the torch, NumPy, Python and action-space RNG
-states, the Brax envs' states and key, the last observations and episode starts, VecNormalize's running returns
-and VecMonitor's episode counters. It is taken only between rollouts (after an update, before the next rollout),
+replay buffer (with ``rlpd``'s demonstration buffer), the progress, and what SB3's own files leave out: the torch,
+NumPy, Python and action-space RNG states, the Brax envs' states and key, the last observations and episode starts,
+VecNormalize's running returns, VecMonitor's episode counters and ``dapg``'s term (update count, sampler state). It is taken only between rollouts (after an update, before the next rollout),
 so a run killed at any moment and resumed continues from its last checkpoint bit for bit as the uninterrupted
 run does (tests/test_interruption.py checks the evaluations). After it, the published copies ``policy.zip``,
 ``policy.pkl`` (VecNormalize) and ``progress.json`` are written, each atomically, for readers. A run directory
 from before ``checkpoint.pkl`` is resumed from those published files (SAC also ``replay_buffer.pkl``), with fresh
-RNG and env states.
-Warm and scratch runs share every hyperparameter; only ``warmstart.enabled`` differs.
+RNG and env states; one saved with ``warmstart.enabled`` (before the conditions) reads as ``clone`` or ``scratch``.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ import json
 import logging
 import pickle
 import random
+import re
 import time
 from pathlib import Path
 from typing import Literal
@@ -42,14 +52,16 @@ from tqdm import tqdm
 
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, load_toml
 from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-from cheetah_jax.rl import bc
+from cheetah_jax.rl import bc, demo_rl
 from cheetah_jax.rl.evaluate import evaluate_model
 from cheetah_jax.rl.envs import BRAX_ENVS
 from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
 
 log = logging.getLogger(__name__)
 
-ALGORITHMS = {"ppo": PPO, "sac": SAC}
+#: The conditions and the algorithms each applies to.
+CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",)}
+Condition = Literal["scratch", "clone", "dapg", "rlpd"]
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
 CHECKPOINT_FILE = "checkpoint.pkl"
 
@@ -57,7 +69,7 @@ CHECKPOINT_FILE = "checkpoint.pkl"
 # ------------------------------------------------------------------------------------------------ config
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
-    name: str = "ppo"  # run directory is out_dir/<name>_<scratch|warm>_s<seed>
+    name: str = "ppo"  # run directory is out_dir/<name>_<condition>_s<seed>
     algo: Literal["ppo", "sac"] = "ppo"  # RL algorithm
     env: str = ENV_NAME  # Brax environment: halfcheetah (stock model) or halfcheetah_v5 (Gymnasium's model)
     seed: int = 0  # seeds torch, numpy, the env's JAX key and the cloning shuffles
@@ -113,13 +125,25 @@ class SACConfig:
     gamma: float = 0.99  # discount
     train_freq: int = 1  # vector steps between updates
     gradient_steps: int = 4  # gradient steps per update
+    ent_coef: str | float = "auto"  # entropy weight alpha: a number, or "auto" / "auto_<initial>" (learned)
+
+    def validate(self) -> None:
+        if isinstance(self.ent_coef, str) and not re.fullmatch(r"auto(_\d+(\.\d*)?([eE][-+]?\d+)?)?", self.ent_coef):
+            raise ConfigError(f"sac.ent_coef = '{self.ent_coef}' is not allowed: give a number, 'auto' or "
+                              "'auto_<initial value>', e.g. 'auto_0.1'")
 
 
 @dataclasses.dataclass(frozen=True)
 class WarmStartConfig:
-    enabled: bool = False  # behaviour-clone on the demonstrations before RL
+    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd (SAC): see the module docstring
     demos: tuple[str, ...] = ("results/demos/*/demo.npz",)  # glob patterns of demonstration files
-    bc: bc.BCConfig = bc.BCConfig()  # cloning settings
+    bc: bc.BCConfig = bc.BCConfig()  # cloning settings (every condition but scratch)
+    dapg: demo_rl.DAPGConfig = demo_rl.DAPGConfig()  # the decaying cloning term (condition dapg)
+    rlpd: demo_rl.RLPDConfig = demo_rl.RLPDConfig()  # critic pre-training and demo share (condition rlpd)
+
+    @property
+    def enabled(self) -> bool:
+        return self.condition != "scratch"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,9 +154,15 @@ class TrainConfig:
     sac: SACConfig = SACConfig()
     warmstart: WarmStartConfig = WarmStartConfig()
 
+    def validate(self) -> None:
+        if self.run.algo not in CONDITIONS[self.warmstart.condition]:
+            raise ConfigError(f"warmstart.condition = '{self.warmstart.condition}' does not apply to run.algo = "
+                              f"'{self.run.algo}': choose one of "
+                              f"{[c for c, algos in CONDITIONS.items() if self.run.algo in algos]}")
+
     @property
     def condition(self) -> str:
-        return "warm" if self.warmstart.enabled else "scratch"
+        return self.warmstart.condition
 
     @property
     def run_dir(self) -> Path:
@@ -151,6 +181,12 @@ def demo_paths(cfg: WarmStartConfig) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------------------ model
+def algorithm(cfg: TrainConfig) -> type[PPO] | type[SAC]:
+    if cfg.run.algo == "ppo":
+        return demo_rl.DAPG if cfg.condition == "dapg" else PPO
+    return SAC
+
+
 def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PPO | SAC:
     common = dict(seed=cfg.run.seed, verbose=0, tensorboard_log=str(tensorboard_dir), device="cpu")
     if cfg.run.algo == "ppo":
@@ -158,16 +194,20 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
         log_std_init = hyper.pop("log_std_init")
         policy_kwargs = dict(net_arch=dict(pi=list(cfg.run.net_arch), vf=list(cfg.run.net_arch)),
                              log_std_init=log_std_init)
-        return PPO("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+        return algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
     policy_kwargs = dict(net_arch=list(cfg.run.net_arch))
     hyper = dataclasses.asdict(cfg.sac)
     if cfg.warmstart.enabled:
         hyper["learning_starts"] = 0
+    if cfg.condition == "rlpd":
+        hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
+                     replay_buffer_kwargs=dict(demo_ratio=cfg.warmstart.rlpd.demo_ratio))
     return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
 
 
 def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str]) -> dict:
-    """Behaviour-clone ``model`` on the demonstrations in ``paths``; returns what to record about it."""
+    """Behaviour-clone ``model`` on the demonstrations in ``paths``, then set up what the condition adds;
+    returns what to record about it."""
     demos = bc.load_demos(paths)
     train_part, held_out = bc.split_holdout(demos, cfg.warmstart.bc.holdout)
     bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
@@ -182,8 +222,13 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
         "held_out_action_mse_after": bc.action_error(model, env, held_out),
         "history": history,
     }
-    if cfg.run.algo == "sac":
-        info["replay_prefill"] = bc.prefill_replay_buffer(model, demos)
+    if cfg.condition == "clone" and cfg.run.algo == "sac":
+        info["replay_prefill"] = bc.add_transitions(model.replay_buffer, demos)
+    elif cfg.condition == "dapg":
+        model.demo_term = demo_rl.DemoTerm.create(demos, cfg.warmstart.dapg, cfg.run.seed)
+    elif cfg.condition == "rlpd":
+        info["demo_buffer"] = model.replay_buffer.set_demonstrations(demos)
+        info["critic_pretraining"] = demo_rl.pretrain_critic(model, cfg.warmstart.rlpd)
     return info
 
 
@@ -196,7 +241,7 @@ def _loop_state(model: PPO | SAC, env: VecNormalize) -> dict:
             "last_obs": model._last_obs, "last_episode_starts": model._last_episode_starts,
             "last_original_obs": model._last_original_obs, "returns": env.returns,
             "monitor": (monitor.episode_returns, monitor.episode_lengths, monitor.episode_count),
-            "brax": brax.snapshot()}
+            "brax": brax.snapshot(), "demo_term": model.demo_term if isinstance(model, demo_rl.DAPG) else None}
 
 
 def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> None:
@@ -209,6 +254,8 @@ def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> Non
     model._last_original_obs, env.returns = state["last_original_obs"], state["returns"]
     monitor.episode_returns, monitor.episode_lengths, monitor.episode_count = state["monitor"]
     brax.restore(state["brax"])
+    if isinstance(model, demo_rl.DAPG):
+        model.demo_term = state["demo_term"]
 
 
 def _model_bytes(model: PPO | SAC) -> bytes:
@@ -241,8 +288,8 @@ def load_checkpoint(cfg: TrainConfig, venv: VecMonitor, tensorboard_dir: Path):
         checkpoint = pickle.loads((run_dir / CHECKPOINT_FILE).read_bytes())
     env = pickle.loads(checkpoint["stats"])
     env.set_venv(venv)
-    model = ALGORITHMS[cfg.run.algo].load(io.BytesIO(checkpoint["policy"]), env=env, device="cpu",
-                                         tensorboard_log=str(tensorboard_dir))
+    model = algorithm(cfg).load(io.BytesIO(checkpoint["policy"]), env=env, device="cpu",
+                                tensorboard_log=str(tensorboard_dir))
     if checkpoint["replay_buffer"] is not None:
         model.replay_buffer = checkpoint["replay_buffer"]
     if checkpoint["loop"] is not None:
@@ -307,10 +354,18 @@ class EvalAndCheckpoint(BaseCallback):
 
 
 # ------------------------------------------------------------------------------------------------ train
+def _upgraded(config: dict) -> dict:
+    """A saved config in today's keys: one saved before the conditions has ``warmstart.enabled``."""
+    warmstart = dict(config.get("warmstart", {}))
+    if "enabled" in warmstart:
+        warmstart["condition"] = "clone" if warmstart.pop("enabled") else "scratch"
+    return {**config, "warmstart": warmstart}
+
+
 def _without_budget(config: dict) -> dict:
     """A config, completed with today's defaults (a run saved before a key existed resumes), minus
     run.total_timesteps: a run may be resumed with a larger budget."""
-    config = config_to_dict(load_section(TrainConfig, config, "saved config"))
+    config = config_to_dict(load_section(TrainConfig, _upgraded(config), "saved config"))
     return {**config, "run": {k: v for k, v in config["run"].items() if k != "total_timesteps"}}
 
 

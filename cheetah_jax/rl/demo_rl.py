@@ -1,0 +1,196 @@
+"""RL that keeps the demonstrations after the clone: DAPG for PPO, RLPD-style demo batches and critic pre-training for SAC.
+
+Behaviour cloning (:mod:`cheetah_jax.rl.bc`) only initialises the networks; the study's conditions ``dapg`` and
+``rlpd`` keep the demonstrations ``D = {(s_t, a_t, r_t, s_{t+1})}`` in the learning itself. Every demonstration
+input is normalised as the policy sees its own: ``z = VecNormalize(s)`` with the running statistics of the moment.
+
+PPO, DAPG-style (Rajeswaran et al. 2018; mjrl: ``lambda0 = 1``, ``lambda1 = 0.95``). PPO update ``k`` (one
+rollout, ``n_epochs`` passes of minibatches; ``k = 0`` for the first after cloning) minimises, on every minibatch,
+
+    L = L_PPO + lambda_k * L_BC,    lambda_k = lambda0 * lambda1^k,
+    L_BC = -(1/B) sum_{i in batch} log N(a_i; mu_theta(z_i), sg(sigma)^2),
+
+``B`` demonstration steps drawn uniformly with replacement, anew for every minibatch, by the term's own NumPy
+generator. ``sg`` stops the gradient: the term pulls the mean towards the demonstrations and leaves ``log sigma``
+to PPO, as the clone holds ``log sigma`` fixed (a free one shrinks to the cloning residual and leaves no
+exploration). The term's weight is absolute (mjrl scales it by the batch's largest advantage; SB3 PPO normalises
+advantages to unit std, so ``lambda0 = 1`` is of that order). Implementation: SB3's ``PPO.train`` builds its loss
+inline and, per minibatch, calls ``optimizer.zero_grad(); loss.backward(); clip_grad_norm_; optimizer.step()``.
+:class:`DAPG` wraps ``zero_grad`` for the duration of ``train`` so that it also back-propagates
+``lambda_k L_BC``: ``.grad`` then holds ``grad(lambda_k L_BC) + grad(L_PPO)`` before clipping, which is the clipped
+gradient of ``L`` without copying ``train``. The term (demonstrations, ``k``, generator) is :class:`DemoTerm`,
+kept out of SB3's ``.zip`` (the published policy is a plain PPO file) and saved in ``checkpoint.pkl``.
+
+SAC, RLPD-style (Ball et al. 2023). (a) Critic pre-training: before online learning, ``critic_steps`` gradient
+steps of SAC's own soft TD loss on demonstration batches, with the cloned actor ``pi`` and the entropy weight
+``alpha`` held fixed,
+
+    y = r + gamma * (min_j Q'_j(z', a') - alpha log pi(a'|z')),  a' ~ pi(.|z'),
+    L_Q = 1/2 sum_j mean (Q_j(z, a) - y)^2,   Q' <- (1 - tau_pre) Q' + tau_pre Q,
+
+(demonstration segment ends are truncations, so every step bootstraps). With SAC's ``tau = 0.005`` the target
+would move too slowly to propagate returns over ``1 / (1 - gamma)`` steps in a few thousand steps, hence its own
+``critic_tau``. (b) Demo share: :class:`DemoMixReplayBuffer` keeps the demonstrations in a buffer of their own,
+never overwritten by online data, and every sampled batch of ``n`` holds exactly ``round(demo_ratio * n)``
+demonstration transitions (first) and ``n - round(demo_ratio * n)`` online ones, each part uniform over its
+buffer. Both buffers use NumPy's global generator, as SB3's own does, and travel in ``checkpoint.pkl``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.utils import polyak_update
+
+from cheetah_jax.config import ConfigError
+from cheetah_jax.rl import bc
+
+
+@dataclasses.dataclass(frozen=True)
+class DAPGConfig:
+    lambda0: float = 1.0  # initial weight of the behaviour-cloning term
+    lambda1: float = 0.95  # its decay per PPO update: lambda_k = lambda0 * lambda1**k
+    batch_size: int = 256  # demonstration steps per PPO minibatch
+
+    def validate(self) -> None:
+        if self.lambda0 < 0 or not 0 <= self.lambda1 <= 1 or self.batch_size < 1:
+            raise ConfigError(f"warmstart.dapg = {self} is impossible: it needs lambda0 >= 0, 0 <= lambda1 <= 1, "
+                              "batch_size >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class RLPDConfig:
+    demo_ratio: float = 0.5  # share of every SAC batch drawn from the demonstrations
+    critic_steps: int = 10_000  # critic pre-training gradient steps on the demonstrations (0: none)
+    critic_tau: float = 0.05  # target smoothing during critic pre-training
+
+    def validate(self) -> None:
+        if not 0 <= self.demo_ratio < 1 or self.critic_steps < 0 or not 0 < self.critic_tau <= 1:
+            raise ConfigError(f"warmstart.rlpd = {self} is impossible: it needs 0 <= demo_ratio < 1, "
+                              "critic_steps >= 0, 0 < critic_tau <= 1")
+
+
+# ------------------------------------------------------------------------------------------------ PPO
+@dataclasses.dataclass
+class DemoTerm:
+    """The DAPG term's data and state: raw demonstration observations and actions, update count, sampler."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    cfg: DAPGConfig
+    rng: np.random.Generator
+    updates: int = 0  # k: PPO updates done with the term
+
+    @classmethod
+    def create(cls, demos: bc.Demos, cfg: DAPGConfig, seed: int) -> DemoTerm:
+        return cls(demos.obs, demos.actions, cfg, np.random.default_rng(seed))
+
+    @property
+    def weight(self) -> float:
+        return self.cfg.lambda0 * self.cfg.lambda1 ** self.updates
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray]:
+        index = self.rng.integers(len(self.obs), size=self.cfg.batch_size)
+        return self.obs[index], self.actions[index]
+
+
+class DAPG(PPO):
+    """PPO whose every minibatch gradient also holds ``lambda_k * grad L_BC`` (see the module docstring)."""
+
+    demo_term: DemoTerm | None = None
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "demo_term"]
+
+    def demo_nll(self) -> th.Tensor:
+        """``L_BC`` on a fresh demonstration minibatch, through the current normalisation, sigma not trained."""
+        obs, actions = self.demo_term.sample()
+        z = th.as_tensor(self.get_vec_normalize_env().normalize_obs(obs), dtype=th.float32)
+        gaussian = self.policy.get_distribution(z).distribution
+        detached = th.distributions.Normal(gaussian.mean, gaussian.stddev.detach())
+        return -detached.log_prob(th.as_tensor(actions)).sum(dim=-1).mean()
+
+    def train(self) -> None:
+        term, optimizer = self.demo_term, self.policy.optimizer
+        weight, zero_grad, nlls = term.weight, optimizer.zero_grad, []
+
+        def zero_grad_then_bc_gradient(set_to_none: bool = True) -> None:
+            zero_grad(set_to_none)
+            nll = self.demo_nll()
+            (weight * nll).backward()
+            nlls.append(nll.item())
+
+        optimizer.zero_grad = zero_grad_then_bc_gradient
+        try:
+            super().train()
+        finally:
+            del optimizer.zero_grad
+        term.updates += 1
+        self.logger.record("train/bc_weight", weight)
+        self.logger.record("train/bc_nll", float(np.mean(nlls)))
+
+
+# ------------------------------------------------------------------------------------------------ SAC
+class DemoMixReplayBuffer(ReplayBuffer):
+    """SB3's replay buffer for the online transitions, plus the demonstrations in a buffer of their own; every
+    batch holds ``round(demo_ratio * n)`` demonstration transitions, then online ones."""
+
+    def __init__(self, *args, demo_ratio: float = 0.5, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.demo_ratio = demo_ratio
+        self.demos: ReplayBuffer | None = None
+
+    def set_demonstrations(self, demos: bc.Demos) -> int:
+        """Hold the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``); returns their number."""
+        self.demos = ReplayBuffer(len(demos.rewards), self.observation_space, self.action_space, self.device, n_envs=1)
+        return bc.add_transitions(self.demos, demos)
+
+    def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
+        n_demo = round(self.demo_ratio * batch_size)
+        demo, online = self.demos.sample(n_demo, env), super().sample(batch_size - n_demo, env)
+        return ReplayBufferSamples(*(None if d is None else th.cat([d, o]) for d, o in zip(demo, online)))
+
+
+def _entropy_weight(model: SAC) -> th.Tensor:
+    return th.exp(model.log_ent_coef.detach()) if model.ent_coef_optimizer is not None else model.ent_coef_tensor
+
+
+def critic_loss(model: SAC, data: ReplayBufferSamples) -> th.Tensor:
+    """SAC's soft TD loss ``L_Q`` of its critics on ``data`` (targets from the actor and target critics)."""
+    with th.no_grad():
+        next_actions, next_log_prob = model.actor.action_log_prob(data.next_observations)
+        next_q, _ = th.min(th.cat(model.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        next_q = next_q - _entropy_weight(model) * next_log_prob.reshape(-1, 1)
+        target = data.rewards + (1 - data.dones) * model.gamma * next_q
+    return 0.5 * sum(F.mse_loss(q, target) for q in model.critic(data.observations, data.actions))
+
+
+def demo_critic_fit(model: SAC, demos: ReplayBuffer) -> dict:
+    """``L_Q`` and the mean of ``min_j Q_j(z, a)`` over every demonstration transition (a diagnostic: no update).
+    In the transient the TD loss can grow while ``Q`` rises towards its fixed point, ``~ r / (1 - gamma)``."""
+    data = demos._get_samples(np.arange(demos.size()), model.get_vec_normalize_env())
+    with th.no_grad():
+        q = th.min(th.cat(model.critic(data.observations, data.actions), dim=1), dim=1).values
+        return {"td_loss": float(critic_loss(model, data)), "q_mean": float(q.mean())}
+
+
+def pretrain_critic(model: SAC, cfg: RLPDConfig) -> dict:
+    """Fit SAC's critics on the demonstrations of its :class:`DemoMixReplayBuffer` (actor and alpha fixed)."""
+    demos, env = model.replay_buffer.demos, model.get_vec_normalize_env()
+    before = demo_critic_fit(model, demos)
+    model.policy.set_training_mode(True)
+    for _ in range(cfg.critic_steps):
+        loss = critic_loss(model, demos.sample(model.batch_size, env))
+        model.critic.optimizer.zero_grad()
+        loss.backward()
+        model.critic.optimizer.step()
+        polyak_update(model.critic.parameters(), model.critic_target.parameters(), cfg.critic_tau)
+        polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
+    model.policy.set_training_mode(False)
+    return {"steps": cfg.critic_steps, "before": before, "after": demo_critic_fit(model, demos)}
