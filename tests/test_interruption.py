@@ -1,6 +1,6 @@
 """Interrupted runs lose nothing: SIGKILL mid-way, resume, and the results equal an uninterrupted run's.
 
-``cheetah-jax run`` (a 4-cell comparison on the tiny grid) and ``cheetah-jax train`` (a tiny PPO run) run as
+``cheetah-jax run`` (a 4-cell comparison on the tiny grid) and ``cheetah-jax train`` (tiny PPO and SAC runs) run as
 child processes in their own session; a kill takes the whole process group, as a scheduler or a closed terminal
 does. Ctrl-C (SIGINT to the group) stops either with exit 130 and one line that says how to resume.
 """
@@ -62,7 +62,7 @@ set = ["solver.name='scip'", "solver.time_limit=60.0", "solver.node_limit=30"]
 TRAINING = """
 [run]
 name = "tiny"
-algo = "ppo"
+algo = "{algo}"
 total_timesteps = 768
 num_envs = 2
 max_episode_steps = 50
@@ -76,6 +76,24 @@ net_arch = [32, 32]
 n_steps = 64
 batch_size = 64
 n_epochs = 2
+
+[sac]
+buffer_size = 2000
+batch_size = 32
+gradient_steps = 1
+
+[warmstart]
+condition = "{condition}"
+demos = {demos}
+
+[warmstart.bc]
+epochs = 2
+
+[warmstart.dapg]
+lambda1 = 0.9
+
+[warmstart.rlpd]
+critic_steps = 20
 """
 
 #: What a comparison cell must reproduce (timings are not compared).
@@ -184,24 +202,27 @@ def evaluations(run_dir: Path) -> list[tuple]:
     return [(r["timesteps"], r["mean_return"], r["std_return"], r["mean_forward_speed"]) for r in rows]
 
 
-def train_config(directory: Path) -> Path:
+def train_config(directory: Path, algo: str = "ppo", condition: str = "scratch", demos: list[str] = ()) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     config = directory / "train.toml"
-    config.write_text(TRAINING.format(out=directory / "runs"))
+    config.write_text(TRAINING.format(out=directory / "runs", algo=algo, condition=condition,
+                                      demos=json.dumps(list(demos))))
     return config
 
 
-@pytest.mark.slow  # three training processes: about 2 minutes on a loaded 2-core machine
-def test_a_killed_training_run_resumes_bit_for_bit(tmp_path):
-    """The checkpoint holds the RNG, env and rollout state SB3's own files leave out, so the resumed run's
-    evaluations equal the uninterrupted run's exactly (not merely approximately)."""
-    reference_config = train_config(tmp_path / "reference")
+@pytest.mark.slow  # three training processes each: about 2 minutes on a loaded 2-core machine
+@pytest.mark.parametrize("algo, condition", [("ppo", "scratch"), ("ppo", "dapg"), ("sac", "rlpd")])
+def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, demo_paths, algo, condition):
+    """The checkpoint holds the RNG, env and rollout state SB3's own files leave out (and dapg's term, rlpd's
+    demonstration buffer), so the resumed run's evaluations equal the uninterrupted run's exactly (not merely
+    approximately)."""
+    reference_config = train_config(tmp_path / "reference", algo, condition, demo_paths)
     finish(start(["train", str(reference_config)], tmp_path / "reference.log"), tmp_path / "reference.log")
-    reference = evaluations(tmp_path / "reference" / "runs" / "tiny_scratch_s0")
+    reference = evaluations(tmp_path / "reference" / "runs" / f"tiny_{condition}_s0")
     assert [row[0] for row in reference] == [0, 256, 512, 768]
 
-    config = train_config(tmp_path / "killed")
-    run_dir = tmp_path / "killed" / "runs" / "tiny_scratch_s0"
+    config = train_config(tmp_path / "killed", algo, condition, demo_paths)
+    run_dir = tmp_path / "killed" / "runs" / f"tiny_{condition}_s0"
     process = start(["train", str(config)], tmp_path / "killed.log")
     wait_for(lambda: (run_dir / "checkpoint.pkl").is_file(), process)
     interrupt(process, signal.SIGKILL)
