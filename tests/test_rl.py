@@ -273,3 +273,12 @@ def test_the_study_report_judges_the_goal_from_the_mean_curves():
     never = {**fast_and_higher, "mean_curve_steps_to_scratch_final": None}
     for warm in (slow, lower, never):
         assert not study.goal({"scratch": scratch, "dapg": warm}, "dapg", budget=1000)["met"]
+
+
+def test_the_first_studys_warm_runs_read_as_clone():
+    from pathlib import Path
+
+    from cheetah_jax.experiments import load_experiment
+
+    runs = load_experiment("warmstart").load_runs(Path(__file__).resolve().parents[1] / "results/warmstart/runs")
+    assert {(r["dir"].name.split("_")[1], r["condition"]) for r in runs} == {("scratch", "scratch"), ("warm", "clone")}
