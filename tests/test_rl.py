@@ -207,7 +207,8 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
 
 
 def _evaluations(progress: dict) -> list[tuple]:
-    return [(e["timesteps"], e["mean_return"], e["std_return"], e["mean_forward_speed"]) for e in progress["evaluations"]]
+    return [(e["timesteps"], e["mean_return"], e["std_return"], e["mean_forward_speed"])
+            for e in progress["evaluations"]]
 
 
 @pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd")])
@@ -224,6 +225,8 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
     stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
     train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=512)))
     assert _evaluations(train(stopped)) == reference
+    model, _ = load_policy(stopped.run_dir / POLICY_FILE)  # the published policy loads without the demonstrations
+    assert type(model) is (PPO if algo == "ppo" else SAC)
 
 
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):

@@ -1,4 +1,5 @@
-"""Reinforcement learning in Brax: an SB3 VecEnv, behaviour cloning from planned demonstrations, training, evaluation.
+"""Reinforcement learning in Brax: an SB3 VecEnv, behaviour cloning from planned demonstrations, DAPG and RLPD-style
+warm starts that keep the demonstrations, training, evaluation.
 
 Importing this package registers the Brax environment ``halfcheetah_v5`` (:mod:`cheetah_jax.rl.envs`) and, for
 GIF rendering without a display, defaults ``MUJOCO_GL`` to ``egl`` before MuJoCo is first imported.

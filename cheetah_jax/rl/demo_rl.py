@@ -1,4 +1,4 @@
-"""RL that keeps the demonstrations after the clone: DAPG for PPO, RLPD-style demo batches and critic pre-training for SAC.
+"""RL that keeps the demonstrations after the clone: DAPG for PPO; RLPD-style demo batches, critic pre-training for SAC.
 
 Behaviour cloning (:mod:`cheetah_jax.rl.bc`) only initialises the networks; the study's conditions ``dapg`` and
 ``rlpd`` keep the demonstrations ``D = {(s_t, a_t, r_t, s_{t+1})}`` in the learning itself. Every demonstration
@@ -147,7 +147,7 @@ class DemoMixReplayBuffer(ReplayBuffer):
         self.demos: ReplayBuffer | None = None
 
     def set_demonstrations(self, demos: bc.Demos) -> int:
-        """Hold the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``); returns their number."""
+        """Hold the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``); returns how many."""
         self.demos = ReplayBuffer(len(demos.rewards), self.observation_space, self.action_space, self.device, n_envs=1)
         return bc.add_transitions(self.demos, demos)
 
@@ -165,7 +165,8 @@ def critic_loss(model: SAC, data: ReplayBufferSamples) -> th.Tensor:
     """SAC's soft TD loss ``L_Q`` of its critics on ``data`` (targets from the actor and target critics)."""
     with th.no_grad():
         next_actions, next_log_prob = model.actor.action_log_prob(data.next_observations)
-        next_q, _ = th.min(th.cat(model.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
+        next_qs = th.cat(model.critic_target(data.next_observations, next_actions), dim=1)
+        next_q = next_qs.min(dim=1, keepdim=True).values
         next_q = next_q - _entropy_weight(model) * next_log_prob.reshape(-1, 1)
         target = data.rewards + (1 - data.dones) * model.gamma * next_q
     return 0.5 * sum(F.mse_loss(q, target) for q in model.critic(data.observations, data.actions))

@@ -20,9 +20,10 @@ Read top to bottom: the typed config, then :func:`train`, which
 A checkpoint is one file, ``checkpoint.pkl``, written atomically: the model, the VecNormalize statistics, SAC's
 replay buffer (with ``rlpd``'s demonstration buffer), the progress, and what SB3's own files leave out: the torch,
 NumPy, Python and action-space RNG states, the Brax envs' states and key, the last observations and episode starts,
-VecNormalize's running returns, VecMonitor's episode counters and ``dapg``'s term (update count, sampler state). It is taken only between rollouts (after an update, before the next rollout),
-so a run killed at any moment and resumed continues from its last checkpoint bit for bit as the uninterrupted
-run does (tests/test_interruption.py checks the evaluations). After it, the published copies ``policy.zip``,
+VecNormalize's running returns, VecMonitor's episode counters and ``dapg``'s term (update count, sampler state).
+It is taken only between rollouts (after an update, before the next rollout), so a run killed at any moment and
+resumed continues from its last checkpoint bit for bit as the uninterrupted run does (tests/test_interruption.py
+checks the evaluations). After it, the published copies ``policy.zip``,
 ``policy.pkl`` (VecNormalize) and ``progress.json`` are written, each atomically, for readers. A run directory
 from before ``checkpoint.pkl`` is resumed from those published files (SAC also ``replay_buffer.pkl``), with fresh
 RNG and env states; one saved with ``warmstart.enabled`` (before the conditions) reads as ``clone`` or ``scratch``.
@@ -399,6 +400,11 @@ def train(cfg: TrainConfig) -> dict:
             log.info("behaviour cloning: held-out action MSE %.4f -> %.4f",
                      progress["warm_start"]["held_out_action_mse_before"],
                      progress["warm_start"]["held_out_action_mse_after"])
+            if "critic_pretraining" in progress["warm_start"]:
+                fit = progress["warm_start"]["critic_pretraining"]
+                log.info("critic pre-training, %d steps: demo TD loss %.3g -> %.3g, mean Q %.1f -> %.1f",
+                         fit["steps"], fit["before"]["td_loss"], fit["after"]["td_loss"], fit["before"]["q_mean"],
+                         fit["after"]["q_mean"])
 
     remaining = cfg.run.total_timesteps - model.num_timesteps
     if remaining > 0:
