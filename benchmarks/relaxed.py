@@ -1,15 +1,18 @@
-"""Benchmark of the relaxed planner (issue 4, item 6): time, cost and certified success against its peers.
+"""Benchmark of the relaxed planner: time, cost and certified success, second order against first order and peers.
 
 Three parts, all on the same resolved configs and written to ``results/relaxed/<run id>/``:
 
-1. **Standard tasks**: the relaxed planner (compile time, time from the compiled batch to a certified plan,
-   cost, certified starts) side by side with the peers of ``peers`` (the Ipopt peer on the same relaxed program
-   and homotopy; SCIP on the exact program) under ``peer_time_limit``. The cost gap is against the best
-   certified exact plan of the run (SCIP or enumeration), when there is one.
-2. **Throughput**: certified plans per second for batches of ``throughput_batches`` random tasks, each with one
-   schedule start, solved in one compiled call vmapped over tasks (compile time reported apart).
-3. **Success rate**: ``random_tasks`` random translate tasks with ``random_starts`` starts each, in one compiled
-   call; a task succeeds when its best candidate passes the verifier.
+1. **Standard tasks**: every variant of ``variants`` (``newton``: interior-point stages and schedule search;
+   ``newton_scholtes``: the same with the Scholtes continuation; ``lbfgs``: the first-order homotopy and polish)
+   with its compile time, time from the compiled programs to a certified plan and cost, side by side with the
+   peers of ``peers`` (the Ipopt peer on the same relaxed program and homotopy; SCIP, enumeration on the exact
+   program) under ``peer_time_limit``. The cost gap is against the best certified exact plan of the run.
+2. **Throughput**: certified plans per second for batches of ``throughput_batches`` random translate tasks,
+   ``throughput_starts`` starts each, after compile: the Newton pipeline plans the tasks one after another on
+   one compiled program (the task's numbers are traced), the first-order one in one call vmapped over tasks.
+3. **Success rate**: ``random_tasks`` random tasks drawn evenly from translate, periodic and slope tasks
+   (seeded), planned by the first variant with ``random_starts`` starts; a task succeeds when its best candidate
+   passes the verifier.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py --plot results/relaxed/<run id>   # success.png from a finished run
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -32,31 +36,50 @@ from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config  
 from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json  # noqa: E402
 from cheetah_jax.plan import make_plan, save_plan  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
-from cheetah_jax.relaxed import planner, search  # noqa: E402
+from cheetah_jax.relaxed import search  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.output import SolverReport  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers import relaxed as relaxed_solver  # noqa: E402
 from cheetah_jax.verify import DEFAULT_TOL  # noqa: E402
 
-KEYS = {"tasks": list, "peers": list, "peer_time_limit": float, "throughput_task": str, "throughput_batches": list,
-        "random_tasks": int, "random_starts": int, "random_distance": list, "random_duration": list, "seed": int,
-        "out": str}
+KEYS = {"tasks": list, "variants": list, "peers": list, "peer_time_limit": float, "throughput_task": str,
+        "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
+        "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
+        "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
+VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
+            "lbfgs": {"inner": "lbfgs"}}
 
 
 def load_bench_config(path: str) -> dict:
     return load_flat_config(path, KEYS)
 
 
-def random_task_configs(base: str, count: int, distance, duration, seed: int):
+def random_task_configs(base: str, count: int, distance, duration, seed: int, kinds=("translate",), speed=(0.5, 2.0),
+                        slope_deg=(-8.0, 8.0)):
+    """``count`` seeded random tasks on ``base``'s grid, kinds in turn: translate (distance, duration), periodic
+    (speed, 0.6 s period) and slope (a translate task on a slope)."""
     rng = np.random.default_rng(seed)
     out = []
-    for _ in range(count):
+    for i in range(count):
+        kind = kinds[i % len(kinds)]
         d, t = rng.uniform(*distance), rng.uniform(*duration)
-        cfg = resolve_plan_config(load_plan_config(base, [f"task.distance={d:.6f}", f"task.duration={t:.6f}"]))
+        sets = [f"task.distance={d:.6f}", f"task.duration={t:.6f}"]
+        if kind == "periodic":
+            sets = ["task.kind='periodic'", f"task.speed={rng.uniform(*speed):.6f}", "task.duration=0.6",
+                    "grid.max_phase_duration=0.4"]
+        elif kind == "slope":
+            sets += ["terrain.kind='slope'", f"terrain.angle_deg={rng.uniform(*slope_deg):.4f}"]
+        cfg = resolve_plan_config(load_plan_config(base, sets))
         out.append((cfg, Problem.from_config(cfg)))
     return out
+
+
+def variant_options(options, variant: str, **changes):
+    if variant not in VARIANTS:
+        raise ConfigError(f"variants: '{variant}' is unknown; known: {sorted(VARIANTS)}")
+    return dataclasses.replace(options, **VARIANTS[variant], **changes)
 
 
 def standard_tasks(bench: dict, run_dir: Path) -> list[dict]:
@@ -65,21 +88,24 @@ def standard_tasks(bench: dict, run_dir: Path) -> list[dict]:
         name = Path(task).stem
         cfg = resolve_plan_config(load_plan_config(task, [f"solver.seed={bench['seed']}"]))
         problem = Problem.from_config(cfg)
-        started = time.perf_counter()
-        out = relaxed_solver.solve(problem, cfg.solver, None, DEFAULT_TOL)
-        wall = time.perf_counter() - started
-        details = out.details
-        row = {"task": name, "solver": "relaxed", "status": out.status.value,
-               "objective": out.objective, "compile_time_s": out.compile_time_s,
-               "time_to_certified_s": details["batch_time_s"] + details["verify_time_s"],
-               "batch_time_s": details["batch_time_s"], "wall_time_s": wall,
-               "certified_starts": f"{details['certified']}/{len(details['starts'])}"}
-        rows.append(row)
-        if out.variables is not None:
-            save_plan(run_dir / "plans" / f"{name}__relaxed.json",
-                      make_plan(cfg, out.variables, out.status.value, out.objective,
-                                SolverReport.of("relaxed", wall, out)))
-        print(f"{name} relaxed: {row}", flush=True)
+        for variant in bench["variants"]:
+            options = dataclasses.replace(cfg.solver, relaxed=variant_options(cfg.solver.relaxed, variant))
+            started = time.perf_counter()
+            out = relaxed_solver.solve(problem, options, None, DEFAULT_TOL)
+            wall = time.perf_counter() - started
+            details = out.details
+            candidates = details.get("schedules", details.get("starts", []))
+            row = {"task": name, "solver": f"relaxed ({variant})", "status": out.status.value,
+                   "objective": out.objective, "compile_time_s": out.compile_time_s,
+                   "time_to_certified_s": details.get("batch_time_s", 0.0) + details.get("verify_time_s", 0.0),
+                   "batch_time_s": details.get("batch_time_s"), "wall_time_s": wall, "verified": out.variables is not None,
+                   "certified_starts": f"{details.get('certified', 0)}/{len(candidates)}"}
+            rows.append(row)
+            if out.variables is not None:
+                save_plan(run_dir / "plans" / f"{name}__relaxed_{variant}.json",
+                          make_plan(cfg, out.variables, out.status.value, out.objective,
+                                    SolverReport.of("relaxed", wall, out)))
+            print(f"{name} relaxed ({variant}): {row}", flush=True)
         for peer in bench["peers"]:
             peer_cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
                 cfg.solver, name=peer, time_limit=bench["peer_time_limit"]))
@@ -103,43 +129,48 @@ def throughput(bench: dict) -> list[dict]:
     largest = max(bench["throughput_batches"])
     tasks = random_task_configs(bench["throughput_task"], largest, bench["random_distance"],
                                 bench["random_duration"], bench["seed"] + 1)
-    options = tasks[0][0].solver.relaxed
-    for batch in bench["throughput_batches"]:
-        mine = tasks[:batch]
-        prepared = [search.prepare(problem, dataclasses.replace(options, starts=2), bench["seed"])
-                    for _, problem in mine]
-        for p in prepared:
-            p.starts = p.starts[1:]  # the schedule start only
-        args = (search.stack_trees([problem for _, problem in mine]), search.stack_trees([p.scale for p in prepared]),
-                search.stack_trees([p.box for p in prepared]), np.stack([p.starts for p in prepared]))
-        pattern = search.constraint_pattern(mine[0][1], prepared[0].scale, prepared[0].starts[0])
-        settings = planner.settings_from_options(options)
-        compiled, compile_time = search.compiled_batch(planner.solve_tasks, mine[0][1].structure, args,
-                                                       pattern, settings)
-        started = time.perf_counter()
-        candidates = jax.block_until_ready(compiled(*args))
-        certified = sum(
-            search.certify(task, jax.tree.map(lambda a: a[t], candidates))[0] is not None
-            for t, task in enumerate(prepared))
-        elapsed = time.perf_counter() - started
-        rows.append({"batch": batch, "compile_time_s": compile_time, "time_s": elapsed, "certified": certified,
-                     "certified_per_s": certified / elapsed, "solves_per_s": batch / elapsed})
-        print(f"throughput: {rows[-1]}", flush=True)
+    for variant in bench["variants"]:
+        options = variant_options(tasks[0][0].solver.relaxed, variant, starts=bench["throughput_starts"])
+        if options.inner == "newton":
+            search.plan(tasks[0][1], options, bench["seed"])  # compile outside the timing
+        for batch in bench["throughput_batches"]:
+            problems = [problem for _, problem in tasks[:batch]]
+            started = time.perf_counter()
+            if options.inner == "newton":
+                results = [search.plan(problem, options, bench["seed"])[0] for problem in problems]
+                compile_time = 0.0
+            else:
+                results, report = search.plan_tasks(problems, options, bench["seed"])
+                compile_time = report["compile_time_s"]
+            elapsed = time.perf_counter() - started - compile_time
+            certified = sum(best is not None for best in results)
+            rows.append({"variant": variant, "batch": batch, "starts": options.starts, "compile_time_s": compile_time,
+                         "time_s": elapsed, "certified": certified, "certified_per_s": certified / elapsed,
+                         "solves_per_s": batch / elapsed, "load_average": os.getloadavg()[0]})
+            print(f"throughput: {rows[-1]}", flush=True)
     return rows
 
 
 def success_rate(bench: dict) -> dict:
     tasks = random_task_configs(bench["throughput_task"], bench["random_tasks"], bench["random_distance"],
-                                bench["random_duration"], bench["seed"] + 2)
-    options = dataclasses.replace(tasks[0][0].solver.relaxed, starts=bench["random_starts"])
-    started = time.perf_counter()
-    results, report = search.plan_tasks([problem for _, problem in tasks], options, bench["seed"])
+                                bench["random_duration"], bench["seed"] + 2, ("translate", "periodic", "slope"),
+                                bench["random_speed"], bench["random_slope_deg"])
+    variant = bench["variants"][0]
+    options = variant_options(tasks[0][0].solver.relaxed, variant, starts=bench["random_starts"])
+    per_task, started = [], time.perf_counter()
+    for cfg, problem in tasks:
+        tic = time.perf_counter()
+        best, report = search.plan(problem, options, bench["seed"])
+        per_task.append({"kind": "slope" if cfg.terrain.kind == "slope" else cfg.task.kind,
+                         "distance": cfg.task.distance, "duration": cfg.task.duration, "speed": cfg.task.speed,
+                         "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0,
+                         "certified": best is not None, "objective": None if best is None else best.objective,
+                         "time_s": time.perf_counter() - tic, "compile_time_s": report["compile_time_s"]})
+        print(f"success {len(per_task)}/{len(tasks)}: {per_task[-1]}", flush=True)
     elapsed = time.perf_counter() - started
-    per_task = [{"distance": cfg.task.distance, "duration": cfg.task.duration,
-                 "certified": best is not None, "objective": None if best is None else best.objective}
-                for (cfg, _), best in zip(tasks, results)]
-    out = {"tasks": len(tasks), "starts": bench["random_starts"], "certified": sum(r["certified"] for r in per_task),
-           "wall_time_s": elapsed, **report, "per_task": per_task}
+    out = {"variant": variant, "tasks": len(tasks), "starts": bench["random_starts"],
+           "certified": sum(r["certified"] for r in per_task), "wall_time_s": elapsed,
+           "compile_time_s": sum(r["compile_time_s"] for r in per_task), "per_task": per_task}
     out["success_rate"] = out["certified"] / out["tasks"]
     print(f"success: {out['certified']}/{out['tasks']} ({elapsed:.0f} s)", flush=True)
     return out
@@ -157,19 +188,23 @@ def markdown(standard, rates, success) -> str:
         lines.append(f"| {r['task']} | {r['solver']} | {r['status']} | {fmt(r['objective'], '.5f')} | "
                      f"{fmt(r.get('gap_to_best_exact'), '.2%')} | {fmt(r['compile_time_s'], '.1f')} | "
                      f"{fmt(r['time_to_certified_s'], '.2f')} | {fmt(r.get('certified_starts'))} |")
-    lines += ["", "## Throughput (tasks per compiled call, one schedule start each)", "",
-              "| batch | compile (s) | time (s) | certified | certified plans/s | solves/s |", "|---|---|---|---|---|---|"]
+    lines += ["", "## Throughput (random translate tasks after compile)", "",
+              "| variant | batch | starts | compile (s) | time (s) | certified | certified plans/s | tasks/s | load |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in rates:
-        lines.append(f"| {r['batch']} | {r['compile_time_s']:.1f} | {r['time_s']:.2f} | {r['certified']} | "
-                     f"{r['certified_per_s']:.2f} | {r['solves_per_s']:.2f} |")
-    lines += ["", f"## Success rate: {success['certified']}/{success['tasks']} random translate tasks certified "
-              f"({success['success_rate']:.0%}), {success['starts']} starts each, one compiled call "
-              f"(compile {success['compile_time_s']:.1f} s, batch {success['batch_time_s']:.1f} s)", ""]
+        lines.append(f"| {r['variant']} | {r['batch']} | {r['starts']} | {r['compile_time_s']:.1f} | {r['time_s']:.2f} | "
+                     f"{r['certified']} | {r['certified_per_s']:.2f} | {r['solves_per_s']:.2f} | {r['load_average']:.1f} |")
+    kinds = sorted({r["kind"] for r in success["per_task"]})
+    by_kind = ", ".join(f"{k} {sum(r['certified'] for r in success['per_task'] if r['kind'] == k)}/"
+                        f"{sum(r['kind'] == k for r in success['per_task'])}" for k in kinds)
+    lines += ["", f"## Success rate ({success['variant']}): {success['certified']}/{success['tasks']} random tasks "
+              f"certified ({success['success_rate']:.0%}; {by_kind}), {success['starts']} starts each, "
+              f"{success['wall_time_s']:.0f} s in all ({success['compile_time_s']:.0f} s compiling)", ""]
     return "\n".join(lines)
 
 
 def plot_success(run_dir: Path) -> Path:
-    """Random tasks in the (distance, duration) plane: certified ones coloured by cost, failures as crosses."""
+    """Random tasks per kind against their main parameter: certified ones by cost, failures as red crosses."""
     import json
 
     import matplotlib.pyplot as plt
@@ -177,18 +212,23 @@ def plot_success(run_dir: Path) -> Path:
     from cheetah_jax.plots import save_figure
 
     rows = json.loads((run_dir / "success.json").read_text())["per_task"]
-    ok = [r for r in rows if r["certified"]]
-    failed = [r for r in rows if not r["certified"]]
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
-    points = ax.scatter([r["distance"] for r in ok], [r["duration"] for r in ok], c=[r["objective"] for r in ok],
-                        cmap="viridis", s=36, label=f"certified ({len(ok)})")
-    ax.scatter([r["distance"] for r in failed], [r["duration"] for r in failed], marker="x", c="red", s=48,
-               label=f"no certified plan ({len(failed)})")
-    fig.colorbar(points, ax=ax, label="cost of the certified plan")
-    ax.set_xlabel("distance (m)")
-    ax.set_ylabel("duration (s)")
-    ax.set_title("Relaxed planner on random translate tasks")
-    ax.legend(loc="upper left", fontsize=8)
+    parameter = {"translate": ("mean speed (m/s)", lambda r: r["distance"] / r["duration"]),
+                 "periodic": ("speed (m/s)", lambda r: r["speed"]),
+                 "slope": ("slope (deg)", lambda r: r["slope_deg"])}
+    kinds = [k for k in parameter if any(r["kind"] == k for r in rows)]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(4.2 * len(kinds), 3.6), dpi=110, squeeze=False)
+    for ax, kind in zip(axes[0], kinds):
+        label, value = parameter[kind]
+        mine = [r for r in rows if r["kind"] == kind]
+        ok, failed = [r for r in mine if r["certified"]], [r for r in mine if not r["certified"]]
+        ax.scatter([value(r) for r in ok], [r["objective"] for r in ok], s=28, label=f"certified ({len(ok)})")
+        if failed:
+            ax.scatter([value(r) for r in failed], [0.0] * len(failed), marker="x", c="red", s=40,
+                       label=f"no certified plan ({len(failed)})")
+        ax.set_xlabel(label)
+        ax.set_ylabel("cost of the certified plan")
+        ax.set_title(kind)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, run_dir / "success.png")
 

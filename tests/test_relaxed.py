@@ -131,15 +131,16 @@ def test_batched_equals_one_at_a_time(tiny):
 def test_sensitivity_matches_finite_differences(tiny, planned):
     _, problem = tiny
     best, _ = planned["newton"]
-    solution, scale = sensitivity.solve_fixed_contacts(problem, best.variables)
-    assert float(solution.stats.violation) <= 1e-8
-    gradient = sensitivity.cost_gradient(problem, scale, solution)
+    refined = sensitivity.refine(problem, best.variables)
+    assert float(refined.solution.stats.violation) <= 1e-8
+    assert refined.objective <= best.objective * (1 + 1e-6)  # the physical bounds keep the planner's optimum
+    gradient = sensitivity.cost_gradient(problem, refined)
     for name in ("distance", "mass"):
         step = 1e-3 * max(1.0, abs(getattr(problem, name)))
         values = []
         for sign in (1, -1):
             moved = dataclasses.replace(problem, **{name: getattr(problem, name) + sign * step})
-            values.append(float(sensitivity.solve_fixed_contacts(moved, best.variables, solution)[0].objective))
+            values.append(sensitivity.refine(moved, best.variables, refined).objective)
         finite_difference = (values[0] - values[1]) / (2 * step)
         np.testing.assert_allclose(float(getattr(gradient, name)), finite_difference, rtol=2e-2, atol=1e-6)
     assert abs(float(gradient.distance)) > 1e-2  # a real dependence, not two zeros agreeing

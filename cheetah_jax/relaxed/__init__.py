@@ -1,16 +1,21 @@
-"""The relaxed planner: contacts relaxed to [0, 1], a penalty homotopy, our own gradient methods, in JAX.
+"""The relaxed planner: contacts relaxed to [0, 1], a homotopy that drives them back to {0, 1}, in JAX.
 
-Pipeline of one start (:func:`planner.solve_start`, one traced function; jit- and vmap-able):
+The default pipeline (``[solver.relaxed] inner = "newton"``), second order:
 
-1. :mod:`transcription`: the shared program (:mod:`cheetah_jax.program`, JAX backend) on variables scaled to
-   their bounds, ``u in [-1, 1]``; contacts continuous.
-2. :mod:`homotopy`: stages ``min f + w_s sum c (1 - c)`` s.t. the program's rows, ``w_s`` geometric, each an
-   augmented-Lagrangian solve (:mod:`cheetah_jax.optim`) with L-BFGS or Adam inside, warm-started.
-3. :mod:`polish`: contacts rounded at 1/2 and pinned; the continuous program polished by the augmented
-   Lagrangian, then by SQP steps on its active rows, then projected onto the constraints by Gauss-Newton steps
-   (both on the sparse Jacobian of :mod:`sparse_jacobian`).
+1. :mod:`staged`: the shared program (:mod:`cheetah_jax.program`, JAX backend) in stage order for the banded
+   interior point (:mod:`cheetah_jax.optim.interior_point`), its contacts variables in [0, 1] (relaxed) or
+   parameters (fixed), the task's numbers traced so one compile serves every task of a structure.
+2. :mod:`newton_homotopy`: stages ``min f + w_s sum c (1 - c)`` s.t. the program's rows (and, for the Scholtes
+   continuation, contact products ``<= tau_s``), each an interior-point solve warm-started from the last.
+3. :mod:`schedule_search`: the relaxation's roundings and their flips, priced by its multipliers, re-solved with
+   the contacts pinned (:mod:`fixed_contact`), in rounds; the best certified plan wins.
 
-:mod:`multistart` makes the seeded starts, :mod:`search` runs a batch (vmapped over starts, and over tasks by
-:func:`search.plan_tasks`), verifies every candidate with :func:`cheetah_jax.verify.verify_variables` and keeps the best
-certified one. :mod:`sensitivity` differentiates the optimal cost with respect to task and robot numbers.
+The first-order pipeline (``inner = "lbfgs"`` or ``"adam"``), one traced function per start
+(:func:`planner.solve_start`): :mod:`transcription` (variables scaled to their bounds), :mod:`homotopy`
+(augmented-Lagrangian stages), :mod:`polish` (rounded contacts, augmented Lagrangian, SQP and Gauss-Newton steps
+on the sparse Jacobian of :mod:`sparse_jacobian`).
+
+:mod:`multistart` makes the seeded starts of both, :mod:`search` runs them and certifies every candidate with
+:func:`cheetah_jax.verify.verify_variables`. :mod:`sensitivity` differentiates the optimal cost with respect to
+task and robot numbers from the interior point's multipliers.
 """

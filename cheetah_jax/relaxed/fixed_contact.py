@@ -46,10 +46,12 @@ def fixed_contact_program(problem: Problem) -> StagedProgram:
     return staged.fixed_program(problem)
 
 
-def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule) -> tuple[np.ndarray, np.ndarray]:
-    """Stage-ordered bounds of one schedule: ``variable_bounds`` and the rows that pin variables (see above)."""
+def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
+                    bounds: tuple[program.Variables, program.Variables] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Stage-ordered bounds of one schedule: ``bounds`` (default ``variable_bounds``) and the rows that pin
+    variables (see above)."""
     lower, upper = (program.Variables(*(np.array(part, float) for part in side))
-                    for side in program.variable_bounds(problem))
+                    for side in (program.variable_bounds(problem) if bounds is None else bounds))
     c = program.contact_per_knot(problem, np.asarray(schedule, float))[..., None]  # (N+1, 2, 1)
     speed, force = float(problem.big_m_velocity) * (1.0 - c), float(problem.big_m_force) * c
     np.minimum(upper.foot_vel, speed, out=upper.foot_vel)

@@ -1,9 +1,8 @@
 """The shared program as flat, scaled functions for the gradient methods.
 
-The solvers work on ``u`` with ``z = center + half * u``, where ``center`` and ``half`` are the midpoint and
-half-width of each variable's bounds: by default the program's bounds, :func:`cheetah_jax.program.variable_bounds`
-(the physical limits tightened per knot by what the dynamics imply), or any bounds given to :func:`scaled_bounds`
-(the sensitivity refine passes the untightened physical ones). So every free variable lies in ``[-1, 1]``: forces
+The first-order solvers work on ``u`` with ``z = center + half * u``, where ``center`` and ``half`` are the midpoint
+and half-width of each variable's bounds, :func:`cheetah_jax.program.variable_bounds` (the physical limits
+tightened per knot by what the dynamics imply). So every free variable lies in ``[-1, 1]``: forces
 in newtons and positions in metres get gradients of one size. A variable pinned by its bounds (a fixed contact)
 keeps ``half = 1`` and a zero-width box.
 
@@ -42,12 +41,10 @@ class Box(NamedTuple):
     upper: jnp.ndarray
 
 
-def scaled_bounds(problem: Problem, lower: program.Variables | None = None,
-                  upper: program.Variables | None = None) -> tuple[Scaling, Box]:
-    """Scaling from ``lower``/``upper`` (default: the tightened :func:`~cheetah_jax.program.variable_bounds`), and
-    the box in scaled units (computed on the host)."""
-    if lower is None or upper is None:
-        lower, upper = program.variable_bounds(problem)
+def scaled_bounds(problem: Problem) -> tuple[Scaling, Box]:
+    """Scaling from the tightened :func:`~cheetah_jax.program.variable_bounds`, and the box in scaled units
+    (computed on the host)."""
+    lower, upper = program.variable_bounds(problem)
     layout = Layout(problem)
     lo = np.asarray(layout.flatten(lower, np), float)
     hi = np.asarray(layout.flatten(upper, np), float)
