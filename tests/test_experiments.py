@@ -1,4 +1,5 @@
-"""The solver comparison, end to end on its quick variant (narrowed to one task), plus its config checks."""
+"""The experiment kinds: the solver comparison end to end on its quick variant (narrowed to one task), the
+warm-start study and the gait table through their configs, and the config checks."""
 
 from __future__ import annotations
 
@@ -116,3 +117,21 @@ def test_the_warmstart_study_is_an_experiment_kind_with_a_quick_variant():
     raw["studies"][0]["set"] = ["run.num_envz=2"]
     with pytest.raises(ConfigError, match="studies 'configs/train_ppo.toml' .*unknown key 'run.num_envz'"):
         study.load(raw, quick=False)
+
+
+def test_the_gait_table_is_an_experiment_kind_with_one_periodic_plan_per_speed():
+    gaits = load_experiment("gaits")
+    raw = tomllib.loads((CONFIGS / "gaits.toml").read_text())
+    full = gaits.load(raw, quick=False)
+    cells = gaits.build_cells(full)
+    assert [c.key for c in cells] == [gaits.speed_key(v) for v in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)]
+    assert all(c.payload["config"]["task"]["kind"] == "periodic" for c in cells)
+    assert cells[-1].payload["config"]["task"]["speed"] == 4.0
+    quick = gaits.build_cells(gaits.load(raw, quick=True))
+    assert len(quick) == 2 and quick[0].payload["config"]["grid"]["knots_per_phase"] == 3
+    raw["gaits"]["speeds"] = [1.0, 9.0]
+    with pytest.raises(ConfigError, match="gaits.speeds: 9 m/s: .*max_body_speed"):
+        gaits.load(raw, quick=False)
+    raw["gaits"]["speeds"] = [1.0, 1.0]
+    with pytest.raises(ConfigError, match="gaits.speeds must be distinct"):
+        gaits.load(raw, quick=False)

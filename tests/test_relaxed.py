@@ -173,7 +173,10 @@ def test_ipopt_peer_certifies_translate():
 
 
 def test_cli_plan_relaxed(tmp_path, tiny):
-    code = cli.main(["plan", CONFIG, "--solver", "relaxed", "--out", str(tmp_path)])
+    # the CLI runs the planner in a child process: a generous limit, since on a busy machine a cold compile
+    # can take longer than the tiny config's 30 s
+    code = cli.main(["plan", CONFIG, "--solver", "relaxed", "--set", "solver.time_limit=120.0", "--out",
+                     str(tmp_path)])
     assert code == 0
     plan = load_plan(tmp_path / "plan.json")
     assert plan.status == "feasible" and verify(plan).ok

@@ -9,7 +9,12 @@ their multipliers; the homotopy penalty left out) when the contacts move from ``
 
 so a flip that the relaxation's prices say would pay comes before one they say would cost (the bits near 1/2
 cost little to flip either way). The ``width`` first distinct schedules are solved as one batch of fixed-contact
-NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`) and the best certified plan wins.
+NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`), every plan checked by the verifier.
+
+**Rounds** (:func:`search`). When a round certifies a cheaper plan, the next round re-prices the flips of that
+plan's schedule with the multipliers of its own fixed-contact solution (the same first-order change, now exact
+in the binary program's terms) and solves the ``width`` cheapest not yet solved; the search stops after
+``search_rounds`` rounds, when a round finds nothing cheaper, or at the deadline (checked between solves).
 
 **Cyclic shifts.** A periodic task with one contact pair per phase is invariant under rotating the phases (the
 same gait, started at another phase: the periodic rows tie the last knot to the first, and the cost is a sum over
@@ -18,11 +23,18 @@ intervals), so a schedule and its rotations are one candidate: each is kept once
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+import time
 
 import numpy as np
 
+from cheetah_jax import program
+from cheetah_jax.config import RelaxedOptions
+from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
+from cheetah_jax.relaxed import fixed_contact, staged
+from cheetah_jax.verify import Verification, verify_variables
 
 
 def rotations_equivalent(problem: Problem) -> bool:
@@ -63,3 +75,60 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
                     scored[key] = (change, schedule)
     ranked = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
     return np.array([schedule for _, (_, schedule) in ranked[:width]]).reshape((-1,) + problem.contact_shape)
+
+
+@dataclasses.dataclass
+class SearchResult:
+    """Every schedule solved, in order: its row (schedule, round, status, cost, verdict), plan and verification."""
+
+    rows: list[dict]
+    plans: list[program.Variables]
+    checks: list[Verification]
+    best: int | None  # index of the cheapest certified plan
+    cut: bool  # the deadline stopped the search
+    compile_time_s: float
+    solve_time_s: float
+    verify_time_s: float
+
+
+def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray, options: RelaxedOptions,
+           tol: float, deadline: float = np.inf) -> SearchResult:
+    """The rounds of fixed-contact solves from the relaxed contacts (B, *shape) and their contact gradient."""
+    fixed = staged.fixed_program(problem)
+    ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=options.search_iterations)
+    rotations = rotations_equivalent(problem)
+    out = SearchResult([], [], [], None, False, 0.0, 0.0, 0.0)
+    solved: set[bytes] = set()
+    for round_ in range(options.search_rounds):
+        batch = candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width, solved)
+        if len(batch) == 0:
+            break
+        if time.time() > deadline:
+            out.cut = True
+            break
+        run = fixed_contact.solve_until(fixed, problem, batch, deadline, chunk=1, options=ip)
+        out.compile_time_s += run.compile_time_s
+        out.solve_time_s += run.solve_time_s
+        out.cut = out.cut or any(result is None for result in run.results)
+        started, improved = time.perf_counter(), None
+        for index, result, i in run.rows():
+            solved.add(canonical(batch[index], rotations))
+            check = verify_variables(problem, result.variables[i], tol)
+            out.rows.append({"round": round_, "schedule": program.sequence_label(batch[index]),
+                             "status": OptimStatus(int(result.status[i])).name.lower(),
+                             "iterations": int(result.iterations[i]), "objective": float(result.cost[i]),
+                             "verified": check.ok, "max_violation": check.max_violation,
+                             "failed_groups": check.failed_groups})
+            out.plans.append(result.variables[i])
+            out.checks.append(check)
+            if check.ok and (out.best is None or result.cost[i] < out.rows[out.best]["objective"]):
+                out.best, improved = len(out.rows) - 1, (result.solution, i, batch[index])
+        out.verify_time_s += time.perf_counter() - started
+        if improved is None:
+            break
+        solution, i, schedule = improved
+        relaxed_contacts = schedule[None]
+        gradient = staged.contact_gradient(fixed, problem, np.asarray(solution.value[i])[None],
+                                           np.asarray(solution.state.y[i])[None],
+                                           np.asarray(solution.state.lam[i])[None], contact=schedule[None])
+    return out

@@ -27,9 +27,8 @@ import numpy as np
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax import program
-from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem, Variables
-from cheetah_jax.relaxed import fixed_contact, multistart, newton_homotopy, planner, polish, schedule_search, staged
+from cheetah_jax.relaxed import multistart, newton_homotopy, planner, polish, schedule_search, staged
 from cheetah_jax.relaxed import sparse_jacobian as sj
 from cheetah_jax.relaxed import transcription as tr
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
@@ -112,58 +111,24 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
     relaxed = staged.relaxed_program(problem, options.continuation)
     x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
     homotopy = newton_homotopy.run(problem, options, x0, deadline)
-    fixed = staged.fixed_program(problem)
-    ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=options.search_iterations)
-    rotations = schedule_search.rotations_equivalent(problem)
-    width = options.search_width
-    best, rows, solved, compile_time, solve_time = None, [], set(), homotopy.compile_time_s, 0.0
-    verify_time, cut = 0.0, homotopy.stages_run < options.penalty_stages
-    contacts, gradient = homotopy.contacts, homotopy.contact_gradient
-    for round_ in range(options.search_rounds):
-        batch = schedule_search.candidates(problem, contacts, gradient, options.search_flips, width, solved)
-        if len(batch) == 0:
-            break
-        if time.time() > deadline:
-            cut = True
-            break
-        run = fixed_contact.solve_until(fixed, problem, batch, deadline, chunk=1, options=ip)
-        compile_time, solve_time = compile_time + run.compile_time_s, solve_time + run.solve_time_s
-        cut = cut or any(result is None for result in run.results)
-        improved = False
-        started = time.perf_counter()
-        for index, result, i in run.rows():
-            solved.add(schedule_search.canonical(batch[index], rotations))
-            check = verify_variables(problem, result.variables[i], tol)
-            value = float(result.cost[i])
-            rows.append({"round": round_, "schedule": program.sequence_label(batch[index]),
-                         "status": OptimStatus(int(result.status[i])).name.lower(),
-                         "iterations": int(result.iterations[i]), "objective": value, "verified": check.ok,
-                         "max_violation": check.max_violation, "failed_groups": check.failed_groups})
-            if check.ok and (best is None or value < best.objective):
-                best, improved = Certified(len(rows) - 1, result.variables[i], value, check), True
-                best_point = (result.solution, i, batch[index])
-        verify_time += time.perf_counter() - started
-        if not improved:
-            break
-        solution, i, schedule = best_point
-        contacts = schedule[None]
-        gradient = staged.contact_gradient(fixed, problem, np.asarray(solution.value[i])[None],
-                                           np.asarray(solution.state.y[i])[None],
-                                           np.asarray(solution.state.lam[i])[None], contact=schedule[None])
+    found = schedule_search.search(problem, homotopy.contacts, homotopy.contact_gradient, options, tol, deadline)
+    best = None if found.best is None else Certified(found.best, found.plans[found.best],
+                                                        found.rows[found.best]["objective"],
+                                                        found.checks[found.best])
     report: dict[str, Any] = {
-        "compile_time_s": compile_time,
-        "batch_time_s": homotopy.solve_time_s + solve_time,
+        "compile_time_s": homotopy.compile_time_s + found.compile_time_s,
+        "batch_time_s": homotopy.solve_time_s + found.solve_time_s,
         "homotopy_time_s": homotopy.solve_time_s,
-        "search_time_s": solve_time,
-        "verify_time_s": verify_time,
-        "cut": cut,
+        "search_time_s": found.solve_time_s,
+        "verify_time_s": found.verify_time_s,
+        "cut": homotopy.stages_run < options.penalty_stages or found.cut,
         "stages_run": homotopy.stages_run,
         "homotopy_iterations": homotopy.iterations.sum(axis=0).astype(int).tolist(),
         "final_non_integrality": (homotopy.non_integrality[-1].tolist() if homotopy.stages_run else None),
         "roundings": sorted({program.sequence_label(c >= 0.5) for c in homotopy.contacts}),
-        "schedules": rows,
-        "certified": sum(r["verified"] for r in rows),
-        "best_schedule": None if best is None else rows[best.index]["schedule"],
+        "schedules": found.rows,
+        "certified": sum(r["verified"] for r in found.rows),
+        "best_schedule": None if best is None else found.rows[best.index]["schedule"],
     }
     return best, report
 
