@@ -115,3 +115,22 @@ def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
     table = plan.solver.details["table"]
     assert plan.status in ("time_limit", "no_solution") and "time limit of 1 s hit" in plan.solver.message
     assert sum(row["status"] == "skipped (time limit)" for row in table) >= 8  # the second batch never started
+
+
+def test_on_a_slope_standing_feet_stay_on_the_terrain_and_ipopt_agrees():
+    """On a slope a standing foot's terrain rows become one equality (no variable bound can pin it there)."""
+    from cheetah_jax.solvers import nlp
+
+    problem = program.Problem.from_config(make_config(terrain="slope", angle_deg=8.0))
+    fcp = fc.fixed_contact_program(problem)
+    assert fcp.nlp.n_equalities == np.size(program.equality_residuals(
+        problem, program.initial_guess(problem), np)) + 2 * problem.n_knots
+    schedule = program.parse_sequence("DD")
+    result = fc.solve_schedules(fcp, problem, [schedule])
+    check = fc.certify(problem, result)[0]
+    casadi_nlp = nlp.build_nlp(problem)
+    ipopt = nlp.solve_fixed_contacts(nlp.ipopt(casadi_nlp), casadi_nlp, problem, program.variable_bounds(problem),
+                                     schedule)
+    assert ipopt.success and check.ok, check.summary()
+    assert OptimStatus(int(result.status[0])) is OptimStatus.CONVERGED
+    assert result.cost[0] <= ipopt.objective * (1 + 1e-4)

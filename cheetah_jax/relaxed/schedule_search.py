@@ -12,9 +12,10 @@ cost little to flip either way). The ``width`` first distinct schedules are solv
 NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`), every plan checked by the verifier.
 
 **Rounds** (:func:`search`). When a round certifies a cheaper plan, the next round re-prices the flips of that
-plan's schedule with the multipliers of its own fixed-contact solution (the same first-order change, now exact
-in the binary program's terms) and solves the ``width`` cheapest not yet solved; the search stops after
-``search_rounds`` rounds, when a round finds nothing cheaper, or at the deadline (checked between solves).
+plan's schedule with the multipliers of its own fixed-contact solution (the same first-order change, now in the
+binary program's terms) and solves the ``width`` cheapest not yet solved. While nothing is certified, the next
+round starts from the least violated schedule instead, as long as the violation falls. The search stops after
+``search_rounds`` rounds, when a round improves neither, or at the deadline (checked between solves).
 
 **Cyclic shifts.** A periodic task with one contact pair per phase is invariant under rotating the phases (the
 same gait, started at another phase: the periodic rows tie the last knot to the first, and the cost is a sum over
@@ -99,6 +100,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     rotations = rotations_equivalent(problem)
     out = SearchResult([], [], [], None, False, 0.0, 0.0, 0.0)
     solved: set[bytes] = set()
+    least_violation = np.inf
     for round_ in range(options.search_rounds):
         batch = candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width, solved)
         if len(batch) == 0:
@@ -110,7 +112,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
         out.compile_time_s += run.compile_time_s
         out.solve_time_s += run.solve_time_s
         out.cut = out.cut or any(result is None for result in run.results)
-        started, improved = time.perf_counter(), None
+        started, improved, closest = time.perf_counter(), None, None
         for index, result, i in run.rows():
             solved.add(canonical(batch[index], rotations))
             check = verify_variables(problem, result.variables[i], tol)
@@ -123,7 +125,11 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             out.checks.append(check)
             if check.ok and (out.best is None or result.cost[i] < out.rows[out.best]["objective"]):
                 out.best, improved = len(out.rows) - 1, (result.solution, i, batch[index])
+            if not check.ok and (closest is None or check.max_violation < closest[0]):
+                closest = (check.max_violation, result.solution, i, batch[index])
         out.verify_time_s += time.perf_counter() - started
+        if improved is None and out.best is None and closest is not None and closest[0] < least_violation:
+            least_violation, improved = closest[0], closest[1:]  # nothing certified yet: go on from the closest
         if improved is None:
             break
         solution, i, schedule = improved

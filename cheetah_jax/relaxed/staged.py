@@ -14,6 +14,12 @@ The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the vari
 The globals are the phase durations, the per-phase contacts when relaxed, and for a periodic task knot 0 (the
 periodic rows tie knot N to knot 0, which would reach across every stage), so its stages are knots 1..N.
 
+**Standing feet on a slope.** With the contacts fixed, a standing foot's rows ``gap / M_h <= 0`` and ``-gap <= 0``
+pin it to the terrain: a pair of inequalities with no interior, where an interior point's multipliers diverge.
+On flat ground :func:`~cheetah_jax.relaxed.fixed_contact.schedule_bounds` turns them into a bound on the foot's
+height; on a slope the terrain height depends on ``P_x``, so the fixed-contact program states them as one
+equality row ``c gap / M_h = 0`` instead, the pair replaced by inert rows. The feasible set is unchanged.
+
 **The task's numbers are traced.** The residuals read the numbers from the :class:`~cheetah_jax.program.Problem`
 in ``params``, so one compiled solver serves every task of one structure (``Problem.structure``: grid,
 contact resolution, scheme, task kind, terrain), and a batch may mix tasks. Programs are built once per
@@ -127,6 +133,20 @@ def scholtes_rows(problem: Problem, v: program.Variables, tau):
     return rows.ravel() - tau
 
 
+def _stance_rows(problem: Problem, v: program.Variables) -> np.ndarray:
+    """Indices, in ``inequality_residuals``, of each knot's and foot's (N+1 x 2) rows ``gap / M_h <= 1 - c``
+    (the contact group's first) and ``-gap <= 0`` (the terrain group), as an (N+1) 2 x 2 array."""
+    offsets, start = {}, 0
+    for group in program.CONSTRAINT_GROUPS:
+        if group.kind is program.Kind.INEQUALITY:
+            shape = np.shape(group.residual(problem, v, np))
+            offsets[group.name] = (start, shape)
+            start += int(np.prod(shape))
+    (contact, contact_shape), (terrain, terrain_shape) = offsets["contact"], offsets["terrain"]
+    feet = np.arange(contact_shape[0] * contact_shape[1])
+    return np.stack([contact + feet * contact_shape[2], terrain + feet * terrain_shape[2]], axis=1)
+
+
 def _build(problem: Problem, kind: str) -> StagedProgram:
     layout = Layout(problem)
     relaxed = kind != "fixed"
@@ -152,10 +172,16 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
                 rows = jnp.concatenate([rows, scholtes_rows(params.problem, v, params.tau)])
             return rows
 
+        def equalities(x, params: RelaxedParams):
+            return program.equality_residuals(params.problem, variables(x, params), JAX)
+
         params_example = RelaxedParams(problem, 1.0, 1.0)
         x_example = np.asarray(layout.flatten(guess._replace(contact=np.full(problem.contact_shape, 0.5)), np),
                                float)[order]
     else:
+        sloped = problem.terrain.angle != 0.0
+        on_terrain = _stance_rows(problem, guess)
+
         def variables(x, params: FixedParams):
             return _to_variables(layout, order, x, params.contact)
 
@@ -163,13 +189,24 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
             return program.objective(params.problem, variables(x, params), JAX)
 
         def inequalities(x, params: FixedParams):
-            return program.inequality_residuals(params.problem, variables(x, params), JAX)
+            rows = program.inequality_residuals(params.problem, variables(x, params), JAX)
+            if sloped:  # a standing foot's two terrain rows become the equality below; -1 <= 0 keeps them inert
+                c = program.contact_per_knot(params.problem, params.contact).ravel()
+                rows = rows.at[on_terrain].set((1.0 - c[:, None]) * rows[on_terrain] - c[:, None])
+            return rows
+
+        def equalities(x, params):
+            v = variables(x, params)
+            rows = program.equality_residuals(params.problem, v, JAX)
+            if not sloped:
+                return rows
+            c = program.contact_per_knot(params.problem, params.contact)
+            gap = v.foot_pos[..., 1] - params.problem.terrain.height(v.foot_pos[..., 0], JAX)
+            return jnp.concatenate([rows, (c * gap / params.problem.big_m_height).ravel()])
 
         params_example = FixedParams(problem, jnp.asarray(schedule))
         x_example = np.asarray(layout.flatten(guess, np), float)[order]
 
-    def equalities(x, params):
-        return program.equality_residuals(params.problem, variables(x, params), JAX)
 
     n_stages = problem.n_knots - (1 if problem.task_kind == "periodic" else 0)
     nlp = interior_point.staged_nlp(objective, equalities, inequalities, lo, hi, x_example, params_example,
@@ -214,23 +251,23 @@ def stack_problems(problems) -> Problem:
 
 def contact_gradient(sp: StagedProgram, problem: Problem, x, y, lam, contact=None) -> np.ndarray:
     """``d/dc (J + y^T h + lam^T g)`` (B, *contact_shape) at each point of the batch ``x`` (B, n) with its
-    multipliers, the program's own rows only (a relaxed program's penalty and Scholtes rows left out): the
-    first-order change of the cost, the rows priced by their multipliers, when the contacts move. ``contact``
-    (B, *contact_shape) gives a fixed-contact program's contacts."""
-    n_rows = np.size(program.inequality_residuals(sp.example, program.initial_guess(sp.example), np))
-    where = sp.layout.slices["contact"]
+    multipliers: the first-order change of the cost, the rows priced by their multipliers, when the contacts
+    move. For a relaxed program the homotopy's terms are left out (weight 0, the Scholtes rows' multipliers
+    dropped); ``contact`` (B, *contact_shape) gives a fixed-contact program's contacts."""
+    n_program_rows = np.size(program.inequality_residuals(sp.example, program.initial_guess(sp.example), np))
+    shape = sp.layout.shapes.contact
+    in_x = np.argsort(sp.order)[sp.layout.slices["contact"]]  # where each contact entry sits in x (relaxed)
+
+    def lagrangian(x, y, lam, params):
+        return (sp.nlp.objective(x, params) + jnp.dot(y, sp.nlp.equalities(x, params))
+                + jnp.dot(lam, sp.nlp.inequalities(x, params)))
 
     def gradient(problem, x, y, lam, contact):
-        z = jnp.zeros(sp.layout.size, x.dtype).at[sp.order].set(x)
-        if contact is not None:
-            z = z.at[where].set(jnp.ravel(contact))
-
-        def lagrangian(z):
-            v = sp.layout.unflatten(z)
-            return (program.objective(problem, v, JAX) + jnp.dot(y, program.equality_residuals(problem, v, JAX))
-                    + jnp.dot(lam[:n_rows], program.inequality_residuals(problem, v, JAX)))
-
-        return jax.grad(lagrangian)(z)[where].reshape(sp.layout.shapes.contact)
+        if contact is None:
+            lam = lam.at[n_program_rows:].set(0.0)
+            grad = jax.grad(lagrangian)(x, y, lam, RelaxedParams(problem, 0.0, 1.0))
+            return grad[in_x].reshape(shape)
+        return jax.grad(lambda c: lagrangian(x, y, lam, FixedParams(problem, c)))(contact)
 
     args = (numeric(problem), jnp.asarray(x), jnp.asarray(y), jnp.asarray(lam),
             None if contact is None else jnp.asarray(contact, float))
