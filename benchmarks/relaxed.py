@@ -8,13 +8,14 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    peers of ``peers`` (the Ipopt peer on the same relaxed program and homotopy; SCIP, enumeration on the exact
    program) under ``peer_time_limit``. The cost gap is against the best certified exact plan of the run.
 2. **Throughput**: certified plans per second for batches of ``throughput_batches`` random translate tasks,
-   ``throughput_starts`` starts each, after compile: the Newton pipeline plans the tasks one after another on
+   ``throughput_starts`` starts each, after compile, for each of ``throughput_variants``: the Newton pipeline plans the tasks one after another on
    one compiled program (the task's numbers are traced), the first-order one in one call vmapped over tasks.
 3. **Success rate**: ``random_tasks`` random tasks drawn evenly from translate, periodic and slope tasks
    (seeded), planned by the first variant with ``random_starts`` starts; a task succeeds when its best candidate
    passes the verifier.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
+    python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
     python benchmarks/relaxed.py --plot results/relaxed/<run id>   # success.png from a finished run
 """
 
@@ -43,7 +44,7 @@ from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers import relaxed as relaxed_solver  # noqa: E402
 from cheetah_jax.verify import DEFAULT_TOL  # noqa: E402
 
-KEYS = {"tasks": list, "variants": list, "peers": list, "peer_time_limit": float, "throughput_task": str,
+KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": list, "peer_time_limit": float, "throughput_task": str,
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "seed": int, "out": str}
@@ -129,7 +130,7 @@ def throughput(bench: dict) -> list[dict]:
     largest = max(bench["throughput_batches"])
     tasks = random_task_configs(bench["throughput_task"], largest, bench["random_distance"],
                                 bench["random_duration"], bench["seed"] + 1)
-    for variant in bench["variants"]:
+    for variant in bench["throughput_variants"]:
         options = variant_options(tasks[0][0].solver.relaxed, variant, starts=bench["throughput_starts"])
         if options.inner == "newton":
             search.plan(tasks[0][1], options, bench["seed"])  # compile outside the timing
@@ -183,17 +184,20 @@ def fmt(value, spec=".4g"):
 def markdown(standard, rates, success) -> str:
     lines = ["## Standard tasks", "",
              "| task | solver | status | cost | gap to best exact | compile (s) | time to certified (s) | certified starts |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in standard:
+             "|---|---|---|---|---|---|---|---|"] if standard is not None else []
+    for r in standard or []:
         lines.append(f"| {r['task']} | {r['solver']} | {r['status']} | {fmt(r['objective'], '.5f')} | "
                      f"{fmt(r.get('gap_to_best_exact'), '.2%')} | {fmt(r['compile_time_s'], '.1f')} | "
                      f"{fmt(r['time_to_certified_s'], '.2f')} | {fmt(r.get('certified_starts'))} |")
-    lines += ["", "## Throughput (random translate tasks after compile)", "",
-              "| variant | batch | starts | compile (s) | time (s) | certified | certified plans/s | tasks/s | load |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    for r in rates:
+    if rates is not None:
+        lines += ["", "## Throughput (random translate tasks after compile)", "",
+                  "| variant | batch | starts | compile (s) | time (s) | certified | certified plans/s | tasks/s | load |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+    for r in rates or []:
         lines.append(f"| {r['variant']} | {r['batch']} | {r['starts']} | {r['compile_time_s']:.1f} | {r['time_s']:.2f} | "
                      f"{r['certified']} | {r['certified_per_s']:.2f} | {r['solves_per_s']:.2f} | {r['load_average']:.1f} |")
+    if success is None:
+        return "\n".join(lines) + "\n"
     kinds = sorted({r["kind"] for r in success["per_task"]})
     by_kind = ", ".join(f"{k} {sum(r['certified'] for r in success['per_task'] if r['kind'] == k)}/"
                         f"{sum(r['kind'] == k for r in success['per_task'])}" for k in kinds)
@@ -233,10 +237,15 @@ def plot_success(run_dir: Path) -> Path:
     return save_figure(fig, run_dir / "success.png")
 
 
+PARTS = {"standard": (standard_tasks, "standard.json"), "throughput": (throughput, "throughput.json"),
+         "success": (success_rate, "success.json")}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("config", nargs="?", help="benchmark config (TOML)")
     parser.add_argument("--plot", type=Path, metavar="RUN_DIR", help="only plot a finished run")
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="the parts to run")
     args = parser.parse_args(argv)
     if args.plot:
         print(f"wrote {plot_success(args.plot)}")
@@ -249,16 +258,18 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     run_dir = new_run_dir(Path(bench["out"]), "relaxed")
-    write_json(run_dir / "config.json", {"bench": bench, "config_file": args.config})
+    write_json(run_dir / "config.json", {"bench": bench, "config_file": args.config, "parts": args.parts,
+                                         "load_average_start": os.getloadavg()})
     write_json(run_dir / "provenance.json", provenance())
-    standard = standard_tasks(bench, run_dir)
-    write_json(run_dir / "standard.json", standard)
-    rates = throughput(bench)
-    write_json(run_dir / "throughput.json", rates)
-    success = success_rate(bench)
-    write_json(run_dir / "success.json", success)
-    atomic_write_text(run_dir / "table.md", markdown(standard, rates, success))
-    plot_success(run_dir)
+    results = {}
+    for part, (run, file) in PARTS.items():
+        if part in args.parts:
+            results[part] = run(bench, run_dir) if part == "standard" else run(bench)
+            write_json(run_dir / file, results[part])
+    atomic_write_text(run_dir / "table.md", markdown(results.get("standard"), results.get("throughput"),
+                                                     results.get("success")))
+    if "success" in results:
+        plot_success(run_dir)
     print(f"wrote {run_dir}")
     return 0
 
