@@ -1,0 +1,175 @@
+"""Model-predictive tracking of a plan reference: sampling-based MPC (MPPI) over vmapped Brax rollouts.
+
+The tracker plans residual actions on top of the PD + feed-forward law of `tracking` (`tracking.control`):
+the action of step k is
+
+    a_k = clip(pd(q_k, qd_k; target_k) + u_k, -1, 1)
+
+where `pd` is the joint PD + feed-forward action with the `Gains` given and `u` (H, 6) a residual sequence
+over a receding horizon of H steps. Every `replan` env steps, from the current (real) env state s:
+
+  1. draw M candidate sequences u^i = U + eps^i, eps^i ~ N(0, sigma^2) i.i.d. per step and action,
+     with two candidates fixed: eps^0 = 0 (the current plan U) and u^1 = 0 (plain PD + feed-forward);
+  2. roll every candidate out for H steps in the env itself (one `jax.vmap` over candidates of a `lax.scan`,
+     the feedback law closed at every step, so the candidates are feedback policies, not open-loop torques),
+     with the cost
+         J^i = sum_{h<H} [ -w_reward r_h                               (the env's own reward: progress, effort)
+                          + w_joints |q_j,h - q*_j,h|^2                (six joint angles against the reference)
+                          + w_pitch (p_h - p*_h)^2 + w_height (z_h - z*_h)^2
+                          + w_speed (vx_h - vx*_h)^2
+                          + w_fall [|p_h| > 1 or torso below 0.25 m] ] (the fall criterion of `quality`)
+  3. MPPI update: w_i = softmax(-(J^i - min J) / (temperature * (std J + 1e-6))), U <- sum_i w_i u^i
+     (`iterations` times, each with fresh noise around the updated U); with `elite = true` U is instead
+     the best candidate's sequence (argmin J), which can only lower the predicted cost;
+  4. apply the first `replan` actions of U with the feedback law in the env and record those transitions,
+     then shift U by `replan` steps (zeros appended).
+
+The rollouts run in the very environment that records the demonstrations, so the predicted costs are
+those of the real transitions; the recorded transitions are plain `env.step` calls from the true state
+(one-step replay reproduces them). The whole episode -- planning and recording -- is one jitted
+`lax.scan` over replanning rounds; `make_mpc_tracker(...)(gains, targets, state0, key)` returns a
+`tracking.Rollout` like the PD tracker's, so the demos code records either. Targets must extend H steps
+past the recorded steps (`horizon_pad`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax.brax_bridge import quality
+from cheetah_jax.brax_bridge.tracking import Gains, Rollout, Targets, control
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCOptions:
+    horizon: int = 10  # H: env steps of each candidate rollout (0.05 s each)
+    samples: int = 32  # M: candidates per update (2 of them fixed: the current plan and plain PD)
+    replan: int = 2  # env steps applied between re-plans
+    iterations: int = 1  # MPPI updates per re-plan
+    noise: float = 0.3  # sigma of the residual's sampling noise, action units
+    temperature: float = 0.1  # MPPI temperature, in units of the candidates' cost standard deviation
+    elite: bool = False  # true: take the best candidate instead of the MPPI average
+    w_reward: float = 1.0  # weight of the env reward (forward velocity - 0.1 |a|^2) per step
+    w_joints: float = 1.0  # per rad^2 of joint-angle error
+    w_pitch: float = 1.0  # per rad^2 of torso pitch error
+    w_height: float = 1.0  # per m^2 of torso height error
+    w_speed: float = 0.0  # per (m/s)^2 of forward-velocity error (0: progress only through the reward)
+    w_fall: float = 100.0  # per step of a fallen state (quality's criterion)
+    seed: int = 0  # PRNG seed of the sampling noise (episode i uses seed + i)
+
+    def validate(self) -> None:
+        from cheetah_jax.config import ConfigError
+
+        if self.horizon < 1 or self.replan < 1 or self.iterations < 1:
+            raise ConfigError(f"mpc.horizon, mpc.replan, mpc.iterations must be >= 1 (got {self.horizon}, "
+                              f"{self.replan}, {self.iterations})")
+        if self.replan > self.horizon:
+            raise ConfigError(f"mpc.replan = {self.replan} exceeds mpc.horizon = {self.horizon}: "
+                              "the applied steps must lie inside the planned horizon")
+        if self.samples < 3:
+            raise ConfigError(f"mpc.samples = {self.samples}: use at least 3 (two candidates are fixed)")
+        if self.noise < 0 or self.temperature <= 0:
+            raise ConfigError(f"mpc.noise = {self.noise} must be >= 0 and mpc.temperature = {self.temperature} > 0")
+        if min(self.w_joints, self.w_pitch, self.w_height, self.w_speed, self.w_fall) < 0:
+            raise ConfigError("mpc weights w_joints, w_pitch, w_height, w_speed, w_fall must be >= 0")
+
+    @property
+    def horizon_pad(self) -> int:
+        """Extra reference steps beyond the recorded ones that the last plans look ahead."""
+        return self.horizon + self.replan
+
+
+def step_cost(options: MPCOptions, torso_height: float, reward, q, qd, target: Targets):
+    """Stage cost of the state (q, qd) after a step that earned `reward` (module docstring, step 2)."""
+    joints = jnp.sum(jnp.square(q[kin.N_ROOT:] - target.qpos[kin.N_ROOT:]))
+    fallen = (jnp.abs(q[2]) > quality.FALL_PITCH) | (q[1] + torso_height < quality.FALL_HEIGHT)
+    return (-options.w_reward * reward + options.w_joints * joints
+            + options.w_pitch * jnp.square(q[2] - target.qpos[2])
+            + options.w_height * jnp.square(q[1] - target.qpos[1])
+            + options.w_speed * jnp.square(qd[0] - target.qvel[0])
+            + options.w_fall * fallen)
+
+
+class _Carry(NamedTuple):
+    state: object  # env state
+    plan: jax.Array  # (H, 6) residual sequence
+    key: jax.Array
+
+
+def _window(tgt: Targets, start, length: int) -> Targets:
+    return jax.tree.map(lambda a: jax.lax.dynamic_slice_in_dim(a, start, length), tgt)
+
+
+def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
+    """jit(rollout(gains, targets, state0, key) -> Rollout of `steps` steps) (module docstring).
+    `targets` needs at least steps + options.horizon_pad rows."""
+    gear = jnp.asarray(env.sys.actuator.gear, float)
+    H, M, m = options.horizon, options.samples, options.replan
+    rounds = -(-steps // m)
+
+    def act(gains, state, tgt_k, u):
+        ps = state.pipeline_state
+        return jnp.clip(control(gains, gear, ps.q, ps.qd, tgt_k) + u, -1.0, 1.0)
+
+    def candidate_cost(gains, state, window: Targets, u):
+        def body(s, inputs):
+            tgt_k, u_k = inputs
+            nxt = env.step(s, act(gains, s, tgt_k, u_k))
+            ps = nxt.pipeline_state
+            return nxt, step_cost(options, torso_height, nxt.reward, ps.q, ps.qd, tgt_k)
+
+        _, costs = jax.lax.scan(body, state, (window, u))
+        return jnp.sum(costs)
+
+    def update(gains, state, window, plan, key):
+        eps = options.noise * jax.random.normal(key, (M, H, 6))
+        eps = eps.at[0].set(0.0).at[1].set(-plan)  # keep the current plan and plain PD among the candidates
+        cands = plan[None] + eps
+        costs = jax.vmap(candidate_cost, in_axes=(None, None, None, 0))(gains, state, window, cands)
+        costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
+        if options.elite:
+            return cands[jnp.argmin(costs)], costs
+        best = jnp.min(costs)
+        finite = jnp.isfinite(costs)
+        spread = jnp.std(jnp.where(finite, costs, best)) + 1e-6
+        weights = jax.nn.softmax(jnp.where(finite, -(costs - best) / (options.temperature * spread), -jnp.inf))
+        return jnp.einsum("i,ihj->hj", weights, cands), costs
+
+    def rollout(gains: Gains, tgt: Targets, state0, key) -> Rollout:
+        def one_round(carry: _Carry, r):
+            k = r * m
+            window = _window(tgt, k, H)
+            plan, key = carry.plan, carry.key
+            for _ in range(options.iterations):
+                key, sub = jax.random.split(key)
+                plan, _ = update(gains, carry.state, window, plan, sub)
+
+            def apply(s, inputs):
+                tgt_k, u_k = inputs
+                ps = s.pipeline_state
+                action = act(gains, s, tgt_k, u_k)
+                nxt = env.step(s, action)
+                return nxt, (s.obs, action, nxt.reward, nxt.obs, nxt.done, ps.q, ps.qd)
+
+            state, rec = jax.lax.scan(apply, carry.state, (_window(tgt, k, m), plan[:m]))
+            shifted = jnp.concatenate([plan[m:], jnp.zeros((m, 6), plan.dtype)])
+            return _Carry(state, shifted, key), (rec, state.pipeline_state.q, state.pipeline_state.qd)
+
+        plan0 = jnp.zeros((H, 6), jnp.asarray(state0.obs).dtype)
+        _, (rec, q_last, qd_last) = jax.lax.scan(one_round, _Carry(state0, plan0, key), jnp.arange(rounds))
+        flat = [a.reshape((rounds * m,) + a.shape[2:]) for a in rec]
+        obs, actions, rewards, next_obs, dones, q, qd = (a[:steps] for a in flat)
+        if rounds * m > steps:  # the state after the last recorded step: inside the last round
+            q_end, qd_end = flat[5][steps], flat[6][steps]
+        else:
+            q_end, qd_end = q_last[-1], qd_last[-1]
+        qpos = jnp.concatenate([q, q_end[None]])
+        qvel = jnp.concatenate([qd, qd_end[None]])
+        return Rollout(obs, actions, rewards, next_obs, dones, qpos, qvel)
+
+    return jax.jit(rollout)
