@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from cheetah_jax.brax_bridge import demos, kinematics as kin, quality, retarget
+from cheetah_jax.brax_bridge import demos, kinematics as kin, mpc, quality, retarget, tracking
 from cheetah_jax.config import ConfigError
 from cheetah_jax.robot import brax_half_cheetah_xml
 
@@ -196,3 +196,109 @@ def test_demo_refuses_a_plan_that_fails_the_verifier(tmp_path, recorder):
     cfg = _demos_config(tmp_path, broken)
     with pytest.raises(ConfigError, match="fails the verifier"):
         demos.make_demo(recorder, cfg.plans[0], cfg)
+
+
+# --- halfcheetah_v5 and the model-predictive tracker (tiny sizes: the mjx compile dominates) ---
+MPC_STEPS = 10
+MPC_OPTIONS = mpc.MPCOptions(horizon=4, samples=16, replan=2, noise=0.3)
+
+
+@pytest.fixture(scope="module")
+def v5_recorder():
+    return demos.DemoRecorder(MPC_STEPS, seed=0, episodes=1, start="reference", env="halfcheetah_v5",
+                              tracker="mpc", mpc_options=MPC_OPTIONS)
+
+
+@pytest.fixture(scope="module")
+def v5_plan_reference(v5_recorder):
+    from cheetah_jax.plan import load_plan
+
+    traj = retarget.trajectory_from_plan(load_plan(PLAN_FILE))
+    return v5_recorder.reference(traj), v5_recorder.reference(traj, 0, v5_recorder.lookahead)
+
+
+@pytest.fixture(scope="module")
+def v5_episodes(v5_recorder, v5_plan_reference):
+    """The same plan, start state and gains tracked by the MPC and by plain PD + feed-forward."""
+    ref, ahead = v5_plan_reference
+    gains = demos.ControllerOptions().gains()
+    mpc_out = v5_recorder.record(ref, gains, ahead)
+    pd_out = v5_recorder._track_all(gains, tracking.targets(ref, v5_recorder.model), v5_recorder.initial_states(ref))
+    return (jax.tree.map(lambda a: np.asarray(a)[0], mpc_out), jax.tree.map(lambda a: np.asarray(a)[0], pd_out))
+
+
+def test_v5_recorder_uses_gymnasiums_model_on_mjx(v5_recorder):
+    assert v5_recorder.env_name == "halfcheetah_v5" and v5_recorder.backend == "mjx"
+    assert (v5_recorder.env.sys.mj_model.geom_contype > 0).all()
+    assert v5_recorder.lookahead == MPC_OPTIONS.horizon + MPC_OPTIONS.replan
+
+
+def test_mpc_transitions_replay_exactly_in_their_env(v5_recorder, v5_episodes, v5_plan_reference):
+    """One step from the recorded (qpos, qvel) with the recorded action gives the recorded next state and
+    observation; the episode's actions replayed open loop from its first state give every recorded reward too
+    (mjx keeps body positions one substep behind qpos and the reward differences them, so a reward needs the
+    full simulator state, not only (qpos, qvel))."""
+    out, _ = v5_episodes
+    env = v5_recorder.env
+    assert out.actions.shape == (MPC_STEPS, 6) and np.all(np.abs(out.actions) <= 1.0)
+    arrays = demos.demo_arrays(jax.tree.map(lambda a: a[None], out), v5_plan_reference[0])
+
+    def replay(q, qd, action):
+        nxt = env.pipeline_step(env.pipeline_init(q, qd), action)
+        return env._get_obs(nxt), nxt.q
+
+    next_obs, next_q = jax.jit(jax.vmap(replay))(arrays["qpos"], arrays["qvel"], arrays["actions"])
+    np.testing.assert_allclose(np.asarray(next_obs), arrays["next_obs"], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(next_q), arrays["next_qpos"], atol=1e-6)
+    np.testing.assert_allclose(arrays["obs"][1:], arrays["next_obs"][:-1])
+    state0 = jax.tree.map(lambda a: a[0], v5_recorder.initial_states(v5_plan_reference[0]))
+    again = tracking.make_open_loop(env)(out.actions, state0)
+    np.testing.assert_allclose(np.asarray(again.rewards), out.rewards, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(again.next_obs), out.next_obs, atol=1e-6)
+
+
+def test_mpc_beats_plain_pd_on_a_short_horizon(v5_recorder, v5_episodes):
+    mpc_out, pd_out = v5_episodes
+    dt = v5_recorder.dt
+    mpc_metrics = quality.episode_metrics(mpc_out.rewards, mpc_out.qpos, dt, v5_recorder.model)
+    pd_metrics = quality.episode_metrics(pd_out.rewards, pd_out.qpos, dt, v5_recorder.model)
+    assert not mpc_metrics["fell"]
+    assert pd_metrics["return"] > 0 and mpc_metrics["return"] > 1.05 * pd_metrics["return"], (mpc_metrics, pd_metrics)
+
+
+def test_v5_demo_metadata_names_the_env_and_tracker(tmp_path, v5_recorder):
+    path = tmp_path / "demos.toml"
+    path.write_text(f'[demos]\noutput = "{tmp_path / "out"}"\nsteps = {MPC_STEPS}\nepisodes = 1\ntune = false\n'
+                    'start = "reference"\nenv = "halfcheetah_v5"\ntracker = "mpc"\n'
+                    f'[mpc]\nhorizon = {MPC_OPTIONS.horizon}\nsamples = {MPC_OPTIONS.samples}\n'
+                    f'replan = {MPC_OPTIONS.replan}\n[[plan]]\nname = "p"\nfile = "{PLAN_FILE}"\n')
+    cfg = demos.load_demos_config(path)
+    assert cfg.mpc == MPC_OPTIONS
+    meta = demos.make_demo(v5_recorder, cfg.plans[0], cfg)
+    saved = json.loads((tmp_path / "out" / "p" / "demo.json").read_text())
+    assert saved["env"]["name"] == "halfcheetah_v5" and saved["env"]["backend"] == "mjx"
+    assert saved["tracker"]["kind"] == "mpc" and saved["tracker"]["mpc"]["samples"] == MPC_OPTIONS.samples
+    assert saved["config"]["demos"]["env"] == "halfcheetah_v5" and meta["falls"] == 0
+
+
+def test_default_demos_config_keeps_the_stock_env_and_pd(tmp_path):
+    cfg = _demos_config(tmp_path, PLAN_FILE)
+    assert cfg.demos.env == "halfcheetah" and cfg.demos.tracker == "pd"
+    assert demos.load_demos_config(Path(__file__).parents[1] / "configs" / "demos.toml").demos.env == "halfcheetah"
+    v5 = demos.load_demos_config(Path(__file__).parents[1] / "configs" / "demos_v5.toml")
+    assert v5.demos.env == "halfcheetah_v5" and v5.demos.tracker == "mpc" and len(v5.plans) >= 3
+
+
+@pytest.mark.parametrize("text, key", [
+    ('[demos]\nenv = "ant"\n', "demos.env"),
+    ('[demos]\ntracker = "lqr"\n', "demos.tracker"),
+    ('[mpc]\nhorizon = 2\nreplan = 4\n', "mpc.replan"),
+    ('[mpc]\nsamples = 2\n', "mpc.samples"),
+    ('[mpc]\nhorizn = 2\n', "mpc.horizn"),
+])
+def test_env_tracker_and_mpc_config_errors_are_one_line(tmp_path, text, key):
+    bad = tmp_path / "demos.toml"
+    bad.write_text(text + '[[plan]]\nname = "a"\nfile = "p.json"\n')
+    with pytest.raises(ConfigError, match=key) as err:
+        demos.load_demos_config(bad)
+    assert "\n" not in str(err.value)

@@ -1,7 +1,10 @@
 """Demonstrations: plans -> tracked Brax episodes -> .npz + JSON, with a quality table.
 
 For every plan a demos config names: retarget it to the env's dt (`retarget`), tune the controller
-gains by random search (`tuning`), record the best episode from the seeded start (`tracking`), and
+gains by random search (`tuning`), record the episodes from the seeded starts with the PD + feed-forward
+tracker (`tracking`, `[demos] tracker = "pd"`) or model-predictive tracking around it (`mpc`,
+`tracker = "mpc"`, options in `[mpc]`), in the Brax env `[demos] env` (`halfcheetah`, the default, or
+`halfcheetah_v5`: Gymnasium's HalfCheetah-v5 model on mjx), and
 write `<output>/<name>/demo.npz` (obs, actions, rewards, next_obs, dones, truncations, the full
 states qpos/qvel (T+1, 9), the reference qpos_ref/qvel_ref (T, 9) the step targeted) with
 `demo.json` (plan source, gains, seed, return, speeds, tracking errors, reach report, provenance).
@@ -20,10 +23,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from cheetah_jax.brax_bridge import kinematics as kin
-from cheetah_jax.brax_bridge import quality, retarget, tracking, tuning
+from cheetah_jax.brax_bridge import mpc, quality, retarget, tracking, tuning
 from cheetah_jax.config import ConfigError, apply_overrides, load_section, load_toml
 
 START_KINDS = ("reset", "reference")
+TRACKERS = ("pd", "mpc")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,8 +38,14 @@ class DemoRunOptions:
     episodes: int = 4  # tracked episodes recorded per plan
     start: str = "reset"  # "reset": seeded standard Brax reset; "reference": the reference's first state
     tune: bool = True  # random search over gains (see [tuning]); False records the [controller] gains
+    env: str = tracking.ENV_NAME  # Brax env the demos are recorded in: "halfcheetah" (stock) or "halfcheetah_v5"
+    tracker: str = "pd"  # "pd": PD + feed-forward (tracking); "mpc": MPPI around it (mpc, options in [mpc])
 
     def validate(self) -> None:
+        if self.env not in tracking.ENVS:
+            raise ConfigError(f"demos.env = '{self.env}': choose one of {list(tracking.ENVS)}")
+        if self.tracker not in TRACKERS:
+            raise ConfigError(f"demos.tracker = '{self.tracker}': choose one of {list(TRACKERS)}")
         if self.steps < 2:
             raise ConfigError(f"demos.steps = {self.steps}: use at least 2 steps (1000 is a Brax episode)")
         if self.episodes < 1:
@@ -80,14 +90,16 @@ class DemosConfig:
     controller: ControllerOptions
     tuning: tuning.TuningOptions
     plans: tuple[PlanSource, ...]
+    mpc: mpc.MPCOptions = mpc.MPCOptions()
 
 
 def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
     """Read a demos config; `overrides` like "demos.episodes=2" as for plan configs."""
     raw = apply_overrides(load_toml(path), overrides)
-    unknown = set(raw) - {"demos", "controller", "tuning", "plan"}
+    unknown = set(raw) - {"demos", "controller", "tuning", "mpc", "plan"}
     if unknown:
-        raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; use [demos], [controller], [tuning], [[plan]]")
+        raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; "
+                          "use [demos], [controller], [tuning], [mpc], [[plan]]")
     plans = tuple(load_section(PlanSource, p, f"plan[{i}]") for i, p in enumerate(raw.get("plan", [])))
     if not plans:
         raise ConfigError(f"{path}: no [[plan]] entries: name at least one plan file")
@@ -96,6 +108,7 @@ def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
         controller=load_section(ControllerOptions, raw.get("controller", {}), "controller"),
         tuning=load_section(tuning.TuningOptions, raw.get("tuning", {}), "tuning"),
         plans=plans,
+        mpc=load_section(mpc.MPCOptions, raw.get("mpc", {}), "mpc"),
     )
 
 
@@ -129,10 +142,14 @@ def demo_arrays(out: tracking.Rollout, ref: retarget.Reference) -> dict[str, np.
 
 
 class DemoRecorder:
-    """One env and its jitted rollouts, shared by every plan of a run; episode i starts from seed + i."""
+    """One env and its jitted rollouts, shared by every plan of a run; episode i starts from seed + i.
+    With tracker "mpc" episode i draws its sampling noise from PRNG seed mpc.seed + i."""
 
-    def __init__(self, steps: int, seed: int, episodes: int, start: str):
-        self.env = tracking.make_env()
+    def __init__(self, steps: int, seed: int, episodes: int, start: str, env: str = tracking.ENV_NAME,
+                 tracker: str = "pd", mpc_options: mpc.MPCOptions | None = None):
+        self.env_name, self.tracker = env, tracker
+        self.env = tracking.make_env(env)
+        self.backend = str(self.env.backend)
         self.dt = float(self.env.dt)
         self.steps, self.start = steps, start
         self.seeds = [seed + i for i in range(episodes)]
@@ -140,10 +157,20 @@ class DemoRecorder:
         self.track = tracking.make_tracker(self.env)
         self._track_all = jax.jit(jax.vmap(self.track, in_axes=(None, None, 0)))
         self._open_loop_all = jax.jit(jax.vmap(tracking.make_open_loop(self.env)))
-        self.model = kin.load_model()
+        self.model = tracking.load_model(env)
+        self.mpc_options = mpc_options or mpc.MPCOptions()
+        if tracker == "mpc":
+            run = mpc.make_mpc_tracker(self.env, self.mpc_options, steps, self.model.torso_height)
+            self._mpc_all = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))
+            self.mpc_keys = jnp.stack([jax.random.PRNGKey(self.mpc_options.seed + i) for i in range(episodes)])
 
-    def reference(self, plan_traj: retarget.PlanTrajectory, start_step: int = 0) -> retarget.Reference:
-        return retarget.retarget(plan_traj, self.steps, self.dt, self.model, start_step)
+    @property
+    def lookahead(self) -> int:
+        """Reference steps past the recorded ones that the tracker reads (MPC horizon)."""
+        return self.mpc_options.horizon_pad if self.tracker == "mpc" else 0
+
+    def reference(self, plan_traj: retarget.PlanTrajectory, start_step: int = 0, extra: int = 0) -> retarget.Reference:
+        return retarget.retarget(plan_traj, self.steps + extra, self.dt, self.model, start_step)
 
     def initial_states(self, ref: retarget.Reference | None = None):
         """Batched start states: seeded resets, or the reference's first state plus the same reset noise."""
@@ -151,8 +178,17 @@ class DemoRecorder:
             return jax.vmap(lambda k: tracking.initial_state(self.env, k, ref.qpos[0], ref.qvel[0]))(self.keys)
         return jax.vmap(lambda k: tracking.initial_state(self.env, k))(self.keys)
 
-    def record(self, ref: retarget.Reference, gains: tracking.Gains) -> tracking.Rollout:
-        return self._track_all(gains, tracking.targets(ref, self.model), self.initial_states(ref))
+    def record(self, ref: retarget.Reference, gains: tracking.Gains,
+               lookahead: retarget.Reference | None = None) -> tracking.Rollout:
+        """Episodes tracking `ref` (steps + 1 samples); the MPC reads `lookahead` (the same reference extended
+        by `self.lookahead` steps; default: `ref` with its last sample repeated)."""
+        if self.tracker == "pd":
+            return self._track_all(gains, tracking.targets(ref, self.model), self.initial_states(ref))
+        tgt = tracking.targets(lookahead if lookahead is not None else ref, self.model)
+        need = self.steps + self.lookahead
+        if tgt.qpos.shape[0] < need:
+            tgt = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], need - a.shape[0], 0)]), tgt)
+        return self._mpc_all(gains, tgt, self.initial_states(ref), self.mpc_keys)
 
     def baselines(self) -> dict[str, tracking.Rollout]:
         shape = (self.keys.shape[0], self.steps, 6)
@@ -201,7 +237,8 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
                           "stage1_falls": sum(r["fell"] for r in choice.stage1),
                           "finalists": [{k: f[k] for k in ("candidate", "offset_steps", "score")} for f in choice.stage2]}
     ref = recorder.reference(traj, offset)
-    out = recorder.record(ref, gains)
+    ahead = recorder.reference(traj, offset, recorder.lookahead) if recorder.lookahead else None
+    out = recorder.record(ref, gains, ahead)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
     plot_tracking(out_dir / "tracking.png", out, ref, source.name)
@@ -210,7 +247,9 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
         "plan": {"file": source.file, "made_by": source.made_by, "status": plan.status,
                  "objective": plan.objective, "solver": plan.solver.name, "task": plan.config["task"],
                  "periodic": traj.periodic, "cycle_duration_s": traj.duration, "speed": traj.mean_speed},
-        "env": {"name": tracking.ENV_NAME, "backend": tracking.BACKEND, "dt": recorder.dt, "steps": recorder.steps},
+        "env": {"name": recorder.env_name, "backend": recorder.backend, "dt": recorder.dt, "steps": recorder.steps},
+        "tracker": {"kind": recorder.tracker,
+                    "mpc": dataclasses.asdict(recorder.mpc_options) if recorder.tracker == "mpc" else None},
         "seeds": recorder.seeds,
         "start": recorder.start,
         "controller": gains.to_dict(),
@@ -279,7 +318,8 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
     started = provenance()
-    recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start)
+    recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start,
+                            cfg.demos.env, cfg.demos.tracker, cfg.mpc)
     rows = []
     for source in cfg.plans:
         meta = make_demo(recorder, source, cfg, started)

@@ -28,16 +28,33 @@ import numpy as np
 from cheetah_jax.brax_bridge import kinematics as kin
 from cheetah_jax.brax_bridge.retarget import Reference
 
-ENV_NAME = "halfcheetah"
+ENV_NAME = "halfcheetah"  # the default: Brax's stock half-cheetah
 BACKEND = "generalized"
+ENVS = ("halfcheetah", "halfcheetah_v5")  # stock Brax model; Gymnasium's HalfCheetah-v5 model (cheetah_jax.rl.envs)
 HIP_ACTIONS = (0, 3)  # bthigh, fthigh in the action vector
 
 
-def make_env():
-    """The standard Brax half-cheetah (standard reward, dt = 0.05 s) on the generalized backend."""
+def make_env(env_name: str = ENV_NAME):
+    """The Brax half-cheetah `env_name` (standard reward, dt = 0.05 s): the stock one on the generalized backend,
+    or `halfcheetah_v5` on the backend and solver settings it registers with (mjx)."""
     import brax.envs
 
-    return brax.envs.get_environment(ENV_NAME, backend=BACKEND)
+    if env_name not in ENVS:
+        raise ValueError(f"env '{env_name}': choose one of {list(ENVS)}")
+    if env_name == ENV_NAME:
+        return brax.envs.get_environment(ENV_NAME, backend=BACKEND)
+    import cheetah_jax.rl  # noqa: F401  (registers halfcheetah_v5)
+
+    return brax.envs.get_environment(env_name)
+
+
+def load_model(env_name: str = ENV_NAME) -> kin.CheetahModel:
+    """Kinematics of the env's own MJCF (the stock model's is `kin.load_model()`)."""
+    if env_name == ENV_NAME:
+        return kin.load_model()
+    from cheetah_jax.robot import model_xml
+
+    return kin.load_model(str(model_xml(env_name)))
 
 
 class Gains(NamedTuple):
