@@ -287,6 +287,19 @@ def test_default_demos_config_keeps_the_stock_env_and_pd(tmp_path):
     assert demos.load_demos_config(Path(__file__).parents[1] / "configs" / "demos.toml").demos.env == "halfcheetah"
     v5 = demos.load_demos_config(Path(__file__).parents[1] / "configs" / "demos_v5.toml")
     assert v5.demos.env == "halfcheetah_v5" and v5.demos.tracker == "mpc" and len(v5.plans) >= 3
+    assert [o.w_speed for o in v5.plan_mpc] == [4.0, 4.0, 4.0, 0.0] and v5.mpc_for(3) == v5.mpc
+
+
+def test_plan_mpc_keys_override_the_mpc_section(tmp_path):
+    path = tmp_path / "demos.toml"
+    path.write_text('[mpc]\nsamples = 8\nw_speed = 1.0\n[[plan]]\nname = "a"\nfile = "p.json"\nmpc = { w_speed = 3.0 }\n'
+                    '[[plan]]\nname = "b"\nfile = "p.json"\n')
+    cfg = demos.load_demos_config(path)
+    assert cfg.mpc_for(0) == mpc.MPCOptions(samples=8, w_speed=3.0)
+    assert cfg.mpc_for(1) == cfg.mpc == mpc.MPCOptions(samples=8, w_speed=1.0)
+    path.write_text('[[plan]]\nname = "a"\nfile = "p.json"\nmpc = { replan = 20 }\n')
+    with pytest.raises(ConfigError, match="mpc.replan"):
+        demos.load_demos_config(path)
 
 
 @pytest.mark.parametrize("text, key", [

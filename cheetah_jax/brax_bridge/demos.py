@@ -91,6 +91,10 @@ class DemosConfig:
     tuning: tuning.TuningOptions
     plans: tuple[PlanSource, ...]
     mpc: mpc.MPCOptions = mpc.MPCOptions()
+    plan_mpc: tuple[mpc.MPCOptions, ...] = ()  # per plan: [mpc] with the plan's own [plan.mpc] keys over it
+
+    def mpc_for(self, index: int) -> mpc.MPCOptions:
+        return self.plan_mpc[index] if self.plan_mpc else self.mpc
 
 
 def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
@@ -100,15 +104,24 @@ def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; "
                           "use [demos], [controller], [tuning], [mpc], [[plan]]")
-    plans = tuple(load_section(PlanSource, p, f"plan[{i}]") for i, p in enumerate(raw.get("plan", [])))
+    raw_plans = [dict(p) for p in raw.get("plan", [])]
+    own_mpc = [p.pop("mpc", {}) for p in raw_plans]
+    plans = tuple(load_section(PlanSource, p, f"plan[{i}]") for i, p in enumerate(raw_plans))
     if not plans:
         raise ConfigError(f"{path}: no [[plan]] entries: name at least one plan file")
+    base_mpc = raw.get("mpc", {})
+    for i, extra in enumerate(own_mpc):
+        if not isinstance(extra, dict):
+            raise ConfigError(f"plan[{i}].mpc must be a table of [mpc] keys, got {type(extra).__name__}")
+    plan_mpc = tuple(load_section(mpc.MPCOptions, {**base_mpc, **extra}, f"plan[{i}].mpc")
+                     for i, extra in enumerate(own_mpc))
     return DemosConfig(
         demos=load_section(DemoRunOptions, raw.get("demos", {}), "demos"),
         controller=load_section(ControllerOptions, raw.get("controller", {}), "controller"),
         tuning=load_section(tuning.TuningOptions, raw.get("tuning", {}), "tuning"),
         plans=plans,
-        mpc=load_section(mpc.MPCOptions, raw.get("mpc", {}), "mpc"),
+        mpc=load_section(mpc.MPCOptions, base_mpc, "mpc"),
+        plan_mpc=plan_mpc,
     )
 
 
@@ -318,10 +331,18 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
     started = provenance()
-    recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start,
-                            cfg.demos.env, cfg.demos.tracker, cfg.mpc)
+    recorders: dict[mpc.MPCOptions, DemoRecorder] = {}  # one per distinct MPC setting (each compiles its own)
+
+    def recorder_for(options: mpc.MPCOptions) -> DemoRecorder:
+        key = options if cfg.demos.tracker == "mpc" else cfg.mpc
+        if key not in recorders:
+            recorders[key] = DemoRecorder(cfg.demos.steps, cfg.demos.seed, cfg.demos.episodes, cfg.demos.start,
+                                          cfg.demos.env, cfg.demos.tracker, key)
+        return recorders[key]
+
     rows = []
-    for source in cfg.plans:
+    for i, source in enumerate(cfg.plans):
+        recorder = recorder_for(cfg.mpc_for(i))
         meta = make_demo(recorder, source, cfg, started)
         print(f"{source.name}: return {meta['return']:.1f} (min {meta['return_min']:.1f}), speed "
               f"{meta['mean_speed']:.2f} m/s (plan {meta['plan']['speed']:.2f}), falls {meta['falls']}", flush=True)

@@ -8,8 +8,10 @@ the action of step k is
 where `pd` is the joint PD + feed-forward action with the `Gains` given and `u` (H, 6) a residual sequence
 over a receding horizon of H steps. Every `replan` env steps, from the current (real) env state s:
 
-  1. draw M candidate sequences u^i = U + eps^i, eps^i ~ N(0, sigma^2) i.i.d. per step and action,
-     with two candidates fixed: eps^0 = 0 (the current plan U) and u^1 = 0 (plain PD + feed-forward);
+  1. draw M candidate sequences u^i = U + eps^i, eps^i ~ N(0, sigma^2) per step and action, i.i.d. or,
+     with `noise_correlation` rho > 0, AR(1) in time (eps_h = rho eps_{h-1} + sqrt(1 - rho^2) sigma n_h,
+     n_h ~ N(0, 1): smoother perturbations that persist over several steps), with two candidates fixed:
+     eps^0 = 0 (the current plan U) and u^1 = 0 (plain PD + feed-forward);
   2. roll every candidate out for H steps in the env itself (one `jax.vmap` over candidates of a `lax.scan`,
      the feedback law closed at every step, so the candidates are feedback policies, not open-loop torques),
      with the cost
@@ -18,6 +20,8 @@ over a receding horizon of H steps. Every `replan` env steps, from the current (
                           + w_pitch (p_h - p*_h)^2 + w_height (z_h - z*_h)^2
                           + w_speed (vx_h - vx*_h)^2
                           + w_fall [|p_h| > 1 or torso below 0.25 m] ] (the fall criterion of `quality`)
+              - w_terminal_speed vx_H                                  (forward speed at the horizon's end: a
+                                                                        crude value of the state left behind)
   3. MPPI update: w_i = softmax(-(J^i - min J) / (temperature * (std J + 1e-6))), U <- sum_i w_i u^i
      (`iterations` times, each with fresh noise around the updated U); with `elite = true` U is instead
      the best candidate's sequence (argmin J), which can only lower the predicted cost;
@@ -52,6 +56,7 @@ class MPCOptions:
     replan: int = 2  # env steps applied between re-plans
     iterations: int = 1  # MPPI updates per re-plan
     noise: float = 0.3  # sigma of the residual's sampling noise, action units
+    noise_correlation: float = 0.0  # AR(1) coefficient of the noise along the horizon (0: i.i.d. per step)
     temperature: float = 0.1  # MPPI temperature, in units of the candidates' cost standard deviation
     elite: bool = False  # true: take the best candidate instead of the MPPI average
     w_reward: float = 1.0  # weight of the env reward (forward velocity - 0.1 |a|^2) per step
@@ -60,6 +65,7 @@ class MPCOptions:
     w_height: float = 1.0  # per m^2 of torso height error
     w_speed: float = 0.0  # per (m/s)^2 of forward-velocity error (0: progress only through the reward)
     w_fall: float = 100.0  # per step of a fallen state (quality's criterion)
+    w_terminal_speed: float = 0.0  # per m/s of forward velocity at the end of the horizon
     seed: int = 0  # PRNG seed of the sampling noise (episode i uses seed + i)
 
     def validate(self) -> None:
@@ -73,6 +79,8 @@ class MPCOptions:
                               "the applied steps must lie inside the planned horizon")
         if self.samples < 3:
             raise ConfigError(f"mpc.samples = {self.samples}: use at least 3 (two candidates are fixed)")
+        if not 0.0 <= self.noise_correlation < 1.0:
+            raise ConfigError(f"mpc.noise_correlation = {self.noise_correlation}: use 0 <= rho < 1")
         if self.noise < 0 or self.temperature <= 0:
             raise ConfigError(f"mpc.noise = {self.noise} must be >= 0 and mpc.temperature = {self.temperature} > 0")
         if min(self.w_joints, self.w_pitch, self.w_height, self.w_speed, self.w_fall) < 0:
@@ -123,11 +131,18 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
             ps = nxt.pipeline_state
             return nxt, step_cost(options, torso_height, nxt.reward, ps.q, ps.qd, tgt_k)
 
-        _, costs = jax.lax.scan(body, state, (window, u))
-        return jnp.sum(costs)
+        last, costs = jax.lax.scan(body, state, (window, u))
+        return jnp.sum(costs) - options.w_terminal_speed * last.pipeline_state.qd[0]
 
     def update(gains, state, window, plan, key):
         eps = options.noise * jax.random.normal(key, (M, H, 6))
+        rho = options.noise_correlation
+        if rho > 0:
+            def ar1(prev, n):
+                nxt = rho * prev + jnp.sqrt(1.0 - rho**2) * n
+                return nxt, nxt
+            tail = jax.lax.scan(ar1, eps[:, 0], jnp.swapaxes(eps[:, 1:], 0, 1))[1]  # (H - 1, M, 6)
+            eps = jnp.concatenate([eps[:, :1], jnp.swapaxes(tail, 0, 1)], axis=1)
         eps = eps.at[0].set(0.0).at[1].set(-plan)  # keep the current plan and plain PD among the candidates
         cands = plan[None] + eps
         costs = jax.vmap(candidate_cost, in_axes=(None, None, None, 0))(gains, state, window, cands)
