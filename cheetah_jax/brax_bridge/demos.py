@@ -9,7 +9,14 @@ write `<output>/<name>/demo.npz` (obs, actions, rewards, next_obs, dones, trunca
 states qpos/qvel (T+1, 9), the reference qpos_ref/qvel_ref (T, 9) the step targeted) with
 `demo.json` (plan source, gains, seed, return, speeds, tracking errors, reach report, provenance).
 Zero-action and random-action episodes from the same start are the baselines of
-`<output>/quality.json` and `quality.md`.
+`<output>/quality.json` and `quality.md`. A `[[plan]]` may carry its own `mpc = { key = value }` keys
+over `[mpc]` (each distinct setting compiles its own tracker).
+
+Replay: every transition is one `env.step` from the recorded state. One step of the physics from the
+recorded (qpos, qvel) with the recorded action gives the recorded next state and observation on both
+backends; on mjx (`halfcheetah_v5`) the reward differences body positions that mjx keeps one substep
+behind qpos, so the recorded rewards are reproduced by replaying an episode's actions from its first
+state (tests/test_brax_bridge.py checks both), not from (qpos, qvel) alone.
 """
 
 from __future__ import annotations
