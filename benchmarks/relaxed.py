@@ -60,7 +60,7 @@ def load_bench_config(path: str) -> dict:
 def random_task_configs(base: str, count: int, distance, duration, seed: int, kinds=("translate",), speed=(0.5, 2.0),
                         slope_deg=(-8.0, 8.0)):
     """``count`` seeded random tasks on ``base``'s grid, kinds in turn: translate (distance, duration), periodic
-    (speed, 0.6 s period) and slope (a translate task on a slope)."""
+    (speed, 0.6 s period) and slope (a translate task on a slope, its angle one of ``slope_deg``)."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
@@ -70,8 +70,8 @@ def random_task_configs(base: str, count: int, distance, duration, seed: int, ki
         if kind == "periodic":
             sets = ["task.kind='periodic'", f"task.speed={rng.uniform(*speed):.6f}", "task.duration=0.6",
                     "grid.max_phase_duration=0.4"]
-        elif kind == "slope":
-            sets += ["terrain.kind='slope'", f"terrain.angle_deg={rng.uniform(*slope_deg):.4f}"]
+        elif kind == "slope":  # an angle is part of the compiled program's structure: a few distinct ones
+            sets += ["terrain.kind='slope'", f"terrain.angle_deg={rng.choice(slope_deg):g}"]
         cfg = resolve_plan_config(load_plan_config(base, sets))
         out.append((cfg, Problem.from_config(cfg)))
     return out

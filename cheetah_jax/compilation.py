@@ -34,6 +34,10 @@ def enable_compilation_cache(path: str | Path | None = None) -> Path | None:
     return folder
 
 
+#: Compiled programs kept in this process, the least recently used dropped first beyond this many: a compiled
+#: interior point holds hundreds of MB, and a process that plans many structures (every slope angle is one) ran out
+#: of memory keeping all of them. A dropped one is reloaded from the persistent cache when needed again.
+MAX_COMPILED = 24
 _COMPILED: dict[object, object] = {}
 
 
@@ -43,7 +47,10 @@ def compile_once(key, jitted, args: tuple, what: str, **static) -> tuple[object,
     first compile can take a minute: the user should know what the wait is); returns it and the seconds the
     compile took (0 when this process had it already)."""
     if key in _COMPILED:
+        _COMPILED[key] = _COMPILED.pop(key)  # most recently used last
         return _COMPILED[key], 0.0
+    while len(_COMPILED) >= MAX_COMPILED:
+        del _COMPILED[next(iter(_COMPILED))]
     import logging
     import time
 
