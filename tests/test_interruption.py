@@ -102,9 +102,12 @@ CELL_FIELDS = ("status", "objective", "verified", "max_violation", "contact_sche
 
 def start(argv: list[str], log: Path) -> subprocess.Popen:
     """``cheetah-jax ARGV`` in its own session (stdout piped line by line, stderr to ``log``)."""
+    # SIGINT back to its default, as in a terminal: a suite started in the background (``cmd &`` in a script)
+    # hands its children SIGINT ignored, and Python then never raises KeyboardInterrupt
     return subprocess.Popen([sys.executable, "-m", "cheetah_jax.cli", *argv], cwd=ROOT, text=True,
                             stdout=subprocess.PIPE, stderr=log.open("w"), start_new_session=True,
-                            env={**os.environ, "JAX_PLATFORMS": "cpu"})
+                            env={**os.environ, "JAX_PLATFORMS": "cpu"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def finish(process: subprocess.Popen, log: Path) -> str:
