@@ -65,17 +65,16 @@ def test_candidates_start_with_the_roundings_then_the_flips_the_multipliers_pric
     labels = [program.sequence_label(s) for s in batch]
     assert labels[0] == "FF" and labels[1] == "FD" and labels[-1] == "DF" and len(labels) == 5
     assert ss.candidates(problem, relaxed, gradient, flips=0, width=5).shape == (1, 2, 2)
-    solved = {ss.canonical(s, False) for s in batch[:2]}
+    solved = {ss.canonical(s) for s in batch[:2]}
     rest = ss.candidates(problem, relaxed, gradient, flips=1, width=5, exclude=solved)
     assert [program.sequence_label(s) for s in rest] == labels[2:]
 
 
-def test_cyclic_shifts_of_a_periodic_schedule_are_one_candidate():
+def test_a_periodic_roundings_cyclic_shifts_come_right_after_it():
     periodic, translate = make_problem(task="periodic", phases=4), make_problem(phases=4)
-    bound, shifted = program.parse_sequence("H.F."), program.parse_sequence(".F.H")
-    assert ss.rotations_equivalent(periodic) and not ss.rotations_equivalent(translate)
-    assert ss.canonical(bound, True) == ss.canonical(shifted, True) != ss.canonical(bound, False)
-    relaxed = np.stack([bound, shifted])
-    batch = ss.candidates(periodic, relaxed, np.zeros_like(relaxed), flips=0, width=4)
-    assert len(batch) == 1
-    assert len(ss.candidates(translate, relaxed, np.zeros_like(relaxed), flips=0, width=4)) == 2
+    bound = program.parse_sequence("H.F.")
+    assert ss.shifts_are_gaits(periodic) and not ss.shifts_are_gaits(translate)
+    batch = ss.candidates(periodic, bound[None], np.zeros((1, 4, 2)), flips=1, width=4)
+    assert [program.sequence_label(s) for s in batch[:1]] == ["H.F."]
+    assert sorted(program.sequence_label(s) for s in batch[1:4]) == [".F.H", ".H.F", "F.H."]
+    assert len(ss.candidates(translate, bound[None], np.zeros((1, 4, 2)), flips=0, width=4)) == 1

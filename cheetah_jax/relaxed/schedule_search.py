@@ -17,9 +17,10 @@ binary program's terms) and solves the ``width`` cheapest not yet solved. While 
 round starts from the least violated schedule instead, as long as the violation falls. The search stops after
 ``search_rounds`` rounds, when a round improves neither, or at the deadline (checked between solves).
 
-**Cyclic shifts.** A periodic task with one contact pair per phase is invariant under rotating the phases (the
-same gait, started at another phase: the periodic rows tie the last knot to the first, and the cost is a sum over
-intervals), so a schedule and its rotations are one candidate: each is kept once, in the rotation met first.
+**Cyclic shifts.** A periodic gait can start at any phase, so for a periodic task with one contact pair per
+phase every cyclic shift of a rounding is a candidate too, right after the roundings. The shifts are not
+equivalent programs (the last phase holds the periodic knot, and the quick 2-phase task is feasible in one
+order only), so each is solved.
 """
 
 from __future__ import annotations
@@ -38,17 +39,14 @@ from cheetah_jax.relaxed import fixed_contact, staged
 from cheetah_jax.verify import Verification, verify_variables
 
 
-def rotations_equivalent(problem: Problem) -> bool:
-    """Whether rotating the phases of a schedule gives the same program (periodic, one contact pair per phase)."""
+def shifts_are_gaits(problem: Problem) -> bool:
+    """Whether the cyclic shifts of a schedule are the same gait started at another phase (periodic, per phase)."""
     return problem.task_kind == "periodic" and problem.contact_per == "phase"
 
 
-def canonical(schedule: np.ndarray, rotations: bool) -> bytes:
-    """A key equal for equivalent schedules: the smallest rotation's bytes, or the schedule's own."""
-    s = np.asarray(schedule, np.int8)
-    if not rotations:
-        return s.tobytes()
-    return min(np.roll(s, k, axis=0).tobytes() for k in range(len(s)))
+def canonical(schedule: np.ndarray) -> bytes:
+    """A schedule's key (its 0/1 bytes)."""
+    return np.asarray(schedule, np.int8).tobytes()
 
 
 def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray, flips: int, width: int,
@@ -59,17 +57,21 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
     relaxed = np.asarray(relaxed_contacts, float).reshape((-1,) + problem.contact_shape)
     gradient = np.asarray(gradient, float).reshape(relaxed.shape)
     n_bits = relaxed[0].size
-    rotations = rotations_equivalent(problem)
+    shifts = shifts_are_gaits(problem)
     scored: dict[bytes, tuple[float, np.ndarray]] = {}
     for c, g in zip(relaxed, gradient):
         rounded = (c >= 0.5).astype(float)
+        for shift in range(1, len(rounded)) if shifts else ():
+            key = canonical(np.roll(rounded, shift, axis=0))
+            if key not in exclude and key not in scored:
+                scored[key] = (-1e300, np.roll(rounded, shift, axis=0))
         for k in range(min(flips, n_bits) + 1):
             for bits in itertools.combinations(range(n_bits), k):
                 schedule = rounded.copy().ravel()
                 schedule[list(bits)] = 1.0 - schedule[list(bits)]
                 schedule = schedule.reshape(problem.contact_shape)
                 change = -np.inf if k == 0 else float(np.sum(g * (schedule - c)))
-                key = canonical(schedule, rotations)
+                key = canonical(schedule)
                 if key in exclude:
                     continue
                 if key not in scored or change < scored[key][0]:
@@ -97,7 +99,6 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     """The rounds of fixed-contact solves from the relaxed contacts (B, *shape) and their contact gradient."""
     fixed = staged.fixed_program(problem)
     ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=options.search_iterations)
-    rotations = rotations_equivalent(problem)
     out = SearchResult([], [], [], None, False, 0.0, 0.0, 0.0)
     solved: set[bytes] = set()
     least_violation = np.inf
@@ -114,7 +115,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
         out.cut = out.cut or any(result is None for result in run.results)
         started, improved, closest = time.perf_counter(), None, None
         for index, result, i in run.rows():
-            solved.add(canonical(batch[index], rotations))
+            solved.add(canonical(batch[index]))
             check = verify_variables(problem, result.variables[i], tol)
             out.rows.append({"round": round_, "schedule": program.sequence_label(batch[index]),
                              "status": OptimStatus(int(result.status[i])).name.lower(),
