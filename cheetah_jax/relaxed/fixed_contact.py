@@ -84,6 +84,11 @@ def batch_solver(fcp: StagedProgram, options: IpOptions = FIXED_CONTACT_OPTIONS,
     return jax.jit(lambda *args: jax.lax.map(one, args, batch_size=lanes))
 
 
+def _initial_points(fcp: StagedProgram, tasks: list[Problem], schedules) -> np.ndarray:
+    """``initial_guess(problem, s)`` of every task and schedule, stage-ordered, (B, n)."""
+    return np.stack([fcp.to_x(program.initial_guess(p, s)) for p, s in zip(tasks, schedules)])
+
+
 def _per_schedule(problems: Problem | Sequence[Problem], count: int) -> list[Problem]:
     return [problems] * count if isinstance(problems, Problem) else list(problems)
 
@@ -94,8 +99,7 @@ def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], sche
     task each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``."""
     tasks = _per_schedule(problems, len(schedules))
     bounds = [schedule_bounds(fcp, p, s) for p, s in zip(tasks, schedules)]
-    if x0 is None:
-        x0 = np.stack([fcp.to_x(program.initial_guess(p, s)) for p, s in zip(tasks, schedules)])
+    x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(np.asarray(schedules, float)),
             jnp.asarray(np.stack([lo for lo, _ in bounds])), jnp.asarray(np.stack([hi for _, hi in bounds])))
 
@@ -178,8 +182,7 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
     """
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     tasks = _per_schedule(problems, len(schedules))
-    if x0 is None:
-        x0 = np.stack([fcp.to_x(program.initial_guess(p, s)) for p, s in zip(tasks, schedules)])
+    x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     chunk = max(1, min(chunk, len(schedules)))
     compiled, compile_time = compiled_batch_solver(fcp, chunk, options)
     results: list[FixedContactResult | None] = []
@@ -190,7 +193,7 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
             continue
         part = slice(first, first + chunk)
         n, pad = len(schedules[part]), lambda a: np.concatenate([a, np.repeat(a[-1:], chunk - len(a), axis=0)])
-        result = solve_schedules(fcp, pad_list(tasks[part], chunk), pad(schedules[part]), compiled, options,
+        result = solve_schedules(fcp, _pad_list(tasks[part], chunk), pad(schedules[part]), compiled, options,
                                  pad(x0[part]))
         results.append(_first(result, n))
         if progress is not None:
@@ -198,7 +201,7 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
     return ChunkedSolve(chunk, results, compile_time, time.perf_counter() - started)
 
 
-def pad_list(items: list, size: int) -> list:
+def _pad_list(items: list, size: int) -> list:
     """``items`` padded to ``size`` with copies of its last entry."""
     return items + [items[-1]] * (size - len(items))
 
