@@ -9,15 +9,22 @@ against the plain clone and against scratch. Runs saved before the conditions (c
     cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
     cheetah-jax run configs/warmstart.toml --resume RUN_DIR       # continue it (finished runs are kept)
 
-:func:`run` trains every ``[[studies]]`` entry (a training config) for each of its conditions and seeds, one run
-after another, into ``RUN_DIR/runs/`` (:func:`cheetah_jax.rl.train.train`; a run resumes from its checkpoint, a
-finished one is skipped), then :func:`report` reads every ``RUN_DIR/runs/*/progress.json`` and writes, per algorithm:
-learning curves (mean and std over seeds of the deterministic evaluation return against env steps) as
-``curves_<algo>.png`` and ``curves.csv``; the scratch final return ``R*`` (mean over scratch seeds of the
-last evaluation); for every run the first evaluated step with return >= ``R*``; final returns; both
-conditions' final policies evaluated again in Brax and in Gymnasium MuJoCo ``HalfCheetah-v5``; the best
-run of each condition copied to ``best_<algo>_<condition>.zip`` / ``.pkl``; all in ``summary.json``, with the
-tables in ``README.md``; the goal is judged for every warm condition against scratch.
+:func:`run` trains every ``[[studies]]`` entry (a training config) for each of its conditions and seeds, seed by
+seed (so an unfinished study has whole seeds), ``experiment.workers`` runs at a time, each one cell of
+:mod:`cheetah_jax.runner` training into ``RUN_DIR/runs/<run>/`` (:func:`cheetah_jax.rl.train.train`: a run resumes
+from its checkpoint, a finished one is skipped). :func:`report` then reads the finished runs'
+``progress.json`` and writes, per algorithm:
+
+* learning curves: the mean over seeds of the deterministic evaluation return with its 95 % bootstrap interval
+  (seeds resampled), ``curves_<algo>.png`` and ``curves.csv``. A warm curve is drawn at ``t + D``: the
+  demonstrations' own recorded env steps ``D`` are added to its x axis (the steps the MPC tracker simulated in
+  its rollouts to record them are reported beside it);
+* ``R*``, the scratch condition's final return (mean over scratch seeds of the last evaluation), and the steps at
+  which a curve *holds* a threshold: the first evaluation that it and the next one both reach;
+* final returns with bootstrap intervals, and every run's last policy evaluated again in its Brax env and in
+  Gymnasium MuJoCo ``HalfCheetah-v5``; the best run of each condition copied to ``best_<algo>_<condition>.zip/.pkl``;
+* the goal for every warm condition: its (shifted) mean curve holds ``R*`` within a fifth of the scratch budget and
+  its final return is at least the scratch one's. All numbers in ``summary.json``, the tables in ``README.md``.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import io
 import json
 import logging
 from pathlib import Path
+
 import numpy as np
 
 from cheetah_jax.config import ConfigError, load_section
@@ -36,11 +44,14 @@ from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condition, TrainConfig, load_train_config,
                                    train)
+from cheetah_jax.runner import Cell, cell_path, run_cells
 
 REPORT_FILE = "README.md"
 CONDITIONS = ("scratch", "clone", "dapg", "rlpd")
 LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
+HOLD = 2  # a threshold is reached when this many consecutive evaluations hold it
+BOOTSTRAP_SAMPLES = 10_000
 log = logging.getLogger("cheetah_jax.warmstart")
 
 
@@ -48,6 +59,11 @@ log = logging.getLogger("cheetah_jax.warmstart")
 class ExperimentSection:
     kind: str = "warmstart"
     name: str = "warmstart"  # results/<name>/<run-id>/
+    workers: int = 1  # training runs at once (each uses one core: torch_threads = 1 and the vmapped Brax env)
+
+    def validate(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"experiment.workers = {self.workers} must be >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +78,7 @@ class StudySpec:
 class ReportSpec:
     episodes: int = 10  # final evaluation episodes per simulator
     seed: int = 2024  # final evaluation seed
+    bootstrap_seed: int = 0  # resampling seed of the 95 % intervals
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,43 +113,62 @@ def load(raw: dict, quick: bool) -> WarmstartConfig:
     return cfg
 
 
+def planned_runs(cfg: WarmstartConfig, run_dir: Path) -> list[tuple[str, list[str]]]:
+    """Every run of the study as (training config, overrides), seed by seed: all conditions of seed 0 first."""
+    runs = []
+    for seed in sorted({s for study in cfg.studies for s in study.seeds}):
+        for study in cfg.studies:
+            if seed in study.seeds:
+                runs += [(study.config, [*study.set, f"run.seed={seed}", f"warmstart.condition='{condition}'",
+                                         f"run.out_dir='{run_dir / 'runs'}'"]) for condition in study.conditions]
+    return runs
+
+
 def train_configs(cfg: WarmstartConfig, run_dir: Path) -> list[TrainConfig]:
-    """Every run of the study: each study's config for each condition and seed, trained into ``run_dir/runs``."""
+    """The typed training config of every planned run (a bad override names its study)."""
     configs = []
-    for study in cfg.studies:
-        for condition in study.conditions:
-            for seed in study.seeds:
-                overrides = [*study.set, f"run.seed={seed}", f"warmstart.condition='{condition}'",
-                             f"run.out_dir='{run_dir / 'runs'}'"]
-                try:
-                    configs.append(load_train_config(study.config, overrides))
-                except ConfigError as exc:
-                    raise ConfigError(f"studies '{study.config}' ({condition}, seed {seed}): {exc}") from None
+    for config, overrides in planned_runs(cfg, run_dir):
+        try:
+            configs.append(load_train_config(config, overrides))
+        except ConfigError as exc:
+            raise ConfigError(f"studies '{config}' ({', '.join(overrides[-3:-1])}): {exc}") from None
     return configs
 
 
-def finished(train_cfg: TrainConfig) -> bool:
-    progress = train_cfg.run_dir / PROGRESS_FILE
-    return progress.is_file() and json.loads(progress.read_text())["timesteps"] >= train_cfg.run.total_timesteps
+def finished(progress: dict) -> bool:
+    return progress.get("timesteps", 0) >= progress["config"]["run"]["total_timesteps"]
+
+
+def train_cell(run_dir: Path, cell: Cell) -> dict:
+    """Worker side: train (or resume) one run of the study."""
+    progress = train(load_train_config(cell.payload["config"], cell.payload["overrides"]))
+    return {"status": "finished", "evaluations": len(progress["evaluations"])}
 
 
 def run(cfg: WarmstartConfig, run_dir: Path) -> int:
-    for train_cfg in train_configs(cfg, run_dir):
-        if finished(train_cfg):
-            log.info("%s: finished, kept", train_cfg.run_dir.name)
-            continue
-        train(train_cfg)
-    report(run_dir, cfg.report.episodes, cfg.report.seed)
-    return 0
+    cells = []
+    for (config, overrides), train_cfg in zip(planned_runs(cfg, run_dir), train_configs(cfg, run_dir)):
+        progress_file = train_cfg.run_dir / PROGRESS_FILE
+        if not (progress_file.is_file() and finished(json.loads(progress_file.read_text()))):
+            cell_path(run_dir, train_cfg.run_dir.name).unlink(missing_ok=True)  # unfinished or failed: (re)run it
+        cells.append(Cell(train_cfg.run_dir.name, {"config": config, "overrides": overrides}))
+    results = run_cells(train_cell, cells, run_dir, workers=cfg.experiment.workers)
+    failed = {key: r["error"] for key, r in results.items() if r["status"] == "error"}
+    for key, error in failed.items():
+        log.error("%s failed: %s (cells/%s.json has the traceback; --resume reruns it)", key, error, key)
+    report(run_dir, cfg.report)
+    return 1 if failed else 0
 
 
+# ------------------------------------------------------------------------------------------------ report
 def load_runs(runs_dir: Path) -> list[dict]:
     runs = []
     for path in sorted(runs_dir.glob(f"*/{PROGRESS_FILE}")):
         progress = json.loads(path.read_text())
         runs.append({"dir": path.parent, "algo": progress["config"]["run"]["algo"], "seed": progress["config"]["run"]["seed"],
+                     "env": progress["config"]["run"].get("env", "halfcheetah"),
                      "condition": LEGACY_CONDITIONS.get(progress["condition"], progress["condition"]),
-                     "progress": progress})
+                     "finished": finished(progress), "progress": progress})
     return runs
 
 
@@ -144,35 +180,58 @@ def curve(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(steps), returns
 
 
-def steps_to_reach(evaluations: list[dict], target: float) -> int | None:
-    return next((e["timesteps"] for e in evaluations if e["mean_return"] >= target), None)
+def steps_to_hold(steps: np.ndarray, returns: np.ndarray, target: float, hold: int = HOLD) -> int | None:
+    """The first step whose evaluation and the ``hold - 1`` after it all reach ``target`` (None if none)."""
+    reached = np.asarray(returns) >= target
+    for i in range(len(reached) - hold + 1):
+        if reached[i:i + hold].all():
+            return int(steps[i])
+    return None
 
 
-def demo_return(runs: list[dict]) -> float | None:
-    """Mean episode return of the demonstrations the warm runs cloned (None without warm runs)."""
-    paths = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
-    if not paths:
-        return None
+def bootstrap_mean_interval(values: np.ndarray, seed: int, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile bootstrap interval of the mean over axis 0 (seeds), for every column (one seed: no spread)."""
+    values = np.asarray(values, dtype=float)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(values), size=(BOOTSTRAP_SAMPLES, len(values)))
+    means = values[picks].mean(axis=1)
+    tail = 100 * (1 - level) / 2
+    return np.percentile(means, tail, axis=0), np.percentile(means, 100 - tail, axis=0)
+
+
+def demo_cost(paths: list[str]) -> dict:
+    """The demonstrations' recorded env steps, and the env steps their tracker simulated in its own rollouts."""
     demos = bc.load_demos(paths)
-    return float(np.mean([demos.rewards[start:stop].sum() for start, stop in bc.segments(demos.ends)]))
+    rollouts = 0
+    for path in paths:
+        meta_file = Path(path).with_name("demo.json")
+        tracker = json.loads(meta_file.read_text()).get("tracker", {}) if meta_file.is_file() else {}
+        if tracker.get("kind") == "mpc":
+            mpc = tracker["mpc"]
+            per_step = mpc["samples"] * mpc["horizon"] * mpc["iterations"] / mpc["replan"]
+            rollouts += int(per_step * len(bc.load_demos([path]).obs))
+    returns = [float(demos.rewards[start:stop].sum()) for start, stop in bc.segments(demos.ends)]
+    return {"files": paths, "env_steps": int(len(demos.obs)), "tracker_rollout_env_steps": rollouts,
+            "mean_episode_return": float(np.mean(returns))}
 
 
-def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) -> None:
+def plot(algo: str, env: str, curves: dict, target: float, demo: dict | None, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     from cheetah_jax.plots import save_figure
 
-    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
-    for condition, (steps, returns) in curves.items():
-        mean, std = returns.mean(axis=0), returns.std(axis=0)
-        line, = ax.plot(steps, mean, label=f"{condition} ({len(returns)} seeds)", lw=2)
-        ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
-    ax.axhline(target, color="grey", ls="--", lw=1, label=f"scratch final return {target:.0f}")
+    fig, ax = plt.subplots(figsize=(7.5, 4.4), dpi=120)
+    for condition, c in curves.items():
+        line, = ax.plot(c["x"], c["mean"], label=f"{condition} ({c['seeds']} seeds)", lw=2)
+        ax.fill_between(c["x"], c["low"], c["high"], color=line.get_color(), alpha=0.2)
+    ax.axhline(target, color="grey", ls="--", lw=1, label=f"scratch final return R* = {target:.0f}")
     if demo is not None:
-        ax.axhline(demo, color="grey", ls=":", lw=1, label=f"demonstration return {demo:.0f}")
-    ax.set_xlabel("environment steps")
+        ax.axhline(demo["mean_episode_return"], color="grey", ls=":", lw=1,
+                   label=f"demonstration return {demo['mean_episode_return']:.0f}")
+    shift = f"; warm curves start at the demonstrations' {demo['env_steps']} env steps" if demo else ""
+    ax.set_xlabel(f"environment steps{shift}")
     ax.set_ylabel("evaluation return (1000 steps, deterministic)")
-    ax.set_title(f"{algo.upper()} on the Brax half-cheetah: warm starts vs scratch (mean ± std over seeds)")
+    ax.set_title(f"{algo.upper()} in {env}: warm starts vs scratch (mean over seeds, 95 % bootstrap interval)")
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
@@ -180,114 +239,160 @@ def plot(algo: str, curves: dict, target: float, demo: float | None, out: Path) 
     save_figure(fig, out)
 
 
-def evaluate_final(run_dir: Path, episodes: int, seed: int) -> dict:
-    """Both simulators' evaluation of the run's last checkpoint, cached in ``final_eval.json``."""
-    key = {"timesteps": json.loads((run_dir / PROGRESS_FILE).read_text())["timesteps"], "episodes": episodes,
-           "seed": seed}
+def evaluate_final(run: dict, episodes: int, seed: int) -> dict:
+    """The run's last checkpoint evaluated in its Brax env and in MuJoCo, cached in ``final_eval.json``."""
+    run_dir = run["dir"]
+    key = {"timesteps": run["progress"]["timesteps"], "episodes": episodes, "seed": seed, "env": run["env"]}
     cache = run_dir / "final_eval.json"
     cached = json.loads(cache.read_text()) if cache.is_file() else None
     if cached is not None and cached["key"] == key:
         return cached["results"]
     model, stats = load_policy(run_dir / POLICY_FILE)
-    results = {sim: run_episodes(model, make_env(sim, episodes), stats, seed) for sim in SIMULATORS}
+    results = {sim: run_episodes(model, make_env(sim, episodes, env_name=run["env"]), stats, seed)
+               for sim in SIMULATORS}
     write_json(cache, {"key": key, "results": results})
     return results
 
 
-def report(results: Path, episodes: int, seed: int) -> None:
-    """Curves, steps-to-target, final returns and the best policies of the runs in ``results/runs``."""
+def interval(values, seed: int) -> list[float]:
+    low, high = bootstrap_mean_interval(np.asarray(values)[:, None], seed)
+    return [float(low[0]), float(high[0])]
+
+
+def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> dict | None:
+    """One algorithm's curves, thresholds, final evaluations and goal (None without finished scratch runs)."""
+    by_condition = {c: [r for r in runs if r["condition"] == c] for c in CONDITIONS}
+    by_condition = {c: rs for c, rs in by_condition.items() if rs}
+    if "scratch" not in by_condition:
+        log.warning("%s: no finished scratch runs yet, no report", algo)
+        return None
+    scratch_steps, scratch_returns = curve(by_condition["scratch"])
+    target = float(scratch_returns[:, -1].mean())
+    demo_files = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
+    demo = demo_cost(demo_files) if demo_files else None
+    out = {"env": runs[0]["env"], "scratch_final_return": target, "budget": int(scratch_steps[-1]),
+           "demonstrations": demo, "conditions": {}}
+    curves = {}
+    for condition, condition_runs in by_condition.items():
+        steps, returns = curve(condition_runs)
+        offset = 0 if condition == "scratch" or demo is None else demo["env_steps"]
+        low, high = bootstrap_mean_interval(returns, spec.bootstrap_seed)
+        mean = returns.mean(axis=0)
+        curves[condition] = {"x": steps + offset, "mean": mean, "low": low, "high": high, "seeds": len(returns)}
+        per_run = []
+        for r in condition_runs:
+            evaluations = r["progress"]["evaluations"]
+            run_steps = np.array([e["timesteps"] for e in evaluations]) + offset
+            final = evaluate_final(r, spec.episodes, spec.seed)
+            log.info("%s: %s %.1f, mujoco %.1f", r["dir"].name, r["env"], final["brax"]["mean_return"],
+                     final["mujoco"]["mean_return"])
+            per_run.append({
+                "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
+                "final_eval_return": evaluations[-1]["mean_return"],
+                "steps_to_scratch_final": steps_to_hold(run_steps, [e["mean_return"] for e in evaluations], target),
+                "wall_s": r["progress"]["wall_s"],
+                "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
+                **{f"{sim}_{k}": final[sim][k] for sim in SIMULATORS
+                   for k in ("mean_return", "std_return", "mean_forward_speed")},
+            })
+        best = max(per_run, key=lambda p: p["final_eval_return"])
+        for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
+            atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}",
+                               (results / "runs" / best["run"] / source).read_bytes())
+        finals = [p["final_eval_return"] for p in per_run]
+        out["conditions"][condition] = {
+            "runs": per_run, "best_run": best["run"], "seeds": len(per_run), "demo_env_steps_offset": offset,
+            "curve": [{"env_steps": int(x), "timesteps": int(s), "mean_return": float(m), "ci95": [float(a), float(b)]}
+                      for x, s, m, a, b in zip(steps + offset, steps, mean, low, high)],
+            "final_return_mean": float(np.mean(finals)), "final_return_std": float(np.std(finals)),
+            "final_return_ci95": interval(finals, spec.bootstrap_seed),
+            "mean_curve_steps_to_scratch_final": steps_to_hold(steps + offset, mean, target),
+            "mean_curve_steps_to": {f"{f:g}": steps_to_hold(steps + offset, mean, f * target) for f in FRACTIONS},
+            **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
+               for sim in SIMULATORS},
+            **{f"{sim}_final_return_ci95": interval([p[f"{sim}_mean_return"] for p in per_run], spec.bootstrap_seed)
+               for sim in SIMULATORS},
+        }
+    out["goal"] = {c: goal(out["conditions"], c, out["budget"]) for c in out["conditions"] if c != "scratch"}
+    plot(algo, out["env"], curves, target, demo, results / f"curves_{algo}.png")
+    return out
+
+
+def report(results: Path, spec: ReportSpec) -> None:
+    """Curves, thresholds, final returns and the best policies of the finished runs in ``results/runs``."""
     runs = load_runs(results / "runs")
-    summary, rows = {"provenance": provenance(), "eval_episodes": episodes, "eval_seed": seed}, []
+    summary = {"provenance": provenance(), "eval_episodes": spec.episodes, "eval_seed": spec.seed,
+               "unfinished_runs": {r["dir"].name: r["progress"].get("timesteps", 0) for r in runs if not r["finished"]}}
+    rows = []
     for algo in sorted({r["algo"] for r in runs}):
-        by_condition = {c: [r for r in runs if r["algo"] == algo and r["condition"] == c] for c in CONDITIONS}
-        by_condition = {c: rs for c, rs in by_condition.items() if rs}
-        curves = {c: curve(rs) for c, rs in by_condition.items()}
-        if "scratch" not in curves:
-            log.warning("%s: no scratch runs yet, skipped", algo)
+        algo_summary = summarise(algo, [r for r in runs if r["algo"] == algo and r["finished"]], spec, results)
+        if algo_summary is None:
             continue
-        target = float(curves["scratch"][1][:, -1].mean())
-        demo = demo_return([r for c, rs in by_condition.items() if c != "scratch" for r in rs])
-        algo_summary = {"scratch_final_return": target, "demonstration_return": demo, "conditions": {}}
-        for condition, condition_runs in by_condition.items():
-            steps, returns = curves[condition]
-            for s, mean, std in zip(steps, returns.mean(axis=0), returns.std(axis=0)):
-                rows.append([algo, condition, int(s), float(mean), float(std), len(returns)])
-            per_run = []
-            for r in condition_runs:
-                evaluations = r["progress"]["evaluations"]
-                final = evaluate_final(r["dir"], episodes, seed)
-                log.info("%s: brax %.1f, mujoco %.1f", r["dir"].name, final["brax"]["mean_return"],
-                             final["mujoco"]["mean_return"])
-                per_run.append({
-                    "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
-                    "final_eval_return": evaluations[-1]["mean_return"],
-                    "steps_to_scratch_final": steps_to_reach(evaluations, target),
-                    "wall_s": r["progress"]["wall_s"],
-                    "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
-                    **{f"{sim}_{k}": final[sim][k] for sim in SIMULATORS
-                       for k in ("mean_return", "std_return", "mean_forward_speed")},
-                })
-            best = max(per_run, key=lambda p: p["final_eval_return"])
-            for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
-                data = (results / "runs" / best["run"] / source).read_bytes()
-                atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}", data)
-            finals = np.array([p["final_eval_return"] for p in per_run])
-            mean_curve = [{"timesteps": int(s), "mean_return": float(m)} for s, m in zip(steps, returns.mean(axis=0))]
-            algo_summary["conditions"][condition] = {
-                "runs": per_run, "best_run": best["run"],
-                "final_return_mean": float(finals.mean()), "final_return_std": float(finals.std()),
-                "mean_curve_steps_to_scratch_final": steps_to_reach(mean_curve, target),
-                "mean_curve_steps_to": {f"{f:g}": steps_to_reach(mean_curve, f * target) for f in FRACTIONS},
-                **{f"{sim}_final_return_mean": float(np.mean([p[f"{sim}_mean_return"] for p in per_run]))
-                   for sim in SIMULATORS},
-            }
-        algo_summary["goal"] = {c: goal(algo_summary["conditions"], c, int(curves["scratch"][0][-1]))
-                                for c in algo_summary["conditions"] if c != "scratch"}
         summary[algo] = algo_summary
-        plot(algo, curves, target, demo, results / f"curves_{algo}.png")
+        for condition, c in algo_summary["conditions"].items():
+            rows += [[algo, condition, p["timesteps"], p["env_steps"], p["mean_return"], *p["ci95"], c["seeds"]]
+                     for p in c["curve"]]
     text = io.StringIO()
-    csv.writer(text).writerows([["algo", "condition", "timesteps", "mean_return", "std_return", "seeds"], *rows])
+    csv.writer(text).writerows([["algo", "condition", "timesteps", "env_steps_with_demos", "mean_return",
+                                 "ci95_low", "ci95_high", "seeds"], *rows])
     atomic_write_text(results / "curves.csv", text.getvalue())
     write_json(results / "summary.json", summary)
     notes = results / "notes.md"
-    atomic_write_text(results / "README.md", readme(summary, notes.read_text() if notes.is_file() else ""))
+    atomic_write_text(results / REPORT_FILE, readme(summary, notes.read_text() if notes.is_file() else ""))
 
 
 def goal(conditions: dict, condition: str, budget: int) -> dict:
-    """The issue's goal for a warm ``condition``: its mean curve reaches R* within a fifth of the scratch budget,
-    and it ends higher than scratch."""
+    """The issue's goal for a warm ``condition``: its mean curve (demonstration steps included) holds R* within a
+    fifth of the scratch budget, and its final return is at least the scratch one's."""
     warm, scratch = conditions[condition], conditions["scratch"]
     steps = warm["mean_curve_steps_to_scratch_final"]
     fast = steps is not None and steps <= budget / 5
-    higher = warm["final_return_mean"] > scratch["final_return_mean"]
+    as_high = warm["final_return_mean"] >= scratch["final_return_mean"]
     return {"budget": budget, "fifth_of_budget": budget / 5, "warm_steps_to_scratch_final": steps,
-            "reached_in_a_fifth": fast, "ends_higher": higher, "met": fast and higher}
+            "reached_in_a_fifth": fast, "ends_at_least_as_high": as_high, "met": fast and as_high,
+            "final_return_difference": warm["final_return_mean"] - scratch["final_return_mean"]}
 
 
 def goal_line(condition: str, g: dict) -> str:
-    return (f"Goal for `{condition}` (its mean curve reaches R* within {g['fifth_of_budget']:.0f} steps, a fifth of "
-            f"{g['budget']}, and ends higher): **{'met' if g['met'] else 'missed'}**. Its mean curve reaches R* at "
-            f"{_fmt(g['warm_steps_to_scratch_final'])} steps; it ends higher: {'yes' if g['ends_higher'] else 'no'}.")
+    return (f"Goal for `{condition}` (its mean curve, demonstration steps included, holds R* within "
+            f"{g['fifth_of_budget']:.0f} env steps, a fifth of {g['budget']}, and it ends at least as high): "
+            f"**{'met' if g['met'] else 'missed'}**. It holds R* from {_fmt(g['warm_steps_to_scratch_final'])} "
+            f"steps; its final return is {g['final_return_difference']:+.0f} against scratch.")
 
 
 def _fmt(value, spec=".0f") -> str:
     return "-" if value is None else format(value, spec)
 
 
+def _ci(values) -> str:
+    return f"[{values[0]:.0f}, {values[1]:.0f}]"
+
+
 def readme(summary: dict, notes: str) -> str:
     """The study's results as Markdown tables (every number from summary.json), after the hand-written notes."""
-    lines = ["# Warm start from planned demonstrations vs RL from scratch (Brax half-cheetah)", "",
-             "Generated by `cheetah-jax run configs/warmstart.toml` (its report step) from the runs in `runs/` "
-             "(training configs in `configs/train_*.toml`). Learning-curve returns: deterministic policy, "
-             f"4 parallel episodes of 1000 steps, fixed seed. Final evaluation: {summary['eval_episodes']} "
+    lines = ["# Warm start from planned demonstrations vs RL from scratch", "",
+             "Generated by `cheetah-jax run configs/warmstart.toml` (its report step) from the finished runs in "
+             "`runs/` (training configs in `configs/train_*.toml`). Learning-curve returns: deterministic policy, "
+             f"4 parallel episodes of 1000 steps, fixed seed; intervals: 95 % bootstrap over seeds. A threshold is "
+             f"reached when {HOLD} consecutive evaluations hold it. Final evaluation: {summary['eval_episodes']} "
              f"episodes per simulator, seed {summary['eval_seed']}.", "", notes, ""]
+    if summary["unfinished_runs"]:
+        lines += ["Unfinished runs (not in the tables; env steps so far): " + ", ".join(
+            f"`{k}` {v}" for k, v in summary["unfinished_runs"].items()), ""]
     for algo in [k for k in summary if isinstance(summary[k], dict) and "conditions" in summary[k]]:
-        s = summary[algo]
-        lines += [f"## {algo.upper()}", "", f"![curves](curves_{algo}.png)", "",
+        s, env = summary[algo], summary[algo]["env"]
+        demo = s["demonstrations"]
+        lines += [f"## {algo.upper()} in `{env}`", "", f"![curves](curves_{algo}.png)", "",
                   f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean of the scratch seeds' last "
-                  f"evaluation); demonstrations' mean episode return: {_fmt(s['demonstration_return'])}.", ""]
+                  f"evaluation at {s['budget']} steps)."]
+        if demo:
+            lines += [f"Demonstrations: {', '.join(f'`{f}`' for f in demo['files'])}, mean episode return "
+                      f"{demo['mean_episode_return']:.0f}, {demo['env_steps']} recorded env steps (added to the warm "
+                      f"curves' x axis); their tracker simulated {demo['tracker_rollout_env_steps']} env steps more "
+                      f"in its planning rollouts."]
+        lines.append("")
         lines += [line for condition, g in s["goal"].items() for line in (goal_line(condition, g), "")]
-        lines += ["| run | env steps | wall s | final eval return | steps to R* | Brax return (speed m/s) | "
+        lines += [f"| run | env steps | wall s | final eval return | steps to R* | `{env}` return (speed m/s) | "
                   "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for condition, c in s["conditions"].items():
@@ -300,14 +405,15 @@ def readme(summary: dict, notes: str) -> str:
                     f"{_fmt(r['steps_to_scratch_final'])} | {r['brax_mean_return']:.0f} ± {r['brax_std_return']:.0f} "
                     f"({r['brax_mean_forward_speed']:.2f}) | {r['mujoco_mean_return']:.0f} ± "
                     f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | {bc_text} |")
-        lines += ["", "| condition | final return (mean ± std over seeds) | mean curve: steps to R* | "
-                  "Brax final (mean) | MuJoCo final (mean) | best run |", "|---|---:|---:|---:|---:|---|"]
+        lines += ["", f"| condition | seeds | final return: mean [95 % CI] | mean curve holds R* from | `{env}` final: "
+                  "mean [95 % CI] | MuJoCo final: mean [95 % CI] | best run |", "|---|---:|---:|---:|---:|---:|---|"]
         for condition, c in s["conditions"].items():
-            lines.append(f"| {condition} | {c['final_return_mean']:.0f} ± {c['final_return_std']:.0f} | "
-                         f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['brax_final_return_mean']:.0f} | "
-                         f"{c['mujoco_final_return_mean']:.0f} | `{c['best_run']}` -> "
+            lines.append(f"| {condition} | {c['seeds']} | {c['final_return_mean']:.0f} {_ci(c['final_return_ci95'])} | "
+                         f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['brax_final_return_mean']:.0f} "
+                         f"{_ci(c['brax_final_return_ci95'])} | {c['mujoco_final_return_mean']:.0f} "
+                         f"{_ci(c['mujoco_final_return_ci95'])} | `{c['best_run']}` -> "
                          f"`best_{algo}_{condition}.zip/.pkl` |")
-        lines += ["", "Env steps at which the mean curve first reaches a fraction of R*:", "",
+        lines += ["", "Env steps (demonstrations included) from which the mean curve holds a fraction of R*:", "",
                   "| condition | " + " | ".join(f"{f:.0%} ({f * s['scratch_final_return']:.0f})" for f in FRACTIONS)
                   + " |", "|---|" + "---:|" * len(FRACTIONS)]
         for condition, c in s["conditions"].items():

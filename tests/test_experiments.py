@@ -111,7 +111,9 @@ def test_the_warmstart_study_is_an_experiment_kind_with_a_quick_variant():
     runs = study.train_configs(full, run_dir)
     assert {(c.run.algo, c.condition) for c in runs} == {(a, c) for a, warm in (("ppo", "dapg"), ("sac", "rlpd"))
                                                          for c in ("scratch", "clone", warm)}
-    assert len(runs) == 18 and all(c.run_dir.parent == run_dir / "runs" for c in runs)
+    assert len(runs) == 30 and all(c.run_dir.parent == run_dir / "runs" for c in runs)
+    assert [c.run.seed for c in runs[:6]] == [0] * 6  # seed by seed: an unfinished study has whole seeds
+    assert {c.run.env for c in runs} == {"halfcheetah_v5"}
     quick = study.train_configs(study.load(raw, quick=True), run_dir)
     assert len(quick) == 6 and all(c.run.total_timesteps == 2000 and c.run.seed == 0 for c in quick)
     raw["studies"][0]["set"] = ["run.num_envz=2"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -262,20 +263,46 @@ def test_missing_demos_is_a_config_error(tmp_path):
         train(cfg)
 
 
+def test_demos_recorded_in_another_env_are_a_config_error(tmp_path, demo_paths):
+    demo = tmp_path / "v5" / "demo.npz"
+    demo.parent.mkdir()
+    demo.write_bytes(Path(demo_paths[0]).read_bytes())
+    (demo.parent / "demo.json").write_text(json.dumps({"env": {"name": "halfcheetah_v5"}}))
+    cfg = tiny_config(tmp_path, [str(demo)], 128)  # run.env: the stock halfcheetah
+    with pytest.raises(ConfigError, match="recorded in 'halfcheetah_v5', but run.env = 'halfcheetah'"):
+        train(cfg)
+    assert not cfg.run_dir.exists()
+
+
 def test_the_study_report_judges_the_goal_from_the_mean_curves():
     from cheetah_jax.experiments import load_experiment
 
     study = load_experiment("warmstart")
-    evaluations = [{"timesteps": s, "mean_return": r} for s, r in ((0, 10.0), (100, 50.0), (200, 90.0))]
-    assert study.steps_to_reach(evaluations, 50.0) == 100 and study.steps_to_reach(evaluations, 91.0) is None
+    steps, returns = np.array([0, 100, 200, 300]), np.array([10.0, 50.0, 40.0, 90.0])
+    assert study.steps_to_hold(steps, returns, 40.0) == 100  # 50 then 40: held from 100
+    assert study.steps_to_hold(steps, returns, 50.0) is None  # 50 once, and 90 is the last evaluation
+    assert study.steps_to_hold(steps, returns, 50.0, hold=1) == 100
     scratch = {"final_return_mean": 100.0, "mean_curve_steps_to_scratch_final": 1000}
     fast_and_higher = {"final_return_mean": 120.0, "mean_curve_steps_to_scratch_final": 200}
     assert study.goal({"scratch": scratch, "dapg": fast_and_higher}, "dapg", budget=1000)["met"]
+    as_high = {**fast_and_higher, "final_return_mean": 100.0}
+    assert study.goal({"scratch": scratch, "dapg": as_high}, "dapg", budget=1000)["met"]
     slow = {**fast_and_higher, "mean_curve_steps_to_scratch_final": 400}
     lower = {**fast_and_higher, "final_return_mean": 90.0}
     never = {**fast_and_higher, "mean_curve_steps_to_scratch_final": None}
     for warm in (slow, lower, never):
         assert not study.goal({"scratch": scratch, "dapg": warm}, "dapg", budget=1000)["met"]
+
+
+def test_bootstrap_intervals_hold_the_mean_and_shrink_to_it_without_spread():
+    from cheetah_jax.experiments import load_experiment
+
+    study = load_experiment("warmstart")
+    values = np.array([[0.0, 5.0], [10.0, 5.0], [20.0, 5.0], [30.0, 5.0], [40.0, 5.0]])
+    low, high = study.bootstrap_mean_interval(values, seed=0)
+    assert low[0] < 20.0 < high[0] and 0.0 < low[0] and high[0] < 40.0
+    assert low[1] == high[1] == 5.0
+    assert np.array_equal(study.bootstrap_mean_interval(values, seed=0)[0], low)  # seeded: the same interval
 
 
 def test_the_first_studys_warm_runs_read_as_clone():

@@ -174,11 +174,25 @@ def load_train_config(path: str | Path, overrides=()) -> TrainConfig:
     return load_section(TrainConfig, apply_overrides(load_toml(path), overrides), "config")
 
 
-def demo_paths(cfg: WarmStartConfig) -> list[str]:
+def demo_paths(cfg: WarmStartConfig, env_name: str) -> list[str]:
+    """The demonstration files of ``warmstart.demos``, each checked to come from ``env_name`` (the env named in
+    the ``demo.json`` beside it; files without one are taken as they are)."""
     paths = sorted({p for pattern in cfg.demos for p in glob.glob(pattern)})
     if not paths:
         raise ConfigError(f"warmstart.demos = {list(cfg.demos)} matches no file: make demos first (cheetah-jax demos)")
+    for path in paths:
+        recorded_in = demo_env(path)
+        if recorded_in not in (None, env_name):
+            raise ConfigError(f"{path} was recorded in '{recorded_in}', but run.env = '{env_name}': warm-start from "
+                              f"demonstrations of the same env (cheetah-jax demos configs/demos_v5.toml records "
+                              f"halfcheetah_v5 ones) or set run.env")
     return paths
+
+
+def demo_env(path: str | Path) -> str | None:
+    """The env a demonstration file was recorded in, from its ``demo.json`` (None without one)."""
+    meta = Path(path).with_name("demo.json")
+    return json.loads(meta.read_text()).get("env", {}).get("name") if meta.is_file() else None
 
 
 # ------------------------------------------------------------------------------------------------ model
@@ -373,7 +387,7 @@ def _without_budget(config: dict) -> dict:
 def train(cfg: TrainConfig) -> dict:
     """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
     run_dir = cfg.run_dir
-    paths = demo_paths(cfg.warmstart) if cfg.warmstart.enabled else []
+    paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.enabled else []
     run_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
