@@ -18,6 +18,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import dataclasses
 import json
+import logging
 import multiprocessing
 import os
 import signal
@@ -29,7 +30,7 @@ from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
 
-from cheetah_jax.io import write_json
+from cheetah_jax.io import log_progress, write_json
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,14 +63,17 @@ def _execute(work: Callable[[Path, Cell], dict], run_dir: str, cell: Cell) -> di
     return result
 
 
-def _ignore_sigint() -> None:
+def _start_worker(log_level: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the runner's to handle (inherited by the cell's children)
+    if log_level:  # a spawned worker starts with no logging set up: print the progress lines the parent prints
+        log_progress(log_level)
 
 
 class LocalExecutor:
     def __init__(self, workers: int):
         self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_ignore_sigint)
+                                            initializer=_start_worker,
+                                            initargs=(logging.getLogger("cheetah_jax").level,))
 
     def submit(self, work, run_dir: str, cell: Cell) -> cf.Future:
         return self._pool.submit(_execute, work, run_dir, cell)

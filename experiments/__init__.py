@@ -7,7 +7,9 @@ one contract:
   names a bad key); ``quick`` shrinks sizes and limits to seconds (for tests and first runs); the config has an
   ``experiment.name`` (its results go to ``results/<name>/<run-id>/``);
 * ``run(cfg, run_dir: Path) -> int``: does the work into ``run_dir``, resumable (finished parts are kept), writes
-  its report ``run_dir/<REPORT_FILE>`` (a module constant), returns an exit status.
+  its report ``run_dir/<REPORT_FILE>`` (a module constant), returns an exit status;
+* optionally ``report(cfg, run_dir) -> int``: rewrites the report from what has finished, running nothing
+  (``cheetah-jax run CONFIG --resume RUN_DIR --report-only``; for studies too long to wait for).
 
 ``cheetah-jax run CONFIG`` (:mod:`cheetah_jax.cli.run`) finds the kind through :func:`load_experiment`, so it works
 from an installed package as from a checkout.

@@ -156,8 +156,15 @@ def run(cfg: WarmstartConfig, run_dir: Path) -> int:
     failed = {key: r["error"] for key, r in results.items() if r["status"] == "error"}
     for key, error in failed.items():
         log.error("%s failed: %s (cells/%s.json has the traceback; --resume reruns it)", key, error, key)
-    report(run_dir, cfg.report)
+    write_report(run_dir, cfg.report)
     return 1 if failed else 0
+
+
+def report(cfg: WarmstartConfig, run_dir: Path) -> int:
+    """The report of what has finished so far in ``run_dir`` (``cheetah-jax run CONFIG --resume RUN_DIR --report-only``),
+    training nothing: a study still running elsewhere may be reported on."""
+    write_report(run_dir, cfg.report)
+    return 0
 
 
 # ------------------------------------------------------------------------------------------------ report
@@ -318,7 +325,7 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
     return out
 
 
-def report(results: Path, spec: ReportSpec) -> None:
+def write_report(results: Path, spec: ReportSpec) -> None:
     """Curves, thresholds, final returns and the best policies of the finished runs in ``results/runs``."""
     runs = load_runs(results / "runs")
     summary = {"provenance": provenance(), "eval_episodes": spec.episodes, "eval_seed": spec.seed,

@@ -218,13 +218,11 @@ def v5_plan_reference(v5_recorder):
 
 
 @pytest.fixture(scope="module")
-def v5_episodes(v5_recorder, v5_plan_reference):
-    """The same plan, start state and gains tracked by the MPC and by plain PD + feed-forward."""
+def v5_episode(v5_recorder, v5_plan_reference):
+    """The plan tracked by the MPC from the plan's first state."""
     ref, ahead = v5_plan_reference
-    gains = demos.ControllerOptions().gains()
-    mpc_out = v5_recorder.record(ref, gains, ahead)
-    pd_out = v5_recorder._track_all(gains, tracking.targets(ref, v5_recorder.model), v5_recorder.initial_states(ref))
-    return (jax.tree.map(lambda a: np.asarray(a)[0], mpc_out), jax.tree.map(lambda a: np.asarray(a)[0], pd_out))
+    out = v5_recorder.record(ref, demos.ControllerOptions().gains(), ahead)
+    return jax.tree.map(lambda a: np.asarray(a)[0], out)
 
 
 def test_v5_recorder_uses_gymnasiums_model_on_mjx(v5_recorder):
@@ -233,12 +231,12 @@ def test_v5_recorder_uses_gymnasiums_model_on_mjx(v5_recorder):
     assert v5_recorder.lookahead == MPC_OPTIONS.horizon + MPC_OPTIONS.replan
 
 
-def test_mpc_transitions_replay_exactly_in_their_env(v5_recorder, v5_episodes, v5_plan_reference):
+def test_mpc_transitions_replay_exactly_in_their_env(v5_recorder, v5_episode, v5_plan_reference):
     """One step from the recorded (qpos, qvel) with the recorded action gives the recorded next state and
     observation; the episode's actions replayed open loop from its first state give every recorded reward too
     (mjx keeps body positions one substep behind qpos and the reward differences them, so a reward needs the
     full simulator state, not only (qpos, qvel))."""
-    out, _ = v5_episodes
+    out = v5_episode
     env = v5_recorder.env
     assert out.actions.shape == (MPC_STEPS, 6) and np.all(np.abs(out.actions) <= 1.0)
     arrays = demos.demo_arrays(jax.tree.map(lambda a: a[None], out), v5_plan_reference[0])
@@ -257,8 +255,12 @@ def test_mpc_transitions_replay_exactly_in_their_env(v5_recorder, v5_episodes, v
     np.testing.assert_allclose(np.asarray(again.next_obs), out.next_obs, atol=1e-6)
 
 
-def test_mpc_beats_plain_pd_on_a_short_horizon(v5_recorder, v5_episodes):
-    mpc_out, pd_out = v5_episodes
+@pytest.mark.slow  # compiles plain PD tracking on mjx as well (the committed demos compare them at full length)
+def test_mpc_beats_plain_pd_on_a_short_horizon(v5_recorder, v5_episode, v5_plan_reference):
+    ref, _ = v5_plan_reference
+    gains = demos.ControllerOptions().gains()
+    pd_out = v5_recorder._track_all(gains, tracking.targets(ref, v5_recorder.model), v5_recorder.initial_states(ref))
+    mpc_out, pd_out = v5_episode, jax.tree.map(lambda a: np.asarray(a)[0], pd_out)
     dt = v5_recorder.dt
     mpc_metrics = quality.episode_metrics(mpc_out.rewards, mpc_out.qpos, dt, v5_recorder.model)
     pd_metrics = quality.episode_metrics(pd_out.rewards, pd_out.qpos, dt, v5_recorder.model)

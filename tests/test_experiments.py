@@ -59,6 +59,13 @@ def test_run_verb_rejects_an_unknown_experiment_kind(tmp_path, capsys):
     assert "experiment.kind = 'no_such_experiment' is unknown" in err and "compare_solvers" in err and "warmstart" in err
 
 
+def test_report_only_needs_a_run_dir_and_a_kind_with_a_report(tmp_path, capsys):
+    assert cli_main(["run", str(CONFIGS / "warmstart.toml"), "--report-only"]) == 2
+    assert "--report-only needs --resume RUN_DIR" in capsys.readouterr().err
+    assert cli_main(["run", str(CONFIGS / "compare.toml"), "--resume", str(tmp_path), "--report-only"]) == 2
+    assert "kind 'compare_solvers' has none" in capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     cfg = compare.load(raw_compare(), quick=True)

@@ -78,7 +78,7 @@ def test_residual_jacobians_match_finite_differences(problem_factory, variant):
         def residual(z, group=group):
             return group.residual(problem, layout.unflatten(z), JAX).reshape(-1)
 
-        jac = np.asarray(jax.jacfwd(residual)(jnp.asarray(z0)))
+        jac = np.asarray(jax.jit(jax.jacfwd(residual))(jnp.asarray(z0)))
         for d in directions:
             eps = 1e-6
             fd = (np.asarray(group.residual(problem, layout.unflatten(z0 + eps * d), NUMPY)).reshape(-1)

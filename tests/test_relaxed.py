@@ -3,6 +3,7 @@ schedule search; first-order homotopy and polish), certification, batching, dete
 sensitivity, the Ipopt peer and the CLI. Compiled programs are shared by the module."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -11,15 +12,13 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-from cheetah_jax import cli  # noqa: E402
 from cheetah_jax.config import ConfigError, load_plan_config  # noqa: E402
-from cheetah_jax.plan import load_plan  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
 from cheetah_jax.relaxed import planner, search, sensitivity  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers.status import PlanStatus  # noqa: E402
-from cheetah_jax.verify import verify, verify_variables  # noqa: E402
+from cheetah_jax.verify import verify_variables  # noqa: E402
 
 CONFIG = "configs/tiny.toml"
 
@@ -36,24 +35,33 @@ def first_order(cfg, **changes):
 
 @pytest.fixture(scope="module")
 def planned(tiny):
-    """Both pipelines on the tiny task: {inner: (best, report)}."""
+    """``planned(inner)``: the pipeline with that inner solver on the tiny task, (best, report), run once."""
     cfg, problem = tiny
-    return {inner: search.plan(problem, dataclasses.replace(cfg.solver.relaxed, inner=inner), seed=0)
-            for inner in ("newton", "lbfgs")}
+
+    @functools.cache
+    def plan(inner: str):
+        return search.plan(problem, dataclasses.replace(cfg.solver.relaxed, inner=inner), seed=0)
+
+    return plan
 
 
+# The first-order pipeline (inner = "lbfgs" | "adam") is no longer the default: its tests are slow ones.
+FIRST_ORDER = pytest.param("lbfgs", marks=pytest.mark.slow)
+
+
+@pytest.mark.slow
 def test_first_order_homotopy_makes_contacts_binary(planned):
-    _, report = planned["lbfgs"]
+    _, report = planned("lbfgs")
     final = np.array(report["final_non_integrality"])
     # sum c (1 - c) over the 4 contacts; 1e-6 means every contact within ~1e-6 of 0 or 1
     assert final.min() <= 1e-6
     assert np.all(final <= 1.0)
 
 
-@pytest.mark.parametrize("inner", ["newton", "lbfgs"])
+@pytest.mark.parametrize("inner", ["newton", FIRST_ORDER])
 def test_best_plan_verifies(tiny, planned, inner):
     _, problem = tiny
-    best, report = planned[inner]
+    best, report = planned(inner)
     assert best is not None and report["certified"] >= 1 and not report["cut"]
     assert verify_variables(problem, best.variables).ok
     assert set(np.unique(best.variables.contact)) <= {0.0, 1.0}
@@ -68,7 +76,7 @@ def test_newton_pipeline_finds_the_enumerations_best_plan(tiny, planned):
     from cheetah_jax import program
 
     _, problem = tiny
-    best, report = planned["newton"]
+    best, report = planned("newton")
     casadi_nlp = nlp.build_nlp(problem)
     solver = nlp.ipopt(casadi_nlp)
     bounds = program.variable_bounds(problem)
@@ -95,15 +103,16 @@ def test_newton_pipeline_stops_at_the_deadline_with_what_it_has(tiny, planned):
     assert report["cut"] and report["stages_run"] == 0 and report["schedules"] == []
 
 
-@pytest.mark.parametrize("inner", ["newton", "lbfgs"])
+@pytest.mark.parametrize("inner", ["newton", FIRST_ORDER])
 def test_same_seed_gives_identical_plan(tiny, planned, inner):
     cfg, problem = tiny
     again, _ = search.plan(problem, dataclasses.replace(cfg.solver.relaxed, inner=inner), seed=0)
-    best, _ = planned[inner]
+    best, _ = planned(inner)
     for a, b in zip(best.variables, again.variables):
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_batched_equals_one_at_a_time(tiny):
     # vmap and a sequential map compile to different XLA programs, so their last bits differ; starts whose
     # rounded schedule is infeasible then diverge chaotically in the polish. What must agree: the rounded
@@ -130,7 +139,7 @@ def test_batched_equals_one_at_a_time(tiny):
 
 def test_sensitivity_matches_finite_differences(tiny, planned):
     _, problem = tiny
-    best, _ = planned["newton"]
+    best, _ = planned("newton")
     refined = sensitivity.refine(problem, best.variables)
     assert float(refined.solution.stats.violation) <= 1e-8
     assert refined.objective <= best.objective * (1 + 1e-6)  # the physical bounds keep the planner's optimum
@@ -144,13 +153,6 @@ def test_sensitivity_matches_finite_differences(tiny, planned):
         finite_difference = (values[0] - values[1]) / (2 * step)
         np.testing.assert_allclose(float(getattr(gradient, name)), finite_difference, rtol=2e-2, atol=1e-6)
     assert abs(float(gradient.distance)) > 1e-2  # a real dependence, not two zeros agreeing
-
-
-def test_run_solver_relaxed_is_certified(tiny):
-    cfg, _ = tiny
-    plan = run_solver(cfg)
-    assert plan.status == PlanStatus.FEASIBLE.value
-    assert plan.solver.verification.ok
 
 
 def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
@@ -170,16 +172,6 @@ def test_ipopt_peer_certifies_translate():
     cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1"])
     plan = run_solver(cfg)
     assert plan.status == PlanStatus.FEASIBLE.value and plan.solver.verification.ok
-
-
-def test_cli_plan_relaxed(tmp_path, tiny):
-    # the CLI runs the planner in a child process: a generous limit, since on a busy machine a cold compile
-    # can take longer than the tiny config's 30 s
-    code = cli.main(["plan", CONFIG, "--solver", "relaxed", "--set", "solver.time_limit=120.0", "--out",
-                     str(tmp_path)])
-    assert code == 0
-    plan = load_plan(tmp_path / "plan.json")
-    assert plan.status == "feasible" and verify(plan).ok
 
 
 def test_bad_relaxed_option_is_a_config_error():

@@ -177,6 +177,10 @@ class DemoRecorder:
         self.track = tracking.make_tracker(self.env)
         self._track_all = jax.jit(jax.vmap(self.track, in_axes=(None, None, 0)))
         self._open_loop_all = jax.jit(jax.vmap(tracking.make_open_loop(self.env)))
+        # jitted: run op by op, a reset of the mjx model compiles thousands of tiny programs (two minutes)
+        self._resets = jax.jit(jax.vmap(lambda key: tracking.initial_state(self.env, key)))
+        self._resets_at = jax.jit(jax.vmap(lambda key, q0, qd0: tracking.initial_state(self.env, key, q0, qd0),
+                                           in_axes=(0, None, None)))
         self.model = tracking.load_model(env)
         self.mpc_options = mpc_options or mpc.MPCOptions()
         if tracker == "mpc":
@@ -195,8 +199,8 @@ class DemoRecorder:
     def initial_states(self, ref: retarget.Reference | None = None):
         """Batched start states: seeded resets, or the reference's first state plus the same reset noise."""
         if self.start == "reference" and ref is not None:
-            return jax.vmap(lambda k: tracking.initial_state(self.env, k, ref.qpos[0], ref.qvel[0]))(self.keys)
-        return jax.vmap(lambda k: tracking.initial_state(self.env, k))(self.keys)
+            return self._resets_at(self.keys, jnp.asarray(ref.qpos[0], float), jnp.asarray(ref.qvel[0], float))
+        return self._resets(self.keys)
 
     def record(self, ref: retarget.Reference, gains: tracking.Gains,
                lookahead: retarget.Reference | None = None) -> tracking.Rollout:

@@ -4,7 +4,9 @@ The config's ``[experiment]`` table names its ``kind``, a module of :mod:`cheeta
 repository's ``experiments/``) with the contract stated there: ``load(raw, quick)`` and ``run(cfg, run_dir)``.
 Every run gets a fresh ``results/<name>/<run-id>/`` (``<name>-quick`` for ``--quick``) holding the resolved
 config and provenance (versions, git revision); an earlier run is never overwritten. ``--resume RUN_DIR``
-continues an interrupted run in place, keeping its finished cells, provided the config is unchanged.
+continues an interrupted run in place, keeping its finished cells, provided the config is unchanged; with
+``--report-only`` it rewrites the report from what has finished so far and runs nothing (experiment kinds with
+a ``report`` function: the warm-start study).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", type=Path, help="experiment config, e.g. configs/compare.toml")
     parser.add_argument("--quick", action="store_true", help="tiny sizes and time limits (seconds, for tests)")
     parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue an interrupted run in place")
+    parser.add_argument("--report-only", action="store_true",
+                        help="with --resume: rewrite RUN_DIR's report from what has finished, run nothing")
     parser.add_argument("--results", type=Path, default=Path("results"), help="results root (default results/)")
 
 
@@ -34,6 +38,9 @@ def main(args: argparse.Namespace) -> int:
     module = load_experiment(kind)
     cfg = module.load(raw, quick=args.quick)
     resolved = {"source": str(args.config), "quick": args.quick, "config": config_to_dict(cfg)}
+    if args.report_only and not (args.resume and hasattr(module, "report")):
+        raise ConfigError("--report-only needs --resume RUN_DIR and an experiment kind with a separate report "
+                          f"(kind '{kind}' has {'one' if hasattr(module, 'report') else 'none'})")
     if args.resume:
         run_dir = args.resume
         previous = run_dir / "config.json"
@@ -44,6 +51,10 @@ def main(args: argparse.Namespace) -> int:
     else:
         run_dir = new_run_dir(args.results, cfg.experiment.name + ("-quick" if args.quick else ""))
         write_json(run_dir / "config.json", resolved)
+    if args.report_only:
+        status = module.report(cfg, run_dir)
+        print(f"report: {run_dir / module.REPORT_FILE}")
+        return status
     write_json(run_dir / "provenance.json", provenance())
     print(f"run directory: {run_dir}", flush=True)
     try:

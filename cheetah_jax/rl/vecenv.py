@@ -16,10 +16,15 @@ plus the host transfer of observations and rewards.
 
 Seeding: ``BraxVecEnv(seed=s)`` or ``venv.seed(s)`` followed by ``reset()`` start the key chain at
 ``PRNGKey(s)``; the same seed and actions give the same trajectories.
+
+Every ``BraxVecEnv`` of one environment (name, backend, constructor arguments) shares one Brax env and one pair of
+jitted reset/step functions (:func:`vmapped_env`): tracing a Brax step takes seconds, and a training run's
+evaluation env, a resumed run and an evaluation of its policy would otherwise each trace it again.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium as gym
@@ -45,6 +50,7 @@ def make_brax_env(env_name: str = ENV_NAME, backend: str | None = None, **env_kw
                          f"halfcheetah_v5)") from None
 
 
+@jax.jit
 def _select_where(done: jax.Array, new: Any, old: Any) -> Any:
     """Leaf-wise ``where(done_i, new_i, old_i)`` over the leading (environment) axis of two pytrees."""
 
@@ -52,6 +58,14 @@ def _select_where(done: jax.Array, new: Any, old: Any) -> Any:
         return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
 
     return jax.tree.map(select, new, old)
+
+
+@functools.lru_cache(maxsize=None)
+def vmapped_env(env_name: str, backend: str | None, env_kwargs: tuple = ()) -> tuple[envs.Env, Any, Any]:
+    """The Brax env ``env_name`` and its jitted ``vmap(reset)``, ``vmap(step)``, one per environment per process
+    (``env_kwargs``: sorted ``(name, value)`` pairs); a batch size seen before reuses its compiled program."""
+    env = make_brax_env(env_name, backend, **dict(env_kwargs))
+    return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
 
 
 class BraxVecEnv(VecEnv):
@@ -70,17 +84,10 @@ class BraxVecEnv(VecEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        self.env = make_brax_env(env_name, backend, **(env_kwargs or {}))
+        self.env, self._reset, self._step = vmapped_env(env_name, backend, tuple(sorted((env_kwargs or {}).items())))
         self.max_episode_steps = max_episode_steps
         self.render_mode = None
         self.num_envs = num_envs  # get_attr in VecEnv.__init__ needs it
-
-        def reset(keys):
-            return jax.vmap(self.env.reset)(keys)
-
-        self._reset = jax.jit(reset)
-        self._select_where = jax.jit(_select_where)
-        self._step = jax.jit(jax.vmap(self.env.step))
         self._key = jax.random.PRNGKey(seed)
         # Shapes by tracing, not by running: brax's ``env.observation_size`` runs reset op by op (~10 s).
         observation_size = jax.eval_shape(self._reset, self._next_keys()).obs.shape[-1]
@@ -140,7 +147,7 @@ class BraxVecEnv(VecEnv):
             for i in np.flatnonzero(dones):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = True
-            self._state = self._select_where(jnp.asarray(dones), self._reset(self._next_keys()), self._state)
+            self._state = _select_where(jnp.asarray(dones), self._reset(self._next_keys()), self._state)
             obs = np.array(self._state.obs, dtype=np.float32)
             self.episode_steps[dones] = 0
         return obs, rewards, dones, infos
