@@ -8,7 +8,7 @@ settings: one trained policy (``--sweep-policy``) on ``halfcheetah_v5`` under ea
           step + policy, after the compiling first step), and raw ``jit(vmap(step))`` throughput at 16 envs with
           random actions (median of 3 blocks of 100 steps, the settings' blocks alternating so they share the load).
 transfer: every policy on the three simulators, ``--episodes`` parallel deterministic episodes of ``--steps``:
-          the committed policies ``results/warmstart/best_*.zip``, a uniform random policy, zero action, and the
+          the committed policies ``results/warmstart/first_study_stock/best_*.zip``, a uniform random policy, zero action, and the
           bound demonstration's recorded actions (episode i replays demo episode i open loop; as many episodes as
           the demo holds). Random and zero use the same action sequence in every simulator. The column
           ``v5 / MuJoCo`` is the ratio of mean returns; the target is 0.9-1.1 for every trained policy.
@@ -123,9 +123,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--policies", default="results/warmstart/best_*.zip")
+    parser.add_argument("--policies", default="results/warmstart/first_study_stock/best_*.zip")
     parser.add_argument("--demo", type=Path, default=Path("results/demos/bound/bound_v1.2/demo.npz"))
-    parser.add_argument("--sweep-policy", default="results/warmstart/best_ppo_scratch.zip")
+    parser.add_argument("--sweep-policy", default="results/warmstart/first_study_stock/best_ppo_scratch.zip")
     parser.add_argument("--sweep-steps", type=int, default=300)
     parser.add_argument("--out", type=Path, default=Path("results/envs"))
     args = parser.parse_args()

@@ -4,7 +4,7 @@ Runs the phases of ``evaluate_policy`` one after another in this process (import
 reset compile, first step = step compile, the remaining steps, the end-of-episode reset, MuJoCo's episodes, the
 GIF). Start it with an empty JAX cache (``HOME=$(mktemp -d)``) to see a fresh clone's compile times.
 
-    HOME=$(mktemp -d) python benchmarks/evaluate_timing.py results/warmstart/best_ppo_scratch.zip --episodes 2 \
+    HOME=$(mktemp -d) python benchmarks/evaluate_timing.py results/warmstart/first_study_stock/best_ppo_scratch.zip --episodes 2 \
         --steps 300 [--out results/evaluate/timing_fresh.md]
 """
 

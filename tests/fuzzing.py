@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "tiny.toml"
 PLAN = ROOT / "results" / "demos" / "plans" / "bound_v1.2" / "plan.json"
-POLICY = ROOT / "results" / "warmstart" / "best_ppo_scratch.zip"
+POLICY = ROOT / "results" / "warmstart" / "first_study_stock" / "best_ppo_scratch.zip"
 
 NUMERIC_KEYS = [
     "task.distance", "task.duration", "task.speed", "grid.phases", "grid.knots_per_phase",

@@ -310,5 +310,5 @@ def test_the_first_studys_warm_runs_read_as_clone():
 
     from cheetah_jax.experiments import load_experiment
 
-    runs = load_experiment("warmstart").load_runs(Path(__file__).resolve().parents[1] / "results/warmstart/runs")
+    runs = load_experiment("warmstart").load_runs(Path(__file__).resolve().parents[1] / "results/warmstart/first_study_stock/runs")
     assert {(r["dir"].name.split("_")[1], r["condition"]) for r in runs} == {("scratch", "scratch"), ("warm", "clone")}

@@ -84,7 +84,7 @@ def load_policy(path: str | Path) -> tuple[BaseAlgorithm, VecNormalize | None]:
     """Load an SB3 policy ``.zip`` (PPO or SAC, read from the file) and its ``.pkl`` statistics if present."""
     path = Path(path)
     if not path.is_file() or path.suffix != ".zip":
-        raise ConfigError(f"policy '{path}' is not an existing SB3 .zip file: pass e.g. results/warmstart/*.zip")
+        raise ConfigError(f"policy '{path}' is not an existing SB3 .zip file: pass e.g. results/warmstart/first_study_stock/best_ppo_scratch.zip")
     try:
         with zipfile.ZipFile(path) as archive:
             module = json.loads(archive.read("data"))["policy_class"]["__module__"]
