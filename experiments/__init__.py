@@ -17,6 +17,7 @@ from an installed package as from a checkout.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import pkgutil
 from types import ModuleType
@@ -33,3 +34,17 @@ def load_experiment(kind: str) -> ModuleType:
     if kind not in experiment_kinds():
         raise ConfigError(f"experiment.kind = '{kind}' is unknown: known kinds are {experiment_kinds()}")
     return importlib.import_module(f"{__name__}.{kind}")
+
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentSection:
+    """``[experiment]``, common to every kind (each kind's subclass names itself and adds its own keys)."""
+
+    kind: str = ""
+    name: str = ""  # results/<name>/<run-id>/
+    workers: int = 1  # cells run at once (timings are cleanest with 1)
+
+    def validate(self) -> None:
+        if self.workers < 1:
+            raise ConfigError(f"experiment.workers = {self.workers} must be >= 1")

@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
+from cheetah_jax import experiments
 from cheetah_jax.cells import solve_plan_cell
 from cheetah_jax.compare import hamming, relative_gap
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, plan_config_from_dict
@@ -32,17 +33,12 @@ REPORT_FILE = "summary.md"
 
 
 @dataclasses.dataclass(frozen=True)
-class ExperimentSection:
+class ExperimentSection(experiments.ExperimentSection):
     kind: str = "compare_solvers"
-    name: str = "compare"  # results/<name>/<run-id>/
+    name: str = "compare"
     executor: Literal["local", "ray"] = "local"
-    workers: int = 1  # cells run at once (timings are cleanest with 1)
     ray_address: str = ""  # "" starts a local Ray instance
     figures: bool = True  # plan figures and GIFs per cell
-
-    def validate(self) -> None:
-        if self.workers < 1:
-            raise ConfigError(f"experiment.workers = {self.workers} must be >= 1")
 
 
 @dataclasses.dataclass(frozen=True)

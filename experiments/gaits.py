@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cheetah_jax import experiments
 from cheetah_jax.cells import solve_plan_cell
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, plan_config_from_dict
 from cheetah_jax.io import atomic_write_text, write_json
@@ -32,15 +33,10 @@ REPORT_FILE = "README.md"
 
 
 @dataclasses.dataclass(frozen=True)
-class ExperimentSection:
+class ExperimentSection(experiments.ExperimentSection):  # workers: speeds planned at once
     kind: str = "gaits"
-    name: str = "gaits"  # results/<name>/<run-id>/
-    workers: int = 1  # speeds planned at once (timings are cleanest with 1)
+    name: str = "gaits"
     figures: bool = True  # plan figure and GIF per speed
-
-    def validate(self) -> None:
-        if self.workers < 1:
-            raise ConfigError(f"experiment.workers = {self.workers} must be >= 1")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cheetah_jax import experiments
 from cheetah_jax.config import ConfigError, load_section
 from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
 from cheetah_jax.rl import bc
@@ -56,14 +57,9 @@ log = logging.getLogger("cheetah_jax.warmstart")
 
 
 @dataclasses.dataclass(frozen=True)
-class ExperimentSection:
+class ExperimentSection(experiments.ExperimentSection):  # workers: training runs at once (one core each)
     kind: str = "warmstart"
-    name: str = "warmstart"  # results/<name>/<run-id>/
-    workers: int = 1  # training runs at once (each uses one core: torch_threads = 1 and the vmapped Brax env)
-
-    def validate(self) -> None:
-        if self.workers < 1:
-            raise ConfigError(f"experiment.workers = {self.workers} must be >= 1")
+    name: str = "warmstart"
 
 
 @dataclasses.dataclass(frozen=True)
