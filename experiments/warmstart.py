@@ -19,8 +19,8 @@ from its checkpoint, a finished one is skipped). :func:`report` then reads the f
   (seeds resampled), ``curves_<algo>.png`` and ``curves.csv``. A warm curve is drawn at ``t + D``: the
   demonstrations' own recorded env steps ``D`` are added to its x axis (the steps the MPC tracker simulated in
   its rollouts to record them are reported beside it);
-* ``R*``, the scratch condition's final return (mean over scratch seeds of the last evaluation), and the steps at
-  which a curve *holds* a threshold: the first evaluation that it and the next one both reach;
+* ``R*``, the scratch condition's final return (mean over scratch seeds of the final evaluation in the run's
+  env), and the steps at which a curve *holds* a threshold: the first evaluation that it and the next one reach;
 * final returns with bootstrap intervals, and every run's last policy evaluated again in its Brax env and in
   Gymnasium MuJoCo ``HalfCheetah-v5``; the best run of each condition copied to ``best_<algo>_<condition>.zip/.pkl``;
 * the goal for every warm condition: its (shifted) mean curve holds ``R*`` within a fifth of the scratch budget and
@@ -270,7 +270,9 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
         log.warning("%s: no finished scratch runs yet, no report", algo)
         return None
     scratch_steps, scratch_returns = curve(by_condition["scratch"])
-    target = float(scratch_returns[:, -1].mean())
+    # R*: the scratch runs' final evaluation (10 episodes; a curve's last point averages 4 and can catch a bad start)
+    target = float(np.mean([evaluate_final(r, spec.episodes, spec.seed)["brax"]["mean_return"]
+                            for r in by_condition["scratch"]]))
     demo_files = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
     demo = demo_cost(demo_files) if demo_files else None
     out = {"env": runs[0]["env"], "scratch_final_return": target, "budget": int(scratch_steps[-1]),
@@ -291,18 +293,18 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
                      final["mujoco"]["mean_return"])
             per_run.append({
                 "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
-                "final_eval_return": evaluations[-1]["mean_return"],
+                "final_return": final["brax"]["mean_return"], "last_curve_return": evaluations[-1]["mean_return"],
                 "steps_to_scratch_final": steps_to_hold(run_steps, [e["mean_return"] for e in evaluations], target),
                 "wall_s": r["progress"]["wall_s"],
                 "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
                 **{f"{sim}_{k}": final[sim][k] for sim in SIMULATORS
                    for k in ("mean_return", "std_return", "mean_forward_speed")},
             })
-        best = max(per_run, key=lambda p: p["final_eval_return"])
+        best = max(per_run, key=lambda p: p["final_return"])
         for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
             atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}",
                                (results / "runs" / best["run"] / source).read_bytes())
-        finals = [p["final_eval_return"] for p in per_run]
+        finals = [p["final_return"] for p in per_run]
         out["conditions"][condition] = {
             "runs": per_run, "best_run": best["run"], "seeds": len(per_run), "demo_env_steps_offset": offset,
             "curve": [{"env_steps": int(x), "timesteps": int(s), "mean_return": float(m), "ci95": [float(a), float(b)]}
@@ -386,8 +388,9 @@ def readme(summary: dict, notes: str) -> str:
         s, env = summary[algo], summary[algo]["env"]
         demo = s["demonstrations"]
         lines += [f"## {algo.upper()} in `{env}`", "", f"![curves](curves_{algo}.png)", "",
-                  f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean of the scratch seeds' last "
-                  f"evaluation at {s['budget']} steps)."]
+                  f"Scratch final return R* = {s['scratch_final_return']:.0f} (mean over the scratch seeds of the final "
+                  f"evaluation in `{env}` at {s['budget']} steps). Final returns below are those final evaluations; "
+                  f"the curves' last points (4 episodes) are in the column 'last curve point'."]
         if demo:
             lines += [f"Demonstrations: {', '.join(f'`{f}`' for f in demo['files'])}, mean episode return "
                       f"{demo['mean_episode_return']:.0f}, {demo['env_steps']} recorded env steps (added to the warm "
@@ -395,7 +398,7 @@ def readme(summary: dict, notes: str) -> str:
                       f"in its planning rollouts."]
         lines.append("")
         lines += [line for condition, g in s["goal"].items() for line in (goal_line(condition, g), "")]
-        lines += [f"| run | env steps | wall s | final eval return | steps to R* | `{env}` return (speed m/s) | "
+        lines += [f"| run | env steps | wall s | last curve point | steps to R* | `{env}` final return (speed m/s) | "
                   "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|"]
         for condition, c in s["conditions"].items():
@@ -404,16 +407,15 @@ def readme(summary: dict, notes: str) -> str:
                 bc_text = (f"{ws['held_out_action_mse_before']:.4f} -> {ws['held_out_action_mse_after']:.4f}"
                            if ws else "-")
                 lines.append(
-                    f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {r['final_eval_return']:.0f} | "
+                    f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {r['last_curve_return']:.0f} | "
                     f"{_fmt(r['steps_to_scratch_final'])} | {r['brax_mean_return']:.0f} ± {r['brax_std_return']:.0f} "
                     f"({r['brax_mean_forward_speed']:.2f}) | {r['mujoco_mean_return']:.0f} ± "
                     f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | {bc_text} |")
-        lines += ["", f"| condition | seeds | final return: mean [95 % CI] | mean curve holds R* from | `{env}` final: "
-                  "mean [95 % CI] | MuJoCo final: mean [95 % CI] | best run |", "|---|---:|---:|---:|---:|---:|---|"]
+        lines += ["", f"| condition | seeds | `{env}` final return: mean [95 % CI] | mean curve holds R* from | "
+                  "MuJoCo final: mean [95 % CI] | best run |", "|---|---:|---:|---:|---:|---|"]
         for condition, c in s["conditions"].items():
             lines.append(f"| {condition} | {c['seeds']} | {c['final_return_mean']:.0f} {_ci(c['final_return_ci95'])} | "
-                         f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['brax_final_return_mean']:.0f} "
-                         f"{_ci(c['brax_final_return_ci95'])} | {c['mujoco_final_return_mean']:.0f} "
+                         f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['mujoco_final_return_mean']:.0f} "
                          f"{_ci(c['mujoco_final_return_ci95'])} | `{c['best_run']}` -> "
                          f"`best_{algo}_{condition}.zip/.pkl` |")
         lines += ["", "Env steps (demonstrations included) from which the mean curve holds a fraction of R*:", "",
