@@ -43,8 +43,8 @@ from cheetah_jax.config import ConfigError, load_section
 from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, write_json
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
-from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condition, TrainConfig, load_train_config,
-                                   train)
+from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condition, TrainConfig, demo_meta,
+                                   load_train_config, train)
 from cheetah_jax.runner import Cell, cell_path, run_cells
 
 REPORT_FILE = "README.md"
@@ -204,17 +204,16 @@ def bootstrap_mean_interval(values: np.ndarray, seed: int, level: float = 0.95) 
 
 def demo_cost(paths: list[str]) -> dict:
     """The demonstrations' recorded env steps, and the env steps their tracker simulated in its own rollouts."""
-    demos = bc.load_demos(paths)
-    rollouts = 0
+    steps, rollouts, returns = 0, 0, []
     for path in paths:
-        meta_file = Path(path).with_name("demo.json")
-        tracker = json.loads(meta_file.read_text()).get("tracker", {}) if meta_file.is_file() else {}
+        demos = bc.load_demos([path])
+        steps += len(demos.obs)
+        returns += [float(demos.rewards[start:stop].sum()) for start, stop in bc.segments(demos.ends)]
+        tracker = demo_meta(path).get("tracker", {})
         if tracker.get("kind") == "mpc":
             mpc = tracker["mpc"]
-            per_step = mpc["samples"] * mpc["horizon"] * mpc["iterations"] / mpc["replan"]
-            rollouts += int(per_step * len(bc.load_demos([path]).obs))
-    returns = [float(demos.rewards[start:stop].sum()) for start, stop in bc.segments(demos.ends)]
-    return {"files": paths, "env_steps": int(len(demos.obs)), "tracker_rollout_env_steps": rollouts,
+            rollouts += int(mpc["samples"] * mpc["horizon"] * mpc["iterations"] / mpc["replan"] * len(demos.obs))
+    return {"files": paths, "env_steps": steps, "tracker_rollout_env_steps": rollouts,
             "mean_episode_return": float(np.mean(returns))}
 
 

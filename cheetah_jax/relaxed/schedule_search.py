@@ -62,9 +62,10 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
     for c, g in zip(relaxed, gradient):
         rounded = (c >= 0.5).astype(float)
         for shift in range(1, len(rounded)) if shifts else ():
-            key = canonical(np.roll(rounded, shift, axis=0))
+            shifted = np.roll(rounded, shift, axis=0)
+            key = canonical(shifted)
             if key not in exclude and key not in scored:
-                scored[key] = (-1e300, np.roll(rounded, shift, axis=0))
+                scored[key] = (-1e300, shifted)
         for k in range(min(flips, n_bits) + 1):
             for bits in itertools.combinations(range(n_bits), k):
                 schedule = rounded.copy().ravel()

@@ -189,10 +189,15 @@ def demo_paths(cfg: WarmStartConfig, env_name: str) -> list[str]:
     return paths
 
 
-def demo_env(path: str | Path) -> str | None:
-    """The env a demonstration file was recorded in, from its ``demo.json`` (None without one)."""
+def demo_meta(path: str | Path) -> dict:
+    """The ``demo.json`` beside a demonstration file (how it was recorded), or {} without one."""
     meta = Path(path).with_name("demo.json")
-    return json.loads(meta.read_text()).get("env", {}).get("name") if meta.is_file() else None
+    return json.loads(meta.read_text()) if meta.is_file() else {}
+
+
+def demo_env(path: str | Path) -> str | None:
+    """The env a demonstration file was recorded in (None if its ``demo.json`` is missing)."""
+    return demo_meta(path).get("env", {}).get("name")
 
 
 # ------------------------------------------------------------------------------------------------ model
