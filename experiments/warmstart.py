@@ -268,10 +268,10 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
     if "scratch" not in by_condition:
         log.warning("%s: no finished scratch runs yet, no report", algo)
         return None
-    scratch_steps, scratch_returns = curve(by_condition["scratch"])
+    scratch_steps = curve(by_condition["scratch"])[0]
+    final_evals = {r["dir"].name: evaluate_final(r, spec.episodes, spec.seed) for r in runs}
     # R*: the scratch runs' final evaluation (10 episodes; a curve's last point averages 4 and can catch a bad start)
-    target = float(np.mean([evaluate_final(r, spec.episodes, spec.seed)["brax"]["mean_return"]
-                            for r in by_condition["scratch"]]))
+    target = float(np.mean([final_evals[r["dir"].name]["brax"]["mean_return"] for r in by_condition["scratch"]]))
     demo_files = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
     demo = demo_cost(demo_files) if demo_files else None
     out = {"env": runs[0]["env"], "scratch_final_return": target, "budget": int(scratch_steps[-1]),
@@ -287,7 +287,7 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
         for r in condition_runs:
             evaluations = r["progress"]["evaluations"]
             run_steps = np.array([e["timesteps"] for e in evaluations]) + offset
-            final = evaluate_final(r, spec.episodes, spec.seed)
+            final = final_evals[r["dir"].name]
             log.info("%s: %s %.1f, mujoco %.1f", r["dir"].name, r["env"], final["brax"]["mean_return"],
                      final["mujoco"]["mean_return"])
             per_run.append({

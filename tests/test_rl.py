@@ -305,6 +305,55 @@ def test_bootstrap_intervals_hold_the_mean_and_shrink_to_it_without_spread():
     assert np.array_equal(study.bootstrap_mean_interval(values, seed=0)[0], low)  # seeded: the same interval
 
 
+def _finished_run(runs: Path, condition: str, seed: int, curve: list[float], final: float) -> None:
+    """A finished PPO run of the study as the report reads it: progress.json, its cached final evaluation and
+    placeholder policy files (the report copies the best run's; it evaluates nothing when the cache matches)."""
+    run_dir = runs / f"ppo_{condition}_s{seed}"
+    run_dir.mkdir(parents=True)
+    budget = 10 * (len(curve) - 1)
+    warm = {} if condition == "scratch" else {"demos": [], "held_out_action_mse_before": 0.5,
+                                              "held_out_action_mse_after": 0.2}
+    progress = {"config": {"run": {"algo": "ppo", "seed": seed, "env": "halfcheetah_v5", "total_timesteps": budget}},
+                "condition": condition, "timesteps": budget, "wall_s": 1.0,
+                "evaluations": [{"timesteps": 10 * i, "mean_return": r} for i, r in enumerate(curve)],
+                **({"warm_start": warm} if warm else {})}
+    (run_dir / "progress.json").write_text(json.dumps(progress))
+    evaluation = {"mean_return": final, "std_return": 1.0, "mean_forward_speed": final / 1000}
+    key = {"timesteps": budget, "episodes": 10, "seed": 2024, "env": "halfcheetah_v5"}
+    (run_dir / "final_eval.json").write_text(json.dumps({"key": key, "results": {"brax": evaluation,
+                                                                                 "mujoco": evaluation}}))
+    (run_dir / "policy.zip").write_bytes(f"{condition} {seed}".encode())
+    (run_dir / "policy.pkl").write_bytes(b"stats")
+
+
+def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_path):
+    from cheetah_jax.experiments import load_experiment
+
+    study = load_experiment("warmstart")
+    runs = tmp_path / "runs"
+    ramp = [10.0 * i for i in range(11)]  # 0 .. 100 over 100 env steps: scratch
+    for seed, final in ((0, 98.0), (1, 102.0)):  # R* = 100
+        _finished_run(runs, "scratch", seed, ramp, final)
+        _finished_run(runs, "clone", seed, [0.0, 60.0, 100.0, *[110.0] * 8], final + 20)  # holds R* from 20
+        _finished_run(runs, "dapg", seed, [0.0, 100.0, 90.0, 100.0, *[100.0] * 7], final - 30)  # from 30, lower
+    _finished_run(runs, "scratch", 2, ramp, 0.0)
+    progress = json.loads((runs / "ppo_scratch_s2" / "progress.json").read_text())
+    (runs / "ppo_scratch_s2" / "progress.json").write_text(json.dumps({**progress, "timesteps": 50}))
+    study.write_report(tmp_path, study.ReportSpec())
+    summary = json.loads((tmp_path / "summary.json").read_text())["ppo"]
+    assert summary["scratch_final_return"] == 100.0 and summary["budget"] == 100  # the unfinished seed 2 is out
+    clone, dapg = summary["goal"]["clone"], summary["goal"]["dapg"]
+    assert clone["met"] and clone["warm_steps_to_scratch_final"] == 20 and clone["final_return_difference"] == 20
+    assert not dapg["met"] and dapg["warm_steps_to_scratch_final"] == 30 and dapg["final_return_difference"] == -30
+    assert summary["conditions"]["clone"]["best_run"] == "ppo_clone_s1"
+    assert (tmp_path / "best_ppo_clone.zip").read_bytes() == b"clone 1"
+    rows = (tmp_path / "curves.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 11 and rows[1].startswith("ppo,")
+    text = (tmp_path / "README.md").read_text()
+    assert "`ppo_scratch_s2` 50" in text and "Goal for `clone`" in text and "**met**" in text and "**missed**" in text
+    assert (tmp_path / "curves_ppo.png").stat().st_size > 10_000
+
+
 def test_the_first_studys_warm_runs_read_as_clone():
     from pathlib import Path
 

@@ -191,19 +191,13 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
         if time.time() > deadline:
             results.append(None)
             continue
-        part = slice(first, first + chunk)
-        n, pad = len(schedules[part]), lambda a: np.concatenate([a, np.repeat(a[-1:], chunk - len(a), axis=0)])
-        result = solve_schedules(fcp, _pad_list(tasks[part], chunk), pad(schedules[part]), compiled, options,
-                                 pad(x0[part]))
-        results.append(_first(result, n))
+        # The last batch is filled up with copies of the last schedule: one compiled size for every batch.
+        rows = np.minimum(np.arange(first, first + chunk), len(schedules) - 1)
+        result = solve_schedules(fcp, [tasks[i] for i in rows], schedules[rows], compiled, options, x0[rows])
+        results.append(_first(result, min(chunk, len(schedules) - first)))
         if progress is not None:
             progress(min(first + chunk, len(schedules)), len(schedules))
     return ChunkedSolve(chunk, results, compile_time, time.perf_counter() - started)
-
-
-def _pad_list(items: list, size: int) -> list:
-    """``items`` padded to ``size`` with copies of its last entry."""
-    return items + [items[-1]] * (size - len(items))
 
 
 def _first(result: FixedContactResult, n: int) -> FixedContactResult:
