@@ -293,6 +293,9 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
             per_run.append({
                 "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
                 "final_return": final["brax"]["mean_return"], "last_curve_return": evaluations[-1]["mean_return"],
+                "start_return": evaluations[0]["mean_return"] if evaluations[0]["timesteps"] == 0 else None,
+                "lowest_return_in_first_fifth": min(e["mean_return"] for e in evaluations
+                                                    if e["timesteps"] <= out["budget"] / 5),
                 "steps_to_scratch_final": steps_to_hold(run_steps, [e["mean_return"] for e in evaluations], target),
                 "wall_s": r["progress"]["wall_s"],
                 "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
@@ -308,6 +311,9 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
             "runs": per_run, "best_run": best["run"], "seeds": len(per_run), "demo_env_steps_offset": offset,
             "curve": [{"env_steps": int(x), "timesteps": int(s), "mean_return": float(m), "ci95": [float(a), float(b)]}
                       for x, s, m, a, b in zip(steps + offset, steps, mean, low, high)],
+            "start_return_mean": (None if any(p["start_return"] is None for p in per_run)
+                                  else float(np.mean([p["start_return"] for p in per_run]))),
+            "lowest_return_in_first_fifth_mean": float(np.mean([p["lowest_return_in_first_fifth"] for p in per_run])),
             "final_return_mean": float(np.mean(finals)), "final_return_std": float(np.std(finals)),
             "final_return_ci95": interval(finals, spec.bootstrap_seed),
             "mean_curve_steps_to_scratch_final": steps_to_hold(steps + offset, mean, target),
@@ -365,7 +371,11 @@ def goal_line(condition: str, g: dict) -> str:
 
 
 def _fmt(value, spec=".0f") -> str:
-    return "-" if value is None else format(value, spec)
+    """``value`` formatted, "-" for None, and without the sign of a negative number that rounds to zero."""
+    if value is None:
+        return "-"
+    text = format(value, spec)
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text
 
 
 def _ci(values) -> str:
@@ -397,23 +407,31 @@ def readme(summary: dict, notes: str) -> str:
                       f"in its planning rollouts."]
         lines.append("")
         lines += [line for condition, g in s["goal"].items() for line in (goal_line(condition, g), "")]
-        lines += [f"| run | env steps | wall s | last curve point | steps to R* | `{env}` final return (speed m/s) | "
-                  "MuJoCo HalfCheetah-v5 return (speed m/s) | BC held-out action MSE before -> after |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += [f"Per run: the return at step 0 (for a warm run, its clone before any RL), the lowest one in the "
+                  f"first {s['budget'] / 5:.0f} steps (a fifth of the budget, the goal's window), the last curve "
+                  "point and the final evaluations.", "",
+                  f"| run | env steps | wall s | at step 0 | lowest in first fifth | last curve point | steps to R* | "
+                  f"`{env}` final return (speed m/s) | MuJoCo HalfCheetah-v5 return (speed m/s) | "
+                  "BC held-out action MSE before -> after |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for condition, c in s["conditions"].items():
             for r in c["runs"]:
                 ws = r["warm_start"]
                 bc_text = (f"{ws['held_out_action_mse_before']:.4f} -> {ws['held_out_action_mse_after']:.4f}"
                            if ws else "-")
                 lines.append(
-                    f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {r['last_curve_return']:.0f} | "
+                    f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {_fmt(r['start_return'])} | "
+                    f"{_fmt(r['lowest_return_in_first_fifth'])} | {r['last_curve_return']:.0f} | "
                     f"{_fmt(r['steps_to_scratch_final'])} | {r['brax_mean_return']:.0f} ± {r['brax_std_return']:.0f} "
                     f"({r['brax_mean_forward_speed']:.2f}) | {r['mujoco_mean_return']:.0f} ± "
                     f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | {bc_text} |")
-        lines += ["", f"| condition | seeds | `{env}` final return: mean [95 % CI] | mean curve holds R* from | "
-                  "MuJoCo final: mean [95 % CI] | best run |", "|---|---:|---:|---:|---:|---|"]
+        lines += ["", f"| condition | seeds | at step 0: mean | lowest in first fifth: mean | `{env}` final return: "
+                  "mean [95 % CI] | mean curve holds R* from | MuJoCo final: mean [95 % CI] | best run |",
+                  "|---|---:|---:|---:|---:|---:|---:|---|"]
         for condition, c in s["conditions"].items():
-            lines.append(f"| {condition} | {c['seeds']} | {c['final_return_mean']:.0f} {_ci(c['final_return_ci95'])} | "
+            lines.append(f"| {condition} | {c['seeds']} | {_fmt(c['start_return_mean'])} | "
+                         f"{_fmt(c['lowest_return_in_first_fifth_mean'])} | "
+                         f"{c['final_return_mean']:.0f} {_ci(c['final_return_ci95'])} | "
                          f"{_fmt(c['mean_curve_steps_to_scratch_final'])} | {c['mujoco_final_return_mean']:.0f} "
                          f"{_ci(c['mujoco_final_return_ci95'])} | `{c['best_run']}` -> "
                          f"`best_{algo}_{condition}.zip/.pkl` |")

@@ -335,7 +335,7 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     for seed, final in ((0, 98.0), (1, 102.0)):  # R* = 100
         _finished_run(runs, "scratch", seed, ramp, final)
         _finished_run(runs, "clone", seed, [0.0, 60.0, 100.0, *[110.0] * 8], final + 20)  # holds R* from 20
-        _finished_run(runs, "dapg", seed, [0.0, 100.0, 90.0, 100.0, *[100.0] * 7], final - 30)  # from 30, lower
+        _finished_run(runs, "dapg", seed, [50.0, 20.0, 90.0, *[100.0] * 8], final - 30)  # dips; from 30, lower
     _finished_run(runs, "scratch", 2, ramp, 0.0)
     progress = json.loads((runs / "ppo_scratch_s2" / "progress.json").read_text())
     (runs / "ppo_scratch_s2" / "progress.json").write_text(json.dumps({**progress, "timesteps": 50}))
@@ -346,6 +346,9 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     assert clone["met"] and clone["warm_steps_to_scratch_final"] == 20 and clone["final_return_difference"] == 20
     assert not dapg["met"] and dapg["warm_steps_to_scratch_final"] == 30 and dapg["final_return_difference"] == -30
     assert summary["conditions"]["clone"]["best_run"] == "ppo_clone_s1"
+    dapg_runs = summary["conditions"]["dapg"]["runs"]
+    assert [(r["start_return"], r["lowest_return_in_first_fifth"]) for r in dapg_runs] == [(50.0, 20.0)] * 2
+    assert summary["conditions"]["dapg"]["start_return_mean"] == 50.0
     assert (tmp_path / "best_ppo_clone.zip").read_bytes() == b"clone 1"
     rows = (tmp_path / "curves.csv").read_text().splitlines()
     assert len(rows) == 1 + 3 * 11 and rows[1].startswith("ppo,")
