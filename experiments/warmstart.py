@@ -236,7 +236,7 @@ def plot(algo: str, env: str, curves: dict, target: float, demo: dict | None, ou
     ax.set_title(f"{algo.upper()} in {env}: warm starts vs scratch (mean over seeds, 95 % bootstrap interval)")
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)  # the curves rise from the lower left
     fig.tight_layout()
     save_figure(fig, out)
 
