@@ -294,8 +294,8 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
                 "run": r["dir"].name, "seed": r["seed"], "timesteps": evaluations[-1]["timesteps"],
                 "final_return": final["brax"]["mean_return"], "last_curve_return": evaluations[-1]["mean_return"],
                 "start_return": evaluations[0]["mean_return"] if evaluations[0]["timesteps"] == 0 else None,
-                "lowest_return_in_first_fifth": min(e["mean_return"] for e in evaluations
-                                                    if e["timesteps"] <= out["budget"] / 5),
+                "lowest_return_in_first_fifth": min(e["mean_return"] for x, e in zip(run_steps, evaluations)
+                                                    if x <= out["budget"] / 5),
                 "steps_to_scratch_final": steps_to_hold(run_steps, [e["mean_return"] for e in evaluations], target),
                 "wall_s": r["progress"]["wall_s"],
                 "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
