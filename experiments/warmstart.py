@@ -12,8 +12,10 @@ against the plain clone and against scratch. Runs saved before the conditions (c
 :func:`run` trains every ``[[studies]]`` entry (a training config) for each of its conditions and seeds, seed by
 seed (so an unfinished study has whole seeds), ``experiment.workers`` runs at a time, each one cell of
 :mod:`cheetah_jax.runner` training into ``RUN_DIR/runs/<run>/`` (:func:`cheetah_jax.rl.train.train`: a run resumes
-from its checkpoint, a finished one is skipped). :func:`report` then reads the finished runs'
-``progress.json`` and writes, per algorithm:
+from its checkpoint, a finished one is skipped) and evaluating it finally when it finishes (``final_eval.json``).
+Checkpoints are not kept in git: a run whose checkpoint is not here (:func:`stale`: it stopped unfinished, or
+finished without its final evaluation) runs again from step 0. :func:`report` then reads the finished runs'
+``progress.json`` and ``final_eval.json`` and writes, per algorithm:
 
 * learning curves: the mean over seeds of the deterministic evaluation return with its 95 % bootstrap interval
   (seeds resampled), ``curves_<algo>.png`` and ``curves.csv``. A warm curve is drawn at ``t + D``: the
@@ -44,10 +46,11 @@ from cheetah_jax.io import atomic_write_bytes, atomic_write_text, provenance, wr
 from cheetah_jax.rl import bc
 from cheetah_jax.rl.evaluate import SIMULATORS, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condition, TrainConfig, demo_meta,
-                                   load_train_config, train)
+                                   has_checkpoint, load_train_config, train)
 from cheetah_jax.runner import Cell, cell_path, run_cells
 
 REPORT_FILE = "README.md"
+FINAL_EVAL_FILE = "final_eval.json"  # a run's final evaluation, written when it finishes
 CONDITIONS = ("scratch", "clone", "dapg", "rlpd")
 LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
@@ -136,18 +139,40 @@ def finished(progress: dict) -> bool:
 
 
 def train_cell(run_dir: Path, cell: Cell) -> dict:
-    """Worker side: train (or resume) one run of the study."""
-    progress = train(load_train_config(cell.payload["config"], cell.payload["overrides"]))
+    """Worker side: train (or resume) one run of the study, then its final evaluation (``final_eval.json``, kept in
+    git, so the report needs none of the checkpoints, which are not)."""
+    train_cfg = load_train_config(cell.payload["config"], cell.payload["overrides"])
+    progress = train(train_cfg)
+    evaluate_final(train_cfg.run_dir, progress, **cell.payload["final_eval"])
     return {"status": "finished", "evaluations": len(progress["evaluations"])}
+
+
+def stale(run_dir: Path) -> str | None:
+    """Why the run in ``run_dir`` must start again from step 0 (None if it need not): its progress lacks the
+    checkpoint that would continue it, or, finished, the final evaluation or checkpoint the report reads."""
+    if not (run_dir / PROGRESS_FILE).is_file() or has_checkpoint(run_dir):
+        return None
+    progress = json.loads((run_dir / PROGRESS_FILE).read_text())
+    if not finished(progress):
+        return f"stopped at step {progress.get('timesteps', 0)} and its checkpoint is not here"
+    if not (run_dir / FINAL_EVAL_FILE).is_file():
+        return "finished, but neither its final evaluation nor its checkpoint is here"
+    return None
 
 
 def run(cfg: WarmstartConfig, run_dir: Path) -> int:
     cells = []
+    final_eval = {"episodes": cfg.report.episodes, "seed": cfg.report.seed}
     for (config, overrides), train_cfg in zip(planned_runs(cfg, run_dir), train_configs(cfg, run_dir)):
         progress_file = train_cfg.run_dir / PROGRESS_FILE
+        reason = stale(train_cfg.run_dir)
+        if reason is not None:  # checkpoints are not in git: a run from another checkout may have lost its own
+            log.warning("%s %s: it runs again from step 0", train_cfg.run_dir.name, reason)
+            progress_file.unlink()
         if not (progress_file.is_file() and finished(json.loads(progress_file.read_text()))):
             cell_path(run_dir, train_cfg.run_dir.name).unlink(missing_ok=True)  # unfinished or failed: (re)run it
-        cells.append(Cell(train_cfg.run_dir.name, {"config": config, "overrides": overrides}))
+        cells.append(Cell(train_cfg.run_dir.name, {"config": config, "overrides": overrides,
+                                                   "final_eval": final_eval}))
     results = run_cells(train_cell, cells, run_dir, workers=cfg.experiment.workers)
     failed = {key: r["error"] for key, r in results.items() if r["status"] == "error"}
     for key, error in failed.items():
@@ -241,17 +266,20 @@ def plot(algo: str, env: str, curves: dict, target: float, demo: dict | None, ou
     save_figure(fig, out)
 
 
-def evaluate_final(run: dict, episodes: int, seed: int) -> dict:
+def evaluate_final(run_dir: Path, progress: dict, episodes: int, seed: int) -> dict:
     """The run's last checkpoint evaluated in its Brax env and in MuJoCo, cached in ``final_eval.json``."""
-    run_dir = run["dir"]
-    key = {"timesteps": run["progress"]["timesteps"], "episodes": episodes, "seed": seed, "env": run["env"]}
-    cache = run_dir / "final_eval.json"
+    env = progress["config"]["run"].get("env", "halfcheetah")
+    key = {"timesteps": progress["timesteps"], "episodes": episodes, "seed": seed, "env": env}
+    cache = run_dir / FINAL_EVAL_FILE
     cached = json.loads(cache.read_text()) if cache.is_file() else None
     if cached is not None and cached["key"] == key:
         return cached["results"]
+    if not has_checkpoint(run_dir):
+        raise ConfigError(f"{run_dir}: its {FINAL_EVAL_FILE} is for {cached['key'] if cached else 'nothing'}, the "
+                          f"report needs {key}, and the checkpoint to evaluate is not here: rerun the study with "
+                          f"the report's episodes and seed, or delete {run_dir / PROGRESS_FILE} to retrain the run")
     model, stats = load_policy(run_dir / POLICY_FILE)
-    results = {sim: run_episodes(model, make_env(sim, episodes, env_name=run["env"]), stats, seed)
-               for sim in SIMULATORS}
+    results = {sim: run_episodes(model, make_env(sim, episodes, env_name=env), stats, seed) for sim in SIMULATORS}
     write_json(cache, {"key": key, "results": results})
     return results
 
@@ -269,7 +297,7 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
         log.warning("%s: no finished scratch runs yet, no report", algo)
         return None
     scratch_steps = curve(by_condition["scratch"])[0]
-    final_evals = {r["dir"].name: evaluate_final(r, spec.episodes, spec.seed) for r in runs}
+    final_evals = {r["dir"].name: evaluate_final(r["dir"], r["progress"], spec.episodes, spec.seed) for r in runs}
     # R*: the scratch runs' final evaluation (10 episodes; a curve's last point averages 4 and can catch a bad start)
     target = float(np.mean([final_evals[r["dir"].name]["brax"]["mean_return"] for r in by_condition["scratch"]]))
     demo_files = sorted({p for r in runs for p in r["progress"].get("warm_start", {}).get("demos", [])})
@@ -303,9 +331,13 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
                    for k in ("mean_return", "std_return", "mean_forward_speed")},
             })
         best = max(per_run, key=lambda p: p["final_return"])
-        for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
-            atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}",
-                               (results / "runs" / best["run"] / source).read_bytes())
+        if has_checkpoint(results / "runs" / best["run"]):
+            for source, suffix in ((POLICY_FILE, ".zip"), (STATS_FILE, ".pkl")):
+                atomic_write_bytes(results / f"best_{algo}_{condition}{suffix}",
+                                   (results / "runs" / best["run"] / source).read_bytes())
+        else:  # a run trained in another checkout: its best_* copy was written there
+            log.warning("%s: the best %s run, %s, has no checkpoint here; best_%s_%s.* left as they are",
+                        algo, condition, best["run"], algo, condition)
         finals = [p["final_return"] for p in per_run]
         out["conditions"][condition] = {
             "runs": per_run, "best_run": best["run"], "seeds": len(per_run), "demo_env_steps_offset": offset,

@@ -257,6 +257,14 @@ def test_resuming_with_another_config_is_refused(tmp_path, demo_paths):
         train(changed)
 
 
+def test_progress_without_its_checkpoint_is_a_config_error_that_says_how_to_rerun(tmp_path, demo_paths):
+    cfg = tiny_config(tmp_path, demo_paths, 128)
+    cfg.run_dir.mkdir(parents=True)
+    (cfg.run_dir / "progress.json").write_text("{}")  # as a fresh clone has it: checkpoints are not in git
+    with pytest.raises(ConfigError, match="no checkpoint .* delete .* to rerun it from step 0"):
+        train(cfg)
+
+
 def test_missing_demos_is_a_config_error(tmp_path):
     cfg = tiny_config(tmp_path, [str(tmp_path / "none*.npz")], 128)
     with pytest.raises(ConfigError, match="matches no file"):
@@ -355,6 +363,40 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     text = (tmp_path / "README.md").read_text()
     assert "`ppo_scratch_s2` 50" in text and "Goal for `clone`" in text and "**met**" in text and "**missed**" in text
     assert (tmp_path / "curves_ppo.png").stat().st_size > 10_000
+
+
+def test_the_study_reruns_the_runs_whose_checkpoints_another_checkout_kept(tmp_path):
+    from cheetah_jax.experiments import load_experiment
+
+    study = load_experiment("warmstart")
+    runs = tmp_path / "runs"
+    for condition, seed in (("scratch", 0), ("scratch", 1), ("clone", 0), ("clone", 1)):
+        _finished_run(runs, condition, seed, [0.0, 50.0, 100.0], 100.0)
+    for name in ("ppo_scratch_s0", "ppo_scratch_s1", "ppo_clone_s1"):  # committed runs: no checkpoints
+        (runs / name / "policy.zip").unlink()
+    (runs / "ppo_scratch_s1" / "final_eval.json").unlink()
+    progress = json.loads((runs / "ppo_clone_s1" / "progress.json").read_text())
+    (runs / "ppo_clone_s1" / "progress.json").write_text(json.dumps({**progress, "timesteps": 10}))
+    assert study.stale(runs / "ppo_scratch_s0") is None  # finished and evaluated: the report needs nothing more
+    assert study.stale(runs / "ppo_clone_s0") is None  # its checkpoint is here
+    assert "neither its final evaluation nor its checkpoint" in study.stale(runs / "ppo_scratch_s1")
+    assert "stopped at step 10 and its checkpoint is not here" in study.stale(runs / "ppo_clone_s1")
+
+    (runs / "ppo_scratch_s1" / "policy.zip").write_bytes(b"scratch 1")  # evaluable again
+    progress = json.loads((runs / "ppo_scratch_s0" / "progress.json").read_text())
+    with pytest.raises(ConfigError, match="final_eval.json is for .* the checkpoint to evaluate is not here"):
+        study.evaluate_final(runs / "ppo_scratch_s0", progress, episodes=3, seed=2024)
+    (tmp_path / "best_ppo_scratch.zip").write_bytes(b"written by the checkout that trained it")
+    for path in (runs / "ppo_clone_s1").iterdir():
+        path.unlink()
+    (runs / "ppo_clone_s1").rmdir()
+    (runs / "ppo_scratch_s1" / "final_eval.json").write_text(
+        (runs / "ppo_scratch_s0" / "final_eval.json").read_text().replace('"mean_return": 100.0', '"mean_return": 90.0'))
+    study.write_report(tmp_path, study.ReportSpec())
+    summary = json.loads((tmp_path / "summary.json").read_text())["ppo"]
+    assert summary["conditions"]["scratch"]["best_run"] == "ppo_scratch_s0"  # its checkpoint is not here: file kept
+    assert (tmp_path / "best_ppo_scratch.zip").read_bytes() == b"written by the checkout that trained it"
+    assert (tmp_path / "best_ppo_clone.zip").read_bytes() == b"clone 0"
 
 
 def test_the_first_studys_warm_runs_read_as_clone():

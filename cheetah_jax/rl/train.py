@@ -296,6 +296,11 @@ def save_checkpoint(run_dir: Path, model: PPO | SAC, env: VecNormalize, progress
     write_json(run_dir / PROGRESS_FILE, progress)
 
 
+def has_checkpoint(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a checkpoint to resume or evaluate (its ``checkpoint.pkl``, or a run's from before it)."""
+    return (run_dir / CHECKPOINT_FILE).is_file() or (run_dir / POLICY_FILE).is_file()
+
+
 def load_checkpoint(cfg: TrainConfig, venv: VecMonitor, tensorboard_dir: Path):
     """The model, env and progress of ``cfg.run_dir``'s last checkpoint, with its loop state restored."""
     run_dir = cfg.run_dir
@@ -393,6 +398,9 @@ def train(cfg: TrainConfig) -> dict:
     """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
     run_dir = cfg.run_dir
     paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.enabled else []
+    if (run_dir / PROGRESS_FILE).is_file() and not has_checkpoint(run_dir):
+        raise ConfigError(f"{run_dir} has {PROGRESS_FILE} but no checkpoint ({CHECKPOINT_FILE} and {POLICY_FILE} "
+                          f"are not kept in git): delete {run_dir} to rerun it from step 0")
     run_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
@@ -401,7 +409,7 @@ def train(cfg: TrainConfig) -> dict:
                                  env_name=cfg.run.env))
     tensorboard_dir = run_dir / "tensorboard"
 
-    if (run_dir / CHECKPOINT_FILE).is_file() or (run_dir / PROGRESS_FILE).is_file():
+    if has_checkpoint(run_dir):
         model, env, progress = load_checkpoint(cfg, venv, tensorboard_dir)
         if _without_budget(progress["config"]) != _without_budget(config_to_dict(cfg)):
             raise ConfigError(f"{run_dir} holds a run with another config: use another run.name or delete it")
