@@ -284,6 +284,15 @@ def evaluate_final(run_dir: Path, progress: dict, episodes: int, seed: int) -> d
     return results
 
 
+def transfer(final: dict) -> dict:
+    """One policy's final evaluations compared: the ratio of its mean returns in its Brax env and in MuJoCo (the
+    target of issue #14 is 0.9-1.1) and their difference in standard errors of the difference of the two means."""
+    brax, mujoco = (np.asarray(final[sim]["returns"], dtype=float) for sim in SIMULATORS)
+    error = np.sqrt(brax.var(ddof=1) / len(brax) + mujoco.var(ddof=1) / len(mujoco))
+    return {"ratio": float(brax.mean() / mujoco.mean()),
+            "difference_in_standard_errors": float((brax.mean() - mujoco.mean()) / error) if error > 0 else None}
+
+
 def interval(values, seed: int) -> list[float]:
     low, high = bootstrap_mean_interval(np.asarray(values)[:, None], seed)
     return [float(low[0]), float(high[0])]
@@ -329,6 +338,7 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
                 "warm_start": {k: v for k, v in r["progress"].get("warm_start", {}).items() if k != "history"},
                 **{f"{sim}_{k}": final[sim][k] for sim in SIMULATORS
                    for k in ("mean_return", "std_return", "mean_forward_speed")},
+                "transfer": transfer(final),
             })
         best = max(per_run, key=lambda p: p["final_return"])
         if has_checkpoint(results / "runs" / best["run"]):
@@ -444,8 +454,8 @@ def readme(summary: dict, notes: str) -> str:
                   "point and the final evaluations.", "",
                   f"| run | env steps | wall s | at step 0 | lowest in first fifth | last curve point | steps to R* | "
                   f"`{env}` final return (speed m/s) | MuJoCo HalfCheetah-v5 return (speed m/s) | "
-                  "BC held-out action MSE before -> after |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "ratio (difference in SE) | BC held-out action MSE before -> after |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for condition, c in s["conditions"].items():
             for r in c["runs"]:
                 ws = r["warm_start"]
@@ -456,7 +466,17 @@ def readme(summary: dict, notes: str) -> str:
                     f"{_fmt(r['lowest_return_in_first_fifth'])} | {r['last_curve_return']:.0f} | "
                     f"{_fmt(r['steps_to_scratch_final'])} | {r['brax_mean_return']:.0f} ± {r['brax_std_return']:.0f} "
                     f"({r['brax_mean_forward_speed']:.2f}) | {r['mujoco_mean_return']:.0f} ± "
-                    f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | {bc_text} |")
+                    f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | "
+                    f"{r['transfer']['ratio']:.2f} ({_fmt(r['transfer']['difference_in_standard_errors'], '+.1f')}) | "
+                    f"{bc_text} |")
+        runs = [r for c in s["conditions"].values() for r in c["runs"]]
+        outside = [r for r in runs if abs(r["transfer"]["ratio"] - 1) > 0.1]
+        lines += ["", f"Transfer: {len(runs) - len(outside)} of {len(runs)} runs' `{env}` final returns are within 10 % "
+                  "of MuJoCo's (column 'ratio'; its difference in standard errors of the two "
+                  f"{summary['eval_episodes']}-episode means in brackets)" + (
+                      "; outside: " + ", ".join(f"`{r['run']}` {r['transfer']['ratio']:.2f} "
+                                               f"({_fmt(r['transfer']['difference_in_standard_errors'], '+.1f')})"
+                                               for r in outside) if outside else "") + "."]
         lines += ["", f"| condition | seeds | at step 0: mean | lowest in first fifth: mean | `{env}` final return: "
                   "mean [95 % CI] | mean curve holds R* from | MuJoCo final: mean [95 % CI] | best run |",
                   "|---|---:|---:|---:|---:|---:|---:|---|"]

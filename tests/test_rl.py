@@ -326,7 +326,8 @@ def _finished_run(runs: Path, condition: str, seed: int, curve: list[float], fin
                 "evaluations": [{"timesteps": 10 * i, "mean_return": r} for i, r in enumerate(curve)],
                 **({"warm_start": warm} if warm else {})}
     (run_dir / "progress.json").write_text(json.dumps(progress))
-    evaluation = {"mean_return": final, "std_return": 1.0, "mean_forward_speed": final / 1000}
+    evaluation = {"mean_return": final, "std_return": 1.0, "mean_forward_speed": final / 1000,
+                  "returns": [final - 1.0, final + 1.0]}
     key = {"timesteps": budget, "episodes": 10, "seed": 2024, "env": "halfcheetah_v5"}
     (run_dir / "final_eval.json").write_text(json.dumps({"key": key, "results": {"brax": evaluation,
                                                                                  "mujoco": evaluation}}))
@@ -345,6 +346,10 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
         _finished_run(runs, "clone", seed, [0.0, 60.0, 100.0, *[110.0] * 8], final + 20)  # holds R* from 20
         _finished_run(runs, "dapg", seed, [50.0, 20.0, 90.0, *[100.0] * 8], final - 30)  # dips; from 30, lower
     _finished_run(runs, "scratch", 2, ramp, 0.0)
+    final_eval = json.loads((runs / "ppo_dapg_s0" / "final_eval.json").read_text())  # 68 in Brax, 136 in MuJoCo
+    final_eval["results"]["mujoco"] = {"mean_return": 136.0, "std_return": 1.0, "mean_forward_speed": 0.1,
+                                       "returns": [135.0, 137.0]}
+    (runs / "ppo_dapg_s0" / "final_eval.json").write_text(json.dumps(final_eval))
     progress = json.loads((runs / "ppo_scratch_s2" / "progress.json").read_text())
     (runs / "ppo_scratch_s2" / "progress.json").write_text(json.dumps({**progress, "timesteps": 50}))
     study.write_report(tmp_path, study.ReportSpec())
@@ -362,6 +367,7 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     assert len(rows) == 1 + 3 * 11 and rows[1].startswith("ppo,")
     text = (tmp_path / "README.md").read_text()
     assert "`ppo_scratch_s2` 50" in text and "Goal for `clone`" in text and "**met**" in text and "**missed**" in text
+    assert "Transfer: 5 of 6 runs" in text and "outside: `ppo_dapg_s0` 0.50 (-48.1)." in text
     assert (tmp_path / "curves_ppo.png").stat().st_size > 10_000
 
 
