@@ -189,12 +189,17 @@ def report(cfg: WarmstartConfig, run_dir: Path) -> int:
 
 
 # ------------------------------------------------------------------------------------------------ report
+def run_env(progress: dict) -> str:
+    """The Brax env a run trained in (runs from before ``run.env`` trained in the stock ``halfcheetah``)."""
+    return progress["config"]["run"].get("env", "halfcheetah")
+
+
 def load_runs(runs_dir: Path) -> list[dict]:
     runs = []
     for path in sorted(runs_dir.glob(f"*/{PROGRESS_FILE}")):
         progress = json.loads(path.read_text())
         runs.append({"dir": path.parent, "algo": progress["config"]["run"]["algo"], "seed": progress["config"]["run"]["seed"],
-                     "env": progress["config"]["run"].get("env", "halfcheetah"),
+                     "env": run_env(progress),
                      "condition": LEGACY_CONDITIONS.get(progress["condition"], progress["condition"]),
                      "finished": finished(progress), "progress": progress})
     return runs
@@ -268,7 +273,7 @@ def plot(algo: str, env: str, curves: dict, target: float, demo: dict | None, ou
 
 def evaluate_final(run_dir: Path, progress: dict, episodes: int, seed: int) -> dict:
     """The run's last checkpoint evaluated in its Brax env and in MuJoCo, cached in ``final_eval.json``."""
-    env = progress["config"]["run"].get("env", "halfcheetah")
+    env = run_env(progress)
     key = {"timesteps": progress["timesteps"], "episodes": episodes, "seed": seed, "env": env}
     cache = run_dir / FINAL_EVAL_FILE
     cached = json.loads(cache.read_text()) if cache.is_file() else None
@@ -420,6 +425,10 @@ def _fmt(value, spec=".0f") -> str:
     return text[1:] if text.startswith("-") and not text.strip("-0.") else text
 
 
+def _transfer_text(t: dict) -> str:
+    return f"{t['ratio']:.2f} ({_fmt(t['difference_in_standard_errors'], '+.1f')})"
+
+
 def _ci(values) -> str:
     return f"[{values[0]:.0f}, {values[1]:.0f}]"
 
@@ -467,16 +476,14 @@ def readme(summary: dict, notes: str) -> str:
                     f"{_fmt(r['steps_to_scratch_final'])} | {r['brax_mean_return']:.0f} ± {r['brax_std_return']:.0f} "
                     f"({r['brax_mean_forward_speed']:.2f}) | {r['mujoco_mean_return']:.0f} ± "
                     f"{r['mujoco_std_return']:.0f} ({r['mujoco_mean_forward_speed']:.2f}) | "
-                    f"{r['transfer']['ratio']:.2f} ({_fmt(r['transfer']['difference_in_standard_errors'], '+.1f')}) | "
-                    f"{bc_text} |")
+                    f"{_transfer_text(r['transfer'])} | {bc_text} |")
         runs = [r for c in s["conditions"].values() for r in c["runs"]]
         outside = [r for r in runs if abs(r["transfer"]["ratio"] - 1) > 0.1]
         lines += ["", f"Transfer: {len(runs) - len(outside)} of {len(runs)} runs' `{env}` final returns are within 10 % "
                   "of MuJoCo's (column 'ratio'; its difference in standard errors of the two "
                   f"{summary['eval_episodes']}-episode means in brackets)" + (
-                      "; outside: " + ", ".join(f"`{r['run']}` {r['transfer']['ratio']:.2f} "
-                                               f"({_fmt(r['transfer']['difference_in_standard_errors'], '+.1f')})"
-                                               for r in outside) if outside else "") + "."]
+                      "; outside: " + ", ".join(f"`{r['run']}` {_transfer_text(r['transfer'])}" for r in outside)
+                      if outside else "") + "."]
         lines += ["", f"| condition | seeds | at step 0: mean | lowest in first fifth: mean | `{env}` final return: "
                   "mean [95 % CI] | mean curve holds R* from | MuJoCo final: mean [95 % CI] | best run |",
                   "|---|---:|---:|---:|---:|---:|---:|---|"]
