@@ -31,6 +31,7 @@ from typing import Any, Callable, Sequence
 from tqdm import tqdm
 
 from cheetah_jax.io import log_progress, write_json
+from cheetah_jax.lifetime import end_with_parent
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +64,8 @@ def _execute(work: Callable[[Path, Cell], dict], run_dir: str, cell: Cell) -> di
     return result
 
 
-def _start_worker(log_level: int) -> None:
+def _start_worker(parent_pid: int, log_level: int) -> None:
+    end_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the runner's to handle (inherited by the cell's children)
     if log_level:  # a spawned worker starts with no logging set up: print the progress lines the parent prints
         log_progress(log_level)
@@ -73,7 +75,7 @@ class LocalExecutor:
     def __init__(self, workers: int):
         self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                             initializer=_start_worker,
-                                            initargs=(logging.getLogger("cheetah_jax").level,))
+                                            initargs=(os.getpid(), logging.getLogger("cheetah_jax").level))
 
     def submit(self, work, run_dir: str, cell: Cell) -> cf.Future:
         return self._pool.submit(_execute, work, run_dir, cell)

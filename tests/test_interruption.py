@@ -213,6 +213,65 @@ def train_config(directory: Path, algo: str = "ppo", condition: str = "scratch",
     return config
 
 
+ENUMERATION = """
+[experiment]
+kind = "compare_solvers"
+name = "orphans"
+workers = 1
+figures = false
+
+[base.grid]
+phases = 3
+knots_per_phase = 3
+min_phase_duration = 0.1
+max_phase_duration = 0.5
+
+[[tasks]]
+name = "tiny"
+set = ["task.kind='translate'", "task.distance=0.1", "task.duration=0.6"]
+
+[[solvers]]
+label = "enumerate"
+exact = true
+set = ["solver.name='enumerate'", "solver.enumerate.workers=2", "solver.time_limit=600.0"]
+"""
+
+
+def session_processes(session: int) -> dict[int, int]:
+    """pid -> parent pid of every live process in ``session`` (from /proc)."""
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # ended while we looked
+        state, ppid, sid = fields[0], int(fields[1]), int(fields[3])
+        if sid == session and state != "Z":
+            out[int(entry.name)] = ppid
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_a_run_killed_during_its_enumeration_leaves_no_process_behind(tmp_path):
+    config = tmp_path / "enumerate.toml"
+    config.write_text(ENUMERATION)
+    process = start(["run", str(config), "--results", str(tmp_path / "results")], tmp_path / "killed.log")
+
+    def enumeration_workers_started():  # the run's cell worker has started its own pool of workers
+        tree = session_processes(process.pid)
+        return any(tree.get(ppid) == process.pid for ppid in tree.values())
+
+    wait_for(enumeration_workers_started, process)
+    os.kill(process.pid, signal.SIGKILL)  # the parent alone, as `kill -9 PID` does: its workers are not signalled
+    process.wait(timeout=60)
+    deadline = time.time() + 30.0  # only a process that ignores its parent's death reaches this
+    while session_processes(process.pid) and time.time() < deadline:
+        time.sleep(0.1)
+    assert session_processes(process.pid) == {}, (tmp_path / "killed.log").read_text()[-2000:]
+
+
 @pytest.mark.slow  # three training processes each: about 2 minutes on a loaded 2-core machine
 @pytest.mark.parametrize("algo, condition", [("ppo", "scratch"), ("ppo", "dapg"), ("sac", "rlpd")])
 def test_a_killed_training_run_resumes_bit_for_bit(tmp_path, demo_paths, algo, condition):

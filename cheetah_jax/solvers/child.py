@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import time
 from typing import Callable
 
 from cheetah_jax.io import log_progress
+from cheetah_jax.lifetime import end_with_parent
 from cheetah_jax.solvers.output import SolverOutput
 
 
@@ -25,7 +27,8 @@ def solve_before(target: Callable[..., SolverOutput], args: tuple, deadline: flo
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     receive, send = context.Pipe(duplex=False)
     level = logging.getLogger("cheetah_jax").getEffectiveLevel()
-    child = context.Process(target=_run, args=(send, target, args, start_given, level), daemon=True)
+    child = context.Process(target=_run, args=(os.getpid(), send, target, args, start_given, level),
+                            daemon=True)
     child.start()
     send.close()
     try:
@@ -43,7 +46,8 @@ def solve_before(target: Callable[..., SolverOutput], args: tuple, deadline: flo
         receive.close()
 
 
-def _run(send, target, args: tuple, start_given: bool, log_level: int) -> None:
+def _run(parent_pid: int, send, target, args: tuple, start_given: bool, log_level: int) -> None:
+    end_with_parent(parent_pid)
     log_progress(log_level)
     try:
         out = target(*args)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from cheetah_jax import program
+from cheetah_jax.lifetime import end_with_parent
 from cheetah_jax.solvers import nlp
 from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import SolverOutput, ignored_start
@@ -86,7 +87,7 @@ def _solve_with_ipopt(problem, options, schedules, tol, deadline):
     solutions: dict[int, np.ndarray] = {}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
-                                                initargs=(problem, options.enumerate, tol, deadline,
+                                                initargs=(os.getpid(), problem, options.enumerate, tol, deadline,
                                                           nlp.deadline_slack(options.time_limit))) as pool:
         futures = {pool.submit(_solve_sequence, i, s): i for i, s in enumerate(schedules)}
         for future in tqdm(concurrent.futures.as_completed(futures), total=count, desc="enumerate", unit="seq",
@@ -156,8 +157,10 @@ def _no_plan_status(rows: list[dict[str, Any]]) -> PlanStatus:
 _WORKER: dict[str, Any] = {}
 
 
-def _start_worker(problem: program.Problem, options, tol: float, deadline: float, slack: float) -> None:
+def _start_worker(parent_pid: int, problem: program.Problem, options, tol: float, deadline: float,
+                  slack: float) -> None:
     """Build the problem's NLP once per process, and its Ipopt solvers as the deadline requires."""
+    end_with_parent(parent_pid)
     problem_nlp = nlp.build_nlp(problem)
     ipopt = nlp.DeadlineIpopt(lambda wall: nlp.ipopt(problem_nlp, max_iter=options.max_iter, max_wall_time=wall),
                               deadline, slack, cap=options.max_seconds)
