@@ -88,6 +88,8 @@ def test_help_lists_every_verb_of_the_mission():
     out = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "--help"], capture_output=True, text=True).stdout
     for verb in ("plan", "verify", "run", "compare", "demos", "train", "evaluate"):
         assert verb in out
+    assert "``" not in out and "module" not in out  # written for users, not the package's docstring
+    assert "cheetah-jax plan configs/translate.toml" in out and "VERB --help" in out
 
 
 def test_the_config_names_exactly_the_registered_solvers():

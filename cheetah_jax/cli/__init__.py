@@ -28,9 +28,26 @@ VERBS: dict[str, str] = {
 }
 
 
+DESCRIPTION = """\
+Plan half-cheetah gaits with contact chosen by mixed-integer optimisation (SCIP, Bonmin, enumeration) or by a
+relaxed JAX planner, check every plan against the exact constraints, and use the plans to warm-start RL
+(stable-baselines3 PPO and SAC) in Brax."""
+
+EXAMPLES = """\
+examples:
+  cheetah-jax plan configs/translate.toml --solver relaxed     plan one task, write plan.json, verify it
+  cheetah-jax verify results/plans/translate/relaxed/plan.json  re-check that plan against the constraints
+  cheetah-jax run configs/compare.toml --quick                 relaxed against exact plans on two tiny tasks
+  cheetah-jax train configs/train_sac.toml                     train a policy in Brax
+
+'cheetah-jax VERB --help' lists a verb's options. Configs are TOML files in configs/; a wrong key or value is
+reported in one line with exit code 2."""
+
+
 def build_parser(verb: str | None = None) -> tuple[argparse.ArgumentParser, object | None]:
     """The parser with every verb listed; only ``verb``'s module is imported and given its arguments."""
-    parser = argparse.ArgumentParser(prog="cheetah-jax", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="cheetah-jax", description=DESCRIPTION, epilog=EXAMPLES,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="verb", metavar="VERB")
     module = None
     for name, description in VERBS.items():
