@@ -26,7 +26,7 @@ CONFIGS = ROOT / "configs"
 @functools.lru_cache(maxsize=None)
 def make_config(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", terrain="flat",
                 angle_deg=0.0, duration=0.6, distance=0.2, speed=0.5):
-    from cheetah_jax.config import GridConfig, PlanConfig, TaskConfig, TerrainConfig
+    from cheetah_jax.config import GridConfig, PlanConfig, SolverConfig, TaskConfig, TerrainConfig
     from cheetah_jax.robot import resolve_plan_config
 
     cfg = PlanConfig(
@@ -34,6 +34,7 @@ def make_config(task="translate", phases=2, knots=3, contact_per="phase", scheme
         grid=GridConfig(phases=phases, knots_per_phase=knots, contact_per=contact_per, scheme=scheme,
                         min_phase_duration=0.05, max_phase_duration=duration),
         terrain=TerrainConfig(kind=terrain, angle_deg=angle_deg),
+        solver=SolverConfig(time_limit=600.0),  # solvers in tests stop on their own limits; only a hang reaches this
     )
     return resolve_plan_config(cfg)
 

@@ -38,7 +38,7 @@ SOLVERS = {  # test id -> (solver, overrides)
 def plan_variables(out: Path, case: str):
     """The status and variables (a ``Variables`` of arrays, or None) of one ``cheetah-jax plan`` process."""
     solver, extra = SOLVERS[case]
-    settings = ["solver.seed=3", "solver.time_limit=120", *extra]
+    settings = ["solver.seed=3", *extra]  # tiny.toml's generous time limit: only a hang reaches it
     overrides = [arg for item in settings for arg in ("--set", item)]
     done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / "tiny.toml"),
                            "--solver", solver, "--out", str(out), *overrides], capture_output=True, text=True,

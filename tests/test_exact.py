@@ -33,17 +33,17 @@ def tiny(*overrides: str):
 
 @pytest.fixture(scope="module")
 def enumerated():
-    return run_solver(tiny('solver.name="enumerate"', "solver.time_limit=120"))
+    return run_solver(tiny('solver.name="enumerate"'))
 
 
 @pytest.fixture(scope="module")
 def scip_plan():
-    return run_solver(tiny('solver.name="scip"', "solver.time_limit=90", f"solver.gap_limit={GAP}"))
+    return run_solver(tiny('solver.name="scip"', f"solver.gap_limit={GAP}"))
 
 
 @pytest.fixture(scope="module")
 def bonmin_plan():
-    return run_solver(tiny('solver.name="bonmin"', "solver.time_limit=60"))
+    return run_solver(tiny('solver.name="bonmin"'))
 
 
 def verified_costs(*plans) -> list[float]:
@@ -127,10 +127,11 @@ def test_a_fixed_schedule_of_the_wrong_length_or_letters_is_a_config_error(sched
         resolve_plan_config(tiny('solver.name="fixed_schedule"', f'solver.fixed_schedule.schedule="{schedule}"'))
 
 
-def test_a_start_plan_is_accepted_and_a_short_time_limit_keeps_it(enumerated, tmp_path):
+def test_a_start_plan_is_accepted_and_a_time_limit_that_cuts_the_search_keeps_it(enumerated, tmp_path):
     save_plan(tmp_path / "start.json", enumerated)
     start = load_plan(tmp_path / "start.json")
-    plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=1", "solver.gap_limit=0"), start=start)
+    # a limit of 1 ms is past before the search starts, on any machine
+    plan = run_solver(tiny('solver.name="scip"', "solver.time_limit=0.001", "solver.gap_limit=0"), start=start)
     assert plan.solver.start.accepted is True
     assert plan.status == PlanStatus.TIME_LIMIT.value
     assert plan.objective <= enumerated.objective + 1e-9
@@ -140,7 +141,7 @@ def test_a_start_plan_is_accepted_and_a_short_time_limit_keeps_it(enumerated, tm
 
 
 def test_a_task_beyond_reach_is_proven_infeasible_and_reach_is_named():
-    plan = run_solver(tiny('solver.name="scip"', "task.distance=1.5", "solver.time_limit=30"))
+    plan = run_solver(tiny('solver.name="scip"', "task.distance=1.5"))
     assert plan.status == PlanStatus.INFEASIBLE.value
     assert "reach" in plan.solver.message
     assert plan.variables is None
@@ -229,7 +230,7 @@ def test_casadi_nlp_rows_and_penalty_match_the_program(problem_factory):
 def test_cli_plans_the_committed_bound_and_writes_provenance(tmp_path):
     from cheetah_jax import cli
 
-    assert cli.main(["plan", str(CONFIGS / "bound.toml"), "--out", str(tmp_path)]) == 0
+    assert cli.main(["plan", str(CONFIGS / "bound.toml"), "--out", str(tmp_path), "--set", "solver.time_limit=600.0"]) == 0
     plan = load_plan(tmp_path / "plan.json")
     assert plan.status == PlanStatus.FEASIBLE.value and verify(plan).ok
     assert sequence_label(plan.variables.contact) == "H.F."

@@ -68,7 +68,10 @@ def test_report_only_needs_a_run_dir_and_a_kind_with_a_report(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    cfg = compare.load(raw_compare(), quick=True)
+    raw = raw_compare()
+    # stopped by work done, not by the clock: a node limit for the branch-and-bound, a time limit only a hang reaches
+    raw["quick"]["set"] += ["solver.time_limit=600.0", "solver.node_limit=200"]
+    cfg = compare.load(raw, quick=True)
     keep = {"relaxed", "scip", "scip_from_relaxed", "enumerate"}
     cfg = dataclasses.replace(
         cfg, tasks=cfg.tasks[:1], solvers=tuple(s for s in cfg.solvers if s.label in keep),

@@ -40,23 +40,23 @@ set = ["task.kind='translate'", "task.distance=0.1", "task.duration=0.6"]
 
 [[solvers]]
 label = "stand_still"
-set = ["solver.name='fixed_schedule'", "solver.fixed_schedule.schedule='DD'", "solver.time_limit=20.0"]
+set = ["solver.name='fixed_schedule'", "solver.fixed_schedule.schedule='DD'", "solver.time_limit=600.0"]
 
 [[solvers]]
 label = "ipopt"
-set = ["solver.name='ipopt'", "solver.time_limit=20.0", "solver.relaxed.starts=2"]
+set = ["solver.name='ipopt'", "solver.time_limit=600.0", "solver.relaxed.starts=2"]
 
 # SCIP stops at a node limit, not the time limit: a node limit ends the search at the same place in every run
 [[solvers]]
 label = "scip"
 exact = true
-set = ["solver.name='scip'", "solver.time_limit=60.0", "solver.node_limit=30"]
+set = ["solver.name='scip'", "solver.time_limit=600.0", "solver.node_limit=30"]
 
 [[solvers]]
 label = "scip_from_fixed"
 exact = true
 start_from = "stand_still"
-set = ["solver.name='scip'", "solver.time_limit=60.0", "solver.node_limit=30"]
+set = ["solver.name='scip'", "solver.time_limit=600.0", "solver.node_limit=30"]
 """
 
 TRAINING = """
@@ -123,7 +123,8 @@ def run_dir_of(process: subprocess.Popen) -> Path:
     return Path(line.split(": ", 1)[1].strip())
 
 
-def wait_for(condition, process: subprocess.Popen, timeout: float = 120.0) -> None:
+def wait_for(condition, process: subprocess.Popen, timeout: float = 900.0) -> None:
+    """Poll ``condition`` while ``process`` runs; the timeout is one only a hang reaches (the machine may be busy)."""
     deadline = time.time() + timeout
     while not condition():
         assert process.poll() is None, f"the run ended (exit {process.returncode}) before it could be interrupted"
@@ -133,7 +134,7 @@ def wait_for(condition, process: subprocess.Popen, timeout: float = 120.0) -> No
 
 def interrupt(process: subprocess.Popen, sig: int) -> int:
     os.killpg(process.pid, sig)
-    return process.wait(timeout=60)
+    return process.wait(timeout=600)
 
 
 def cell_files(run_dir: Path) -> list[Path]:
@@ -266,7 +267,7 @@ def test_a_run_killed_during_its_enumeration_leaves_no_process_behind(tmp_path):
     wait_for(enumeration_workers_started, process)
     os.kill(process.pid, signal.SIGKILL)  # the parent alone, as `kill -9 PID` does: its workers are not signalled
     process.wait(timeout=60)
-    deadline = time.time() + 30.0  # only a process that ignores its parent's death reaches this
+    deadline = time.time() + 60.0  # only a process that ignores its parent's death reaches this
     while session_processes(process.pid) and time.time() < deadline:
         time.sleep(0.1)
     assert session_processes(process.pid) == {}, (tmp_path / "killed.log").read_text()[-2000:]

@@ -169,7 +169,8 @@ def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
 
 
 def test_ipopt_peer_certifies_translate():
-    cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1"])
+    cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1",
+                                                       "solver.time_limit=600.0"])  # only a hang reaches it
     plan = run_solver(cfg)
     assert plan.status == PlanStatus.FEASIBLE.value and plan.solver.verification.ok
 

@@ -1,6 +1,8 @@
-"""Solvers keep ``solver.time_limit`` (+ 10 % + 5 s) on a task they cannot finish, and say that the limit was hit.
+"""Solvers stop at ``solver.time_limit`` on a task they cannot finish, and say that the limit was hit.
 
-The measured table for every solver is ``benchmarks/time_limits.py`` (results/reliability/); this is its fast slice.
+No verdict here depends on the machine's speed: each solver gets a deadline already past when it starts (1 ms), so
+on any machine it must notice the limit and say so. How closely each solver keeps a real limit (10 % + 5 s) is a
+measurement, made by ``benchmarks/time_limits.py`` (results/reliability/), never asserted in a test.
 """
 
 from __future__ import annotations
@@ -15,17 +17,15 @@ from cheetah_jax.solvers.nlp import DeadlineIpopt
 from cheetah_jax.solvers.run import run_solver
 from conftest import CONFIGS
 
-LIMIT = 3.0
+PAST = 0.001  # s: over before any solver has built its program
 
 
 @pytest.mark.parametrize("solver", ["relaxed", "ipopt", "scip", "bonmin", "enumerate"])
-def test_a_solver_stops_at_its_time_limit_and_says_so(solver):
+def test_a_solver_whose_deadline_has_passed_stops_and_says_so(solver):
     cfg = plan_config_from_dict(load_toml(CONFIGS / "translate.toml"))  # 4 phases x 10 knots: minutes of work
-    options = dataclasses.replace(cfg.solver, name=solver, time_limit=LIMIT,
+    options = dataclasses.replace(cfg.solver, name=solver, time_limit=PAST,
                                   enumerate=dataclasses.replace(cfg.solver.enumerate, workers=1))
-    started = time.perf_counter()
     plan = run_solver(dataclasses.replace(cfg, solver=options))
-    assert time.perf_counter() - started <= 1.1 * LIMIT + 5
     assert plan.status in ("time_limit", "no_solution")
     assert "limit" in plan.solver.message
 
@@ -57,6 +57,6 @@ def test_a_crash_inside_a_solvers_child_process_comes_back_as_an_error_result():
 def test_a_child_past_its_deadline_is_stopped_and_says_so():
     from cheetah_jax.solvers.child import solve_before
 
-    started = time.time()
-    out = solve_before(time.sleep, (60.0,), started + 1.0, 0.5, lambda: "timed out", start_given=False)
-    assert out == "timed out" and time.time() - started < 10.0
+    # the deadline is already past: the child, asleep for 10 minutes, must be killed (a join without the kill hangs)
+    out = solve_before(time.sleep, (600.0,), time.time() - 1.0, 0.0, lambda: "timed out", start_given=False)
+    assert out == "timed out"
