@@ -69,8 +69,8 @@ def test_report_only_needs_a_run_dir_and_a_kind_with_a_report(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     raw = raw_compare()
-    # stopped by work done, not by the clock: a node limit for the branch-and-bound, a time limit only a hang reaches
-    raw["quick"]["set"] += ["solver.time_limit=600.0", "solver.node_limit=200"]
+    # the quick set's node limit ends the branch-and-bound; this time limit only a hang reaches
+    raw["quick"]["set"] += ["solver.time_limit=600.0"]
     cfg = compare.load(raw, quick=True)
     keep = {"relaxed", "scip", "scip_from_relaxed", "enumerate"}
     cfg = dataclasses.replace(
