@@ -56,9 +56,12 @@ class Plan:
         out["body"] = {key: v.body[:, i].tolist() for i, key in enumerate(BODY_STATES)}
         for i, foot in enumerate(FEET):
             out[foot] = {"px": v.foot_pos[:, i, 0].tolist(), "py": v.foot_pos[:, i, 1].tolist(),
-                         "vx": v.foot_vel[:, i, 0].tolist(), "vy": v.foot_vel[:, i, 1].tolist(),
                          "fx": v.force[:, i, 0].tolist(), "fy": v.force[:, i, 1].tolist(),
                          "contact": contact[:, i].tolist()}
+            if problem.stance == "velocity":  # the position form has no foot velocities
+                out[foot] |= {"vx": v.foot_vel[:, i, 0].tolist(), "vy": v.foot_vel[:, i, 1].tolist()}
+            if problem.n_regions:  # foothold region bits of every knot
+                out[foot]["region"] = contact_per_knot(problem, v.region)[:, i].tolist()
         return out
 
     @classmethod
@@ -80,7 +83,8 @@ class Plan:
             body = np.stack([np.asarray(data["body"][k], float) for k in BODY_STATES], axis=1)
             feet = [data[foot] for foot in FEET]
             foot_pos = np.stack([np.stack([f["px"], f["py"]], axis=-1) for f in feet], axis=1).astype(float)
-            foot_vel = np.stack([np.stack([f["vx"], f["vy"]], axis=-1) for f in feet], axis=1).astype(float)
+            foot_vel = (np.stack([np.stack([f["vx"], f["vy"]], axis=-1) for f in feet], axis=1).astype(float)
+                        if problem.stance == "velocity" else np.zeros((problem.n_knots, 2, 0)))
             force = np.stack([np.stack([f["fx"], f["fy"]], axis=-1) for f in feet], axis=1).astype(float)
             knot_contact = np.stack([np.asarray(f["contact"], float) for f in feet], axis=1)
             durations = np.asarray(data["phase_durations"], float)
@@ -89,11 +93,15 @@ class Plan:
         if body.shape[0] != problem.n_knots or durations.shape != (problem.n_phases,):
             raise ConfigError(f"{source}: has {body.shape[0]} knots and {durations.size} phases, but its config "
                               f"asks for {problem.n_knots} knots and {problem.n_phases} phases")
-        if problem.contact_per == "phase":
-            contact = knot_contact[np.arange(problem.n_phases) * problem.knots_per_phase]
-        else:
-            contact = knot_contact
-        plan.variables = Variables(body, foot_pos, foot_vel, force, contact, durations)
+        try:
+            knot_region = np.stack([np.asarray(f["region"], float).reshape(-1, problem.n_regions) if problem.n_regions
+                                    else np.zeros((problem.n_knots, 0)) for f in feet], axis=1)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: foothold region bits are missing or malformed ({exc})") from None
+        locations = np.arange(problem.n_phases) * problem.knots_per_phase if problem.contact_per == "phase" \
+            else np.arange(problem.n_knots)
+        plan.variables = Variables(body, foot_pos, foot_vel, force, knot_contact[locations], durations,
+                                   knot_region[locations])
         plan.stored_knot_contact = knot_contact
         plan.stored_times = np.asarray(data["t"], float) if "t" in data else None
         return plan

@@ -105,6 +105,20 @@ def stick_figure(problem, body_state, feet) -> tuple[np.ndarray, list[np.ndarray
     return torso, legs
 
 
+def draw_terrain(ax, terrain, xs) -> None:
+    """The ground under ``xs``: filled where a foot can stand (every region of stepping stones, gaps left open
+    with the riser a swinging foot stays above drawn dashed)."""
+    regions = getattr(terrain, "regions", None)
+    if regions is None:
+        ax.fill_between(xs, terrain.height(xs, np), -0.2, color="0.85")
+        return
+    for start, end, height in regions:
+        left, right = max(start, xs[0]), min(end, xs[-1])
+        if left < right:
+            ax.fill_between([left, right], [height, height], -0.2, color="0.75")
+    ax.plot(xs, terrain.height(xs, np), "--", color="0.5", lw=0.8)
+
+
 def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) -> Path:
     """A stick-figure GIF of the plan on its terrain (periodic plans can be shown ``repeats`` times)."""
     from PIL import Image
@@ -113,7 +127,7 @@ def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) 
     shift = float(problem.travel) if problem.task_kind == "periodic" else 0.0
     x_min = float(v.foot_pos[:, :, 0].min()) - 0.3
     x_max = float(v.foot_pos[:, :, 0].max()) + 0.3 + shift * (repeats - 1)
-    ground_x = np.linspace(x_min, x_max, 50)
+    ground_x = np.linspace(x_min, x_max, 400)
     frames = []
     scale = 0.3 / problem.body_weight
     for cycle in range(repeats):
@@ -124,7 +138,7 @@ def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) 
             feet = v.foot_pos[k] + offset
             torso, legs = stick_figure(problem, body, feet)
             fig, ax = plt.subplots(figsize=(6, 2.8))
-            ax.fill_between(ground_x, problem.terrain.height(ground_x, np), -0.2, color="0.85")
+            draw_terrain(ax, problem.terrain, ground_x)
             ax.plot(*torso.T, color="k", lw=4)
             ax.plot(*body[:2], "o", color="k")
             for i, foot in enumerate(FEET):

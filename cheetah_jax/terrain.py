@@ -1,15 +1,29 @@
 """Terrain: the ground height h(x) and its unit normal n(x), for any array backend.
 
 Both solvers and the verifier only ever call :meth:`Terrain.height` and :meth:`Terrain.normal`, so a new
-terrain (steps, gaps) is a new subclass and touches no solver code. Functions must be written with the
-backend's operations only (``xp.sin``, ``xp.cos``, arithmetic), so that they evaluate on NumPy/JAX arrays and on
-symbolic scalars alike. The friction cone uses ``normal`` as in the seed's section 1.3.4.
+terrain is a new subclass and touches no solver code. Functions must be written with the backend's operations
+only (``xp.sin``, ``xp.cos``, ``xp.abs``, arithmetic), so that they evaluate on NumPy/JAX arrays and on symbolic
+scalars alike. The friction cone uses ``normal`` as in the seed's section 1.3.4.
+
+**Foothold regions** (:class:`Regions`, stepping stones and gaps): regions ``r = 1..R``, each an interval
+``[a_r, b_r]`` at height ``h_r``, in order with a gap between neighbours (``b_r < a_{r+1}``). A stance foot stands
+on one region, chosen by binaries (:mod:`cheetah_jax.program.footholds`); ``height`` is the surface no foot may
+pass below: ``h_r`` over region r and, across the gap after it, the straight riser from ``(b_r, h_r)`` to
+``(a_{r+1}, h_{r+1})``,
+
+    h(x) = h_1 + sum_{r<R} (h_{r+1} - h_r) ramp((x - b_r) / (a_{r+1} - b_r)),   ramp(t) = (1 + |t| - |t - 1|) / 2,
+
+(``ramp`` is t clipped to [0, 1]); before the first and after the last region their heights extend. So a swing
+foot never passes below a region it is over, and does not dip into a gap (conservative: a gap has no surface,
+the riser is the simplest continuous bound that keeps the rows free of binaries). Regions are flat: n = (0, 1).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 
 from cheetah_jax.config import TerrainConfig
 
@@ -27,6 +41,27 @@ class Terrain:
     def angle(self) -> float:
         """Inclination (rad) the body aligns with on this terrain (0 for flat ground)."""
         return 0.0
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """Where ``height`` changes slope (it is linear between these)."""
+        return ()
+
+    @property
+    def height_span(self) -> float:
+        """Highest minus lowest ground of a terrain of steps (0 for planes: their rise is the slope's)."""
+        return 0.0
+
+    def height_range(self, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+        """Lowest and highest ``height`` over ``[lo, hi]`` (arrays broadcast): at the ends or a breakpoint inside."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        low = np.minimum(self.height(lo, np), self.height(hi, np))
+        high = np.maximum(self.height(lo, np), self.height(hi, np))
+        for x in self.breakpoints:
+            inside = (lo < x) & (x < hi)
+            low = np.where(inside, np.minimum(low, self.height(x, np)), low)
+            high = np.where(inside, np.maximum(high, self.height(x, np)), high)
+        return low, high
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +90,52 @@ class Slope(Terrain):
         return self.angle_rad
 
 
+@dataclasses.dataclass(frozen=True)
+class Regions(Terrain):
+    """Foothold regions ``(a_r, b_r, h_r)`` in order, gaps between them (see the module docstring)."""
+
+    regions: tuple[tuple[float, float, float], ...]
+
+    @property
+    def starts(self) -> np.ndarray:
+        return np.array([r[0] for r in self.regions])
+
+    @property
+    def ends(self) -> np.ndarray:
+        return np.array([r[1] for r in self.regions])
+
+    @property
+    def heights(self) -> np.ndarray:
+        return np.array([r[2] for r in self.regions])
+
+    def height(self, x, xp):
+        h = 0.0 * x + self.regions[0][2]
+        for (_, end, low), (start, _, high) in zip(self.regions[:-1], self.regions[1:]):
+            t = (x - end) / (start - end)
+            h = h + (high - low) * 0.5 * (1.0 + xp.abs(t) - xp.abs(t - 1.0))
+        return h
+
+    def normal(self, x, xp):
+        return 0.0 * x, 0.0 * x + 1.0
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        return tuple(x for a, b, _ in self.regions for x in (a, b))
+
+    @property
+    def height_span(self) -> float:
+        return float(self.heights.max() - self.heights.min())
+
+    def nearest(self, x) -> np.ndarray:
+        """Index of the region nearest to each x (0 distance inside it)."""
+        x = np.asarray(x, float)[..., None]
+        distance = np.maximum(self.starts - x, 0.0) + np.maximum(x - self.ends, 0.0)
+        return np.argmin(distance, axis=-1)
+
+
 def terrain_from_config(cfg: TerrainConfig) -> Terrain:
     if cfg.kind == "flat":
         return Flat()
+    if cfg.kind == "regions":
+        return Regions(tuple(tuple(float(value) for value in region) for region in cfg.regions))
     return Slope(angle_rad=math.radians(cfg.angle_deg))

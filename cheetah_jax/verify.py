@@ -3,7 +3,8 @@
 :func:`verify_variables` checks variables against a :class:`~cheetah_jax.program.Problem`: every group of
 ``CONSTRAINT_GROUPS`` is evaluated, a group's violation is |r| for equalities and max(r, 0) for inequalities, the
 largest one is reported with where it happens (knot, foot), and contacts must be 0 or 1 (a relaxed value fails
-``contact``). Every solver certifies its candidates with it, at the tolerance the run was given.
+``contact``), foothold region bits too (``foothold_choice``). A stance foot off every region (in a gap) fails
+``foothold``. Every solver certifies its candidates with it, at the tolerance the run was given.
 
 :func:`verify` reads nothing but a plan (file): the resolved config in it rebuilds the problem, the stored
 trajectory gets :func:`verify_variables`, and what a solver could get wrong in the file itself is checked too: the
@@ -60,13 +61,17 @@ class Verification:
         return f"FAILED: {', '.join(self.failed_groups)} exceed {self.tol:g}"
 
 
-def _worst(violation: np.ndarray, per: str, knots_per_phase: int) -> GroupCheck:
+def _worst(violation: np.ndarray, per: str, problem: Problem) -> GroupCheck:
     if violation.size == 0:
         return GroupCheck(0.0, None, None)
     flat = int(np.argmax(np.where(np.isnan(violation), np.inf, violation)))
     location, foot, _ = np.unravel_index(flat, violation.shape)
     value = float(violation.reshape(-1)[flat])
-    knot = {"knot": int(location), "phase": int(location) * knots_per_phase, "task": None}[per]
+    if per == "contact":
+        per = problem.contact_per
+    knots = problem.knots_per_phase
+    knot = {"knot": int(location), "phase": int(location) * knots, "middle": int(location) * knots + knots // 2,
+            "task": None}[per]
     return GroupCheck(value if np.isfinite(value) else float("inf"), knot,
                       FEET[foot] if violation.shape[1] == 2 else None)
 
@@ -86,10 +91,10 @@ def verify_variables(problem: Problem, variables: Variables, tol: float = DEFAUL
     for group in CONSTRAINT_GROUPS:
         residual = np.asarray(group.residual(problem, v, NUMPY), dtype=np.float64)
         violation = np.abs(residual) if group.kind is Kind.EQUALITY else np.maximum(residual, 0.0)
-        groups[group.name] = _worst(violation, group.per, problem.knots_per_phase)
-    knot_contact = contact_per_knot(problem, v.contact)
-    not_binary = np.minimum(np.abs(knot_contact), np.abs(1.0 - knot_contact))[:, :, None]
-    groups["contact"] = _merge(groups["contact"], _worst(not_binary, "knot", problem.knots_per_phase))
+        groups[group.name] = _worst(violation, group.per, problem)
+    for name, bits in (("contact", v.contact[..., None]), ("foothold_choice", v.region)):
+        not_binary = np.minimum(np.abs(bits), np.abs(1.0 - bits))
+        groups[name] = _merge(groups[name], _worst(not_binary, "contact", problem))
     return _verdict(groups, tol)
 
 
@@ -103,14 +108,14 @@ def verify(plan: Plan, tol: float = DEFAULT_TOL) -> Verification:
     groups = dict(verify_variables(problem, v, tol).groups)
     if plan.stored_knot_contact is not None:
         mismatch = np.abs(plan.stored_knot_contact - contact_per_knot(problem, v.contact))[:, :, None]
-        groups["contact"] = _merge(groups["contact"], _worst(mismatch, "knot", problem.knots_per_phase))
+        groups["contact"] = _merge(groups["contact"], _worst(mismatch, "knot", problem))
     if plan.stored_times is not None:
         times = knot_times(problem, v.durations)
         if plan.stored_times.shape != times.shape:
             groups["timing"] = GroupCheck(float("inf"), None, None)
         else:
             drift = np.abs(plan.stored_times - times)[:, None, None]
-            groups["timing"] = _merge(groups["timing"], _worst(drift, "knot", problem.knots_per_phase))
+            groups["timing"] = _merge(groups["timing"], _worst(drift, "knot", problem))
     return _verdict(groups, tol)
 
 

@@ -25,15 +25,17 @@ CONFIGS = ROOT / "configs"
 
 @functools.lru_cache(maxsize=None)
 def make_config(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", terrain="flat",
-                angle_deg=0.0, duration=0.6, distance=0.2, speed=0.5):
-    from cheetah_jax.config import GridConfig, PlanConfig, TaskConfig, TerrainConfig
+                angle_deg=0.0, duration=0.6, distance=0.2, speed=0.5, regions=(), swing_clearance=0.0,
+                stance="velocity"):
+    from cheetah_jax.config import GridConfig, PlanConfig, ProgramConfig, TaskConfig, TerrainConfig
     from cheetah_jax.robot import resolve_plan_config
 
     cfg = PlanConfig(
         task=TaskConfig(kind=task, duration=duration, distance=distance, speed=speed),
         grid=GridConfig(phases=phases, knots_per_phase=knots, contact_per=contact_per, scheme=scheme,
                         min_phase_duration=0.05, max_phase_duration=duration),
-        terrain=TerrainConfig(kind=terrain, angle_deg=angle_deg),
+        terrain=TerrainConfig(kind=terrain, angle_deg=angle_deg, regions=regions),
+        program=ProgramConfig(swing_clearance=swing_clearance, stance=stance),
     )
     return resolve_plan_config(cfg)
 

@@ -31,9 +31,22 @@ VARIANTS = [
     dict(task="periodic", phases=3, knots=2, contact_per="knot", scheme="trapezoidal"),
     dict(task="stand", phases=1, knots=4, contact_per="phase", scheme="trapezoidal", terrain="slope", angle_deg=8.0),
     dict(task="translate", phases=2, knots=2, contact_per="knot", scheme="euler", terrain="slope", angle_deg=-6.0),
+    dict(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", terrain="regions",
+         regions=((-1.0, 0.05, 0.0), (0.15, 0.4, 0.05), (0.5, 2.0, 0.02)), swing_clearance=0.05),
+    dict(task="periodic", phases=2, knots=2, contact_per="knot", scheme="trapezoidal", terrain="regions",
+         regions=((-1.0, 0.2, 0.0), (0.35, 2.0, 0.04)), stance="position"),
+    dict(task="translate", phases=2, knots=3, contact_per="phase", scheme="euler", stance="position"),
 ]
-EXPECTED_ROWS = {"body_dynamics": (1, 6), "foot_dynamics": (2, 2), "contact": (2, 9), "terrain": (2, 1),
-                 "kinematics": (2, 4), "friction": (2, 3), "timing": (1, 2)}
+
+
+def expected_rows(problem) -> dict[str, tuple[int, int]]:
+    """(feet, rows) of every group at each of its locations."""
+    regions, velocity = problem.n_regions, problem.stance == "velocity"
+    return {"body_dynamics": (1, 6), "foot_dynamics": (2, 2 if velocity else 0), "contact": (2, 9 if velocity else 5),
+            "stance_hold": (2, 0 if velocity else 4), "terrain": (2, 1),
+            "swing_clearance": (2, 1 if problem.swing_clearance else 0), "foothold": (2, 2 * regions),
+            "foothold_choice": (2, regions + 1 if regions else 0), "kinematics": (2, 4), "friction": (2, 3),
+            "timing": (1, 2)}
 
 
 def random_point(problem, seed=0) -> Variables:
@@ -48,17 +61,22 @@ def test_every_block_has_its_documented_dimensions(problem_factory, variant):
     problem = problem_factory(**variant)
     n, p = problem.n_knots, problem.n_phases
     v = initial_guess(problem)
-    assert v.body.shape == (n, 6) and v.foot_pos.shape == v.foot_vel.shape == v.force.shape == (n, 2, 2)
+    assert v.body.shape == (n, 6) and v.foot_pos.shape == v.force.shape == (n, 2, 2)
+    assert v.foot_vel.shape == (n, 2, 2 if problem.stance == "velocity" else 0)
     assert v.contact.shape == ((p, 2) if variant["contact_per"] == "phase" else (n, 2))
     assert v.durations.shape == (p,)
-    locations = {"body_dynamics": n - 1, "foot_dynamics": n - 1, "timing": p}
+    locations = {"body_dynamics": n - 1, "foot_dynamics": n - 1, "timing": p, "swing_clearance": p,
+                 "foothold_choice": v.contact.shape[0],
+                 "stance_hold": n if problem.task_kind == "periodic" and problem.stance == "position" else n - 1}
+    assert v.region.shape == v.contact.shape + (problem.n_regions,)
     for group in CONSTRAINT_GROUPS:
         r = group.residual(problem, v, NUMPY)
         if group.name == "boundary":
-            rows = 13 if problem.task_kind != "periodic" else 1 + 5 + 4 + 4 + 4 + 1 + 1
+            foot_velocities = 4 if problem.stance == "velocity" else 0
+            rows = 13 if problem.task_kind != "periodic" else 1 + 5 + 4 + 4 + foot_velocities + 1 + 1
             assert r.shape == (1, 1, rows)
         else:
-            assert r.shape == (locations.get(group.name, n), *EXPECTED_ROWS[group.name]), group.name
+            assert r.shape == (locations.get(group.name, n), *expected_rows(problem)[group.name]), group.name
     layout = Layout(problem)
     z = layout.flatten(v, NUMPY)
     assert z.shape == (layout.size,) == (sum(np.size(part) for part in v),)
@@ -67,7 +85,8 @@ def test_every_block_has_its_documented_dimensions(problem_factory, variant):
     assert len(layout.names()) == layout.size
 
 
-@pytest.mark.parametrize("variant", VARIANTS[:2], ids=["euler-phase", "trapezoidal-knot"])
+@pytest.mark.parametrize("variant", VARIANTS[:2] + VARIANTS[4:6], ids=["euler-phase", "trapezoidal-knot", "regions",
+                                                                       "regions-position"])
 def test_residual_jacobians_match_finite_differences(problem_factory, variant):
     problem = problem_factory(**variant)
     layout = Layout(problem)
@@ -91,7 +110,7 @@ def test_residual_jacobians_match_finite_differences(problem_factory, variant):
         np.testing.assert_allclose(grad @ d, fd, rtol=1e-6)
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=lambda v: f"{v['task']}-{v['scheme']}-{v['terrain'] if 'terrain' in v else 'flat'}")
+@pytest.mark.parametrize("variant", VARIANTS, ids=lambda v: f"{v['task']}-{v['scheme']}-{v.get('terrain', 'flat')}")
 def test_numpy_jax_and_symbolic_backends_agree(problem_factory, variant):
     problem = problem_factory(**variant)
     layout = Layout(problem)

@@ -29,7 +29,8 @@ def standing_variables(problem) -> Variables:
     force[:, :, 1] = problem.body_weight / 2
     return Variables(body=body, foot_pos=foot_pos, foot_vel=np.zeros((n, 2, 2)), force=force,
                      contact=np.ones(problem.contact_shape),
-                     durations=np.full(problem.n_phases, problem.duration / problem.n_phases))
+                     durations=np.full(problem.n_phases, problem.duration / problem.n_phases),
+                     region=np.zeros(problem.contact_shape + (0,)))
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +49,8 @@ def test_standing_on_both_feet_with_half_the_weight_each_satisfies_everything(st
     assert np.allclose(torque(v.body, v.foot_pos, v.force), 0.0)
     result = verify(plan_of(cfg, problem, v))
     assert result.ok, result.summary()
-    assert set(result.groups) == {"body_dynamics", "foot_dynamics", "contact", "terrain", "kinematics", "friction",
-                                  "boundary", "timing"}
+    assert set(result.groups) == {"body_dynamics", "foot_dynamics", "contact", "terrain", "swing_clearance",
+                                  "foothold", "foothold_choice", "kinematics", "friction", "boundary", "timing"}
 
 
 def plant_force_in_swing(problem, v):

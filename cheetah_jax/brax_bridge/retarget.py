@@ -64,6 +64,7 @@ def trajectory_from_plan(plan) -> PlanTrajectory:
     """Knot arrays of a `cheetah_jax.plan.Plan` (which must hold a trajectory)."""
     from cheetah_jax.config import ConfigError
     from cheetah_jax.program import contact_per_knot
+    from cheetah_jax.program.stance import foot_velocities
 
     if plan.variables is None:
         raise ConfigError(f"the plan has no trajectory (status {plan.status}): make a feasible plan first")
@@ -73,7 +74,7 @@ def trajectory_from_plan(plan) -> PlanTrajectory:
         t=np.asarray(plan.knot_times(), dtype=float),
         body=np.asarray(v.body, dtype=float),
         foot_pos=np.asarray(v.foot_pos, dtype=float),
-        foot_vel=np.asarray(v.foot_vel, dtype=float),
+        foot_vel=foot_velocities(plan.problem(), v),
         force=np.asarray(v.force, dtype=float),
         contact=np.round(np.asarray(contact, dtype=float)),
         com_offset=np.asarray(plan.config["robot"]["com_offset"], dtype=float),

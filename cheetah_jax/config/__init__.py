@@ -19,6 +19,7 @@ from cheetah_jax.config.plan import (
     CostConfig,
     GridConfig,
     PlanConfig,
+    ProgramConfig,
     RobotConfig,
     SolverConfig,
     TaskConfig,
@@ -38,7 +39,7 @@ from cheetah_jax.config.solvers import (
 
 __all__ = [
     "SOLVER_NAMES", "BonminOptions", "ConfigError", "CostConfig", "EnumerateOptions", "FixedScheduleOptions",
-    "GridConfig", "IpoptOptions", "PlanConfig", "RelaxedOptions", "RobotConfig", "ScipOptions", "SolverConfig",
+    "GridConfig", "IpoptOptions", "PlanConfig", "ProgramConfig", "RelaxedOptions", "RobotConfig", "ScipOptions", "SolverConfig",
     "TaskConfig", "TerrainConfig", "apply_overrides", "config_to_dict", "load_flat_config", "load_plan_config",
     "load_section", "load_toml", "parse_sequence", "plan_config_from_dict", "require_positive", "sequence_label",
 ]

@@ -86,14 +86,39 @@ class RobotConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TerrainConfig:
-    kind: Literal["flat", "slope"] = "flat"
+    kind: Literal["flat", "slope", "regions"] = "flat"
     angle_deg: float = 0.0  # slope angle, positive = uphill in +x
+    # foothold regions [x_start, x_end, height] (m), in order with a gap between neighbours (kind = "regions")
+    regions: tuple[tuple[float, float, float], ...] = ()
 
     def validate(self) -> None:
-        if self.kind == "flat" and self.angle_deg != 0.0:
-            raise ConfigError("terrain.angle_deg is set but terrain.kind = 'flat': use kind = 'slope'")
+        if self.kind != "slope" and self.angle_deg != 0.0:
+            raise ConfigError(f"terrain.angle_deg is set but terrain.kind = '{self.kind}': use kind = 'slope'")
         if abs(self.angle_deg) >= 30.0:
             raise ConfigError(f"terrain.angle_deg = {self.angle_deg}: slopes of 30 degrees or more are out of range")
+        if self.kind != "regions":
+            if self.regions:
+                raise ConfigError(f"terrain.regions is set but terrain.kind = '{self.kind}': use kind = 'regions'")
+            return
+        if not self.regions:
+            raise ConfigError("terrain.kind = 'regions' needs terrain.regions = [[x_start, x_end, height], ...]")
+        for i, (start, end, height) in enumerate(self.regions):
+            if end <= start:
+                raise ConfigError(f"terrain.regions[{i}] = {list(self.regions[i])} is empty: x_end must exceed "
+                                  "x_start")
+            if abs(height) > MAX_REGION_HEIGHT:
+                raise ConfigError(f"terrain.regions[{i}] has height {height:g} m: heights lie within "
+                                  f"+-{MAX_REGION_HEIGHT:g} m")
+        for i, (before, after) in enumerate(zip(self.regions[:-1], self.regions[1:])):
+            if after[0] <= before[1]:
+                raise ConfigError(
+                    f"terrain.regions[{i + 1}] starts at {after[0]:g} m, not after regions[{i}] ends "
+                    f"({before[1]:g} m): give regions in order with a gap between neighbours (merge touching "
+                    "regions of one height)")
+
+
+#: Heights of foothold regions a half-cheetah can step between (about its leg reach).
+MAX_REGION_HEIGHT = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,6 +171,23 @@ class CostConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ProgramConfig:
+    """Choices of the program's formulation (see :mod:`cheetah_jax.program.constraints`)."""
+
+    swing_clearance: float = 0.0  # m, least height above the terrain of a swinging foot at its phase's middle knot
+    stance: Literal["velocity", "position"] = "velocity"  # how a stance foot is held still (see program.constraints)
+
+    def validate(self) -> None:
+        if not 0.0 <= self.swing_clearance <= MAX_SWING_CLEARANCE:
+            raise ConfigError(f"program.swing_clearance = {self.swing_clearance:g} m: give a height in "
+                              f"[0, {MAX_SWING_CLEARANCE:g}] m (0 switches the rows off)")
+
+
+#: The highest swing clearance a half-cheetah leg can lift its foot by (about half its reach).
+MAX_SWING_CLEARANCE = 0.3
+
+
+@dataclasses.dataclass(frozen=True)
 class SolverConfig:
     name: SolverName = "relaxed"
     time_limit: float = 60.0  # s
@@ -174,6 +216,7 @@ class PlanConfig:
     task: TaskConfig = TaskConfig()
     grid: GridConfig = GridConfig()
     cost: CostConfig = CostConfig()
+    program: ProgramConfig = ProgramConfig()
     solver: SolverConfig = SolverConfig()
 
     def validate(self) -> None:

@@ -6,7 +6,8 @@ and the verifier evaluate these same functions, each on its own :mod:`backend <c
 """
 
 from cheetah_jax.program.backend import JAX, NUMPY, Backend, object_backend
-from cheetah_jax.program.bounds import variable_bounds, with_fixed_contacts
+from cheetah_jax.program import footholds, stance
+from cheetah_jax.program.bounds import stance_foot_bounds, variable_bounds, with_fixed_contacts
 from cheetah_jax.program.constraints import (
     CONSTRAINT_GROUPS,
     ConstraintGroup,
@@ -25,5 +26,6 @@ __all__ = [
     "BODY_STATES", "CONSTRAINT_GROUPS", "FEET", "JAX", "NUMPY", "Backend",
     "ConstraintGroup", "Kind", "Layout", "Problem", "Variables", "body_rates", "contact_per_knot", "cost_terms",
     "equality_residuals", "inequality_residuals", "initial_guess", "interval_steps", "object_backend", "objective",
-    "parse_sequence", "quadrature_weights", "sequence_label", "torque", "variable_bounds", "with_fixed_contacts",
+    "footholds", "parse_sequence", "stance", "quadrature_weights", "sequence_label", "stance_foot_bounds", "torque",
+    "variable_bounds", "with_fixed_contacts",
 ]

@@ -1,7 +1,7 @@
 """Array backends the one program definition is evaluated with.
 
 Every residual, the cost and the terrain are written with NumPy-style broadcasting plus the few functions a
-:class:`Backend` carries. The same code then runs on float64 NumPy arrays (the verifier), on JAX arrays (the
+:class:`Backend` carries (``abs`` for the piecewise-linear terrain of foothold regions). The same code then runs on float64 NumPy arrays (the verifier), on JAX arrays (the
 relaxed planner, jitted and differentiated), and on NumPy *object* arrays of symbolic scalars (CasADi ``SX``
 for Ipopt/Bonmin, PySCIPOpt expressions for SCIP), which is how the exact solvers receive the very same rows.
 """
@@ -20,12 +20,13 @@ class Backend:
     name: str
     sin: Callable
     cos: Callable
+    abs: Callable
     stack: Callable
     concatenate: Callable
     asarray: Callable
 
 
-NUMPY = Backend("numpy", np.sin, np.cos, np.stack, np.concatenate, np.asarray)
+NUMPY = Backend("numpy", np.sin, np.cos, np.abs, np.stack, np.concatenate, np.asarray)
 
 
 def as_object_array(a) -> np.ndarray:
@@ -43,13 +44,13 @@ def as_object_array(a) -> np.ndarray:
 
 
 def object_backend(sin: Callable, cos: Callable, name: str = "symbolic") -> Backend:
-    """A backend over NumPy object arrays whose elements are symbolic scalars with ``+ - * /``."""
+    """A backend over NumPy object arrays whose elements are symbolic scalars with ``+ - * /`` and ``abs()``."""
     return Backend(
-        name, np.frompyfunc(sin, 1, 1), np.frompyfunc(cos, 1, 1),
+        name, np.frompyfunc(sin, 1, 1), np.frompyfunc(cos, 1, 1), np.frompyfunc(abs, 1, 1),
         lambda arrays, axis=0: np.stack([as_object_array(a) for a in arrays], axis=axis),
         lambda arrays, axis=0: np.concatenate([as_object_array(a) for a in arrays], axis=axis),
         as_object_array,
     )
 
 
-JAX = Backend("jax", jnp.sin, jnp.cos, jnp.stack, jnp.concatenate, jnp.asarray)
+JAX = Backend("jax", jnp.sin, jnp.cos, jnp.abs, jnp.stack, jnp.concatenate, jnp.asarray)

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from cheetah_jax.program import footholds
 from cheetah_jax.program.problem import Problem
-from cheetah_jax.program.variables import Variables, variable_shapes
+from cheetah_jax.program.variables import Variables, contact_per_knot, variable_shapes
 
 
 def variable_bounds(problem: Problem) -> tuple[Variables, Variables]:
@@ -33,15 +34,15 @@ def physical_bounds(problem: Problem) -> tuple[Variables, Variables]:
     reach = float(problem.max_leg_extent)
     travel = float(problem.travel)
     x_lo, x_hi = -reach, travel + reach
-    heights = [problem.terrain.height(x, np) for x in (x_lo - reach, x_hi + reach)]
-    ground_lo, ground_hi = float(min(heights)), float(max(heights))
+    foot_x_lo, foot_x_hi = (float(x) for x in problem.foot_x_range)
+    ground_lo, ground_hi = (float(h) for h in problem.terrain.height_range(foot_x_lo, foot_x_hi))
     angle = problem.terrain.angle
     body_lo = np.array([x_lo, ground_lo, angle - problem.max_pitch, -problem.max_body_speed,
                         -problem.max_body_speed, -problem.max_pitch_rate])
     body_hi = np.array([x_hi, ground_hi + problem.max_body_height, angle + problem.max_pitch,
                         problem.max_body_speed, problem.max_body_speed, problem.max_pitch_rate])
-    foot_lo = np.array([x_lo - reach, ground_lo])
-    foot_hi = np.array([x_hi + reach, ground_hi + float(problem.big_m_height)])
+    foot_lo = np.array([foot_x_lo, ground_lo])
+    foot_hi = np.array([foot_x_hi, ground_hi + float(problem.big_m_height)])
     m_f, m_v = float(problem.big_m_force), float(problem.big_m_velocity)
     force_lo = np.array([-m_f, 0.0 if angle == 0.0 else -m_f])
     lower = Variables(
@@ -51,6 +52,7 @@ def physical_bounds(problem: Problem) -> tuple[Variables, Variables]:
         force=np.broadcast_to(force_lo, shapes.force).copy(),
         contact=np.zeros(shapes.contact),
         durations=np.full(shapes.durations, problem.min_phase_duration),
+        region=np.zeros(shapes.region),
     )
     upper = Variables(
         body=np.broadcast_to(body_hi, shapes.body).copy(),
@@ -59,16 +61,45 @@ def physical_bounds(problem: Problem) -> tuple[Variables, Variables]:
         force=np.full(shapes.force, m_f),
         contact=np.ones(shapes.contact),
         durations=np.full(shapes.durations, problem.max_phase_duration),
+        region=np.ones(shapes.region),
     )
     return lower, upper
 
 
 def with_fixed_contacts(lower: Variables, upper: Variables, schedule) -> tuple[Variables, Variables]:
-    """Pin the contact bounds to a 0/1 schedule of the contact variables' shape."""
+    """Pin the contact bounds, and the foothold region bits, to a schedule of the contact variables' shape
+    (0/1, or 0 / 1 + region on foothold terrain: :mod:`cheetah_jax.program.footholds`)."""
     schedule = np.asarray(schedule, dtype=float)
     if schedule.shape != lower.contact.shape:
         raise ValueError(f"schedule has shape {schedule.shape}, contact variables have {lower.contact.shape}")
-    return lower._replace(contact=schedule.copy()), upper._replace(contact=schedule.copy())
+    contact, region = footholds.split(schedule, lower.region.shape[-1])
+    return (lower._replace(contact=contact, region=region.copy()),
+            upper._replace(contact=contact.copy(), region=region.copy()))
+
+
+def stance_foot_bounds(problem: Problem, lower: Variables, upper: Variables, schedule) -> tuple[Variables, Variables]:
+    """Bounds implied by a schedule's rows with the contacts fixed: a stance foot's height on flat ground (the
+    ``contact`` and ``terrain`` rows), and on foothold terrain its height and x interval on its region
+    (``foothold`` too). Slopes have none (the height depends on P_x)."""
+    lo, hi = (Variables(*(np.array(part, float) for part in side)) for side in (lower, upper))
+    contact, region = footholds.split(schedule, problem.n_regions)
+    stance = contact_per_knot(problem, contact) > 0.5
+    if problem.n_regions:
+        knot_region = contact_per_knot(problem, region)
+        terrain = problem.terrain
+        ground = knot_region @ terrain.heights
+        lo.foot_pos[..., 0] = np.where(stance, np.maximum(lo.foot_pos[..., 0], knot_region @ terrain.starts),
+                                       lo.foot_pos[..., 0])
+        hi.foot_pos[..., 0] = np.where(stance, np.minimum(hi.foot_pos[..., 0], knot_region @ terrain.ends),
+                                       hi.foot_pos[..., 0])
+    elif problem.terrain.angle == 0.0:
+        ground = np.full(stance.shape, float(problem.terrain.height(0.0, np)))
+        lo.foot_pos[..., 1] = np.maximum(lo.foot_pos[..., 1], ground)
+    else:
+        return lo, hi
+    lo.foot_pos[..., 1] = np.where(stance, np.maximum(lo.foot_pos[..., 1], ground), lo.foot_pos[..., 1])
+    hi.foot_pos[..., 1] = np.where(stance, np.minimum(hi.foot_pos[..., 1], ground), hi.foot_pos[..., 1])
+    return lo, hi
 
 
 # ------------------------------------------------------------------------------------------ tightening

@@ -1,6 +1,7 @@
 """The quadratic cost v^T Q v of the seed's section 1.2, assembled from named weights.
 
-    J = sum_k w_k [ W_force sum_i |F_k^i|^2 / (m g)^2 + W_footvel sum_i |Pdot_k^i|^2
+    J = sum_k w_k [ W_force sum_i |F_k^i|^2 / (m g)^2 + W_footvel sum_i |Pdot_k^i|^2 (position form: see
+                    foot_speed_squared)
                     + W_pitch (theta_k - a)^2 + W_rate omega_k^2 + W_vy vy_k^2 ]
 
 with a the terrain angle and w_k the quadrature weights of the scheme on the *nominal* step hbar = T / N:
@@ -35,12 +36,23 @@ def cost_terms(problem: Problem, v: Variables, xp) -> dict:
     pitch_error = v.body[:, 2] - problem.terrain.angle
     integrands = {
         "force": problem.w_force * (v.force ** 2).sum(axis=(1, 2)) / problem.body_weight ** 2,
-        "foot_velocity": problem.w_foot_velocity * (v.foot_vel ** 2).sum(axis=(1, 2)),
+        "foot_velocity": problem.w_foot_velocity * foot_speed_squared(problem, v, xp),
         "pitch": problem.w_pitch * pitch_error ** 2,
         "pitch_rate": problem.w_pitch_rate * v.body[:, 5] ** 2,
         "vertical_velocity": problem.w_vertical_velocity * v.body[:, 4] ** 2,
     }
     return {name: (w * value).sum() for name, value in integrands.items()}
+
+
+def foot_speed_squared(problem: Problem, v: Variables, xp):
+    """sum_i |Pdot_k^i|^2 per knot; in the position form its displacement equivalent sum_i |P_{k+1}^i - P_k^i|^2 /
+    hbar^2 (on the nominal step, so the cost stays quadratic), at knot N that of interval 0 for a periodic task
+    (the velocity form's Pdot_N = Pdot_0) and 0 otherwise (the velocity form's free Pdot_N is 0 at an optimum)."""
+    if problem.stance == "velocity":
+        return (v.foot_vel ** 2).sum(axis=(1, 2))
+    moved = ((v.foot_pos[1:] - v.foot_pos[:-1]) ** 2).sum(axis=(1, 2)) / problem.nominal_step ** 2
+    last = moved[:1] if problem.task_kind == "periodic" else 0.0 * moved[:1]
+    return xp.concatenate([moved, last])
 
 
 def objective(problem: Problem, v: Variables, xp):

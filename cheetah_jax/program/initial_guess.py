@@ -2,27 +2,45 @@
 
 Durations are equal (T / P). The body moves at constant speed along the task's travel at the nominal height,
 level with the terrain. Each foot in stance stays where it lands (the box centre under the body at the middle of
-its phase), a swinging foot glides between those footholds a little above the ground; stance feet share the body
-weight along the terrain normal.
+its phase, moved onto its region on foothold terrain), a swinging foot glides between those footholds a little
+above the ground; stance feet share the body weight along the terrain normal. A schedule carries the region of
+each stance on foothold terrain (:mod:`cheetah_jax.program.footholds`); without one, both feet stand throughout,
+each on the region nearest to it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from cheetah_jax.program import footholds
 from cheetah_jax.program.problem import Problem
-from cheetah_jax.program.variables import Variables, contact_per_knot
+from cheetah_jax.program.variables import Variables, contact_per_knot, variable_shapes
 
-SWING_CLEARANCE = 0.05  # m above the terrain for a swinging foot
+SWING_CLEARANCE = 0.05  # m above the terrain for a swinging foot (or the program's swing clearance, if higher)
+REGION_MARGIN = 0.02  # m, how far inside its region's ends a stance foot is placed
+
+
+def _body_x(problem: Problem) -> np.ndarray:
+    return float(problem.travel) / problem.duration * np.linspace(0.0, problem.duration, problem.n_knots)
+
+
+def nominal_foot_x(problem: Problem, contact) -> np.ndarray:
+    """Foot x at every knot (N+1, 2): a stance foot at the box centre under the body at the middle of its phase,
+    a swinging foot at the box centre under the body."""
+    x = _body_x(problem)
+    angle, phases = problem.terrain.angle, problem.n_phases
+    stance = contact_per_knot(problem, np.asarray(contact, float)) > 0.5
+    center_x = np.cos(angle) * problem.foot_center[:, 0] - np.sin(angle) * problem.foot_center[:, 1]
+    mid_x = float(problem.travel) / problem.duration * (np.arange(phases) + 0.5) * problem.duration / phases
+    hold = mid_x[problem.phase_of_knot][:, None] + center_x
+    return np.where(stance, hold, x[:, None] + center_x)
 
 
 def initial_guess(problem: Problem, schedule=None) -> Variables:
     n, phases = problem.n_knots, problem.n_phases
     durations = np.full(phases, problem.duration / phases)
-    t = np.linspace(0.0, problem.duration, n)
-    travel = float(problem.travel)
-    speed = travel / problem.duration
-    x = speed * t
+    speed = float(problem.travel) / problem.duration
+    x = _body_x(problem)
     terrain, angle = problem.terrain, problem.terrain.angle
     body = np.zeros((n, 6))
     body[:, 0] = x
@@ -31,20 +49,21 @@ def initial_guess(problem: Problem, schedule=None) -> Variables:
     body[:, 3] = speed
     body[:, 4] = speed * np.tan(angle)
 
-    contact_vars = np.ones(problem.contact_shape) if schedule is None else np.asarray(schedule, float)
+    if schedule is None:
+        schedule = footholds.with_nearest_regions(problem, np.ones(problem.contact_shape))
+    contact_vars, region_vars = footholds.split(schedule, problem.n_regions)
     stance = contact_per_knot(problem, contact_vars) > 0.5
-    center_x = np.cos(angle) * problem.foot_center[:, 0] - np.sin(angle) * problem.foot_center[:, 1]
-    phase = problem.phase_of_knot
-    mid_x = speed * (np.arange(phases) + 0.5) * problem.duration / phases
-    foot_x = np.empty((n, 2))
-    for foot in range(2):
-        hold = mid_x[phase] + center_x[foot]
-        glide = x + center_x[foot]
-        foot_x[:, foot] = np.where(stance[:, foot], hold, glide)
-    foot_y = terrain.height(foot_x, np) + np.where(stance, 0.0, SWING_CLEARANCE)
+    foot_x = nominal_foot_x(problem, contact_vars)
+    if problem.n_regions:
+        knot_region = contact_per_knot(problem, region_vars)
+        starts, ends = terrain.starts + REGION_MARGIN, terrain.ends - REGION_MARGIN
+        inside = np.clip(foot_x, knot_region @ np.minimum(starts, ends), knot_region @ np.maximum(starts, ends))
+        foot_x = np.where(stance, inside, foot_x)
+    foot_y = terrain.height(foot_x, np) + np.where(stance, 0.0, max(SWING_CLEARANCE, problem.swing_clearance))
     foot_pos = np.stack([foot_x, foot_y], axis=-1)
     foot_vel = np.zeros_like(foot_pos)
     foot_vel[:-1] = np.diff(foot_pos, axis=0) / (problem.duration / problem.n_intervals)
+    foot_vel = foot_vel[..., :variable_shapes(problem).foot_vel[-1]]  # none in the position form
 
     nx, ny = terrain.normal(foot_x, np)
     share = np.where(stance, 1.0, 0.0)
@@ -52,4 +71,4 @@ def initial_guess(problem: Problem, schedule=None) -> Variables:
     weight = float(problem.body_weight) / max(ny.min(), 1e-6)
     force = np.stack([share * weight * nx, share * weight * ny], axis=-1)
     return Variables(body=body, foot_pos=foot_pos, foot_vel=foot_vel, force=force, contact=contact_vars,
-                     durations=durations)
+                     durations=durations, region=region_vars)

@@ -7,7 +7,7 @@ sizes, scheme, contact resolution, terrain, task kind) are static.
 Derived bounds are *physical*: the force big-M is ``max_force_body_weights x m g`` per component, the foot
 velocity big-M the foot speed bound, and the foot height big-M the highest a foot can be (the body's ballistic
 apex at ``max_body_speed`` above the nominal height, plus the farthest box corner from the CoM, plus the slope's
-rise over that reach).
+rise over that reach, plus the height span of foothold regions).
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ class Problem:
     scheme: Literal["euler", "trapezoidal"]
     task_kind: Literal["stand", "translate", "periodic"]
     terrain: Terrain
+    stance: Literal["velocity", "position"]  # how a stance foot is held still (program.constraints)
+    swing_clearance: float  # m at a swing phase's middle knot; 0 = no rows (static: it decides whether rows exist)
     # ---- robot (leaves)
     mass: float
     pitch_inertia: float
@@ -79,6 +81,16 @@ class Problem:
         return np.minimum(np.arange(self.n_knots) // self.knots_per_phase, self.n_phases - 1)
 
     @property
+    def n_regions(self) -> int:
+        """Foothold regions of the terrain (0 unless it is :class:`~cheetah_jax.terrain.Regions`)."""
+        return len(getattr(self.terrain, "regions", ()))
+
+    @property
+    def middle_knots(self) -> np.ndarray:
+        """The middle knot p K + K // 2 of every phase p."""
+        return np.arange(self.n_phases) * self.knots_per_phase + self.knots_per_phase // 2
+
+    @property
     def contact_shape(self) -> tuple[int, int]:
         return (self.n_phases, 2) if self.contact_per == "phase" else (self.n_knots, 2)
 
@@ -118,7 +130,13 @@ class Problem:
 
     @property
     def big_m_height(self):
-        return self.max_body_height + self.max_leg_extent * (1.0 + abs(math.tan(self.terrain.angle)))
+        return (self.max_body_height + self.max_leg_extent * (1.0 + abs(math.tan(self.terrain.angle)))
+                + self.terrain.height_span)
+
+    @property
+    def foot_x_range(self):
+        """Where a foot can be: the body's x range (the task's travel widened by the leg extent) plus the extent."""
+        return -2.0 * self.max_leg_extent, self.travel + 2.0 * self.max_leg_extent
 
     @property
     def nominal_step(self):
@@ -139,6 +157,7 @@ class Problem:
         return cls(
             n_phases=grid.phases, knots_per_phase=grid.knots_per_phase, contact_per=grid.contact_per,
             scheme=grid.scheme, task_kind=task.kind, terrain=terrain_from_config(cfg.terrain),
+            stance=cfg.program.stance, swing_clearance=cfg.program.swing_clearance,
             mass=robot.mass, pitch_inertia=robot.pitch_inertia, gravity=robot.gravity, friction=robot.friction,
             hip=np.array([robot.hip_front, robot.hip_hind]),
             foot_center=np.array([robot.foot_center_front, robot.foot_center_hind]),
@@ -153,7 +172,7 @@ class Problem:
         )
 
 
-_STATIC = ("n_phases", "knots_per_phase", "contact_per", "scheme", "task_kind", "terrain")
+_STATIC = ("n_phases", "knots_per_phase", "contact_per", "scheme", "task_kind", "terrain", "stance", "swing_clearance")
 jax.tree_util.register_dataclass(
     Problem,
     data_fields=[f.name for f in dataclasses.fields(Problem) if f.name not in _STATIC],

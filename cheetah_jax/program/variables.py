@@ -11,7 +11,12 @@ field          shape            meaning
 ``force``      (N+1, 2, 2)      ground reaction forces on the feet, world frame
 ``contact``    (P, 2) | (N+1, 2)  contact per phase (default) or per knot; 1 = stance
 ``durations``  (P,)             phase durations; h_k = d_{phase(k)} / K
+``region``     contact + (R,)   foothold region bits s, per contact location and foot (1 = stands on region r)
 =============  ===============  ==================================================
+
+``region`` has R = 0 columns (no entries) unless the terrain is foothold regions (:mod:`cheetah_jax.program.footholds`),
+so every other terrain keeps its variables. ``foot_vel`` has 0 columns (no entries) when the program holds stance
+feet by their positions (``[program] stance = "position"``, :mod:`cheetah_jax.program.constraints`).
 """
 
 from __future__ import annotations
@@ -34,12 +39,15 @@ class Variables(NamedTuple):
     force: Float[Array, "knots 2 2"]
     contact: Float[Array, "contacts 2"]
     durations: Float[Array, " phases"]
+    region: Float[Array, "contacts 2 regions"]  # R = 0 columns off foothold regions
 
 
 def variable_shapes(problem: Problem) -> Variables:
     n = problem.n_knots
-    return Variables(body=(n, 6), foot_pos=(n, 2, 2), foot_vel=(n, 2, 2), force=(n, 2, 2),
-                     contact=problem.contact_shape, durations=(problem.n_phases,))
+    return Variables(body=(n, 6), foot_pos=(n, 2, 2), foot_vel=(n, 2, 2 if problem.stance == "velocity" else 0),
+                     force=(n, 2, 2),
+                     contact=problem.contact_shape, durations=(problem.n_phases,),
+                     region=problem.contact_shape + (problem.n_regions,))
 
 
 class Layout:
@@ -61,11 +69,19 @@ class Layout:
     def unflatten(self, z) -> Variables:
         return Variables(*(z[self.slices[name]].reshape(shape) for name, shape in zip(Variables._fields, self.shapes)))
 
+    def discrete(self) -> list[bool]:
+        """Whether each entry of the flat vector is binary in the exact program: contact and region bits."""
+        binary = np.zeros(self.size, bool)
+        for name in ("contact", "region"):
+            binary[self.slices[name]] = True
+        return binary.tolist()
+
     def names(self) -> list[str]:
         """A readable name for every entry of the flat vector, e.g. ``force[3,front,y]``."""
         labels = {"body": [BODY_STATES], "foot_pos": [("front", "hind"), ("x", "y")],
                   "foot_vel": [("front", "hind"), ("x", "y")], "force": [("front", "hind"), ("x", "y")],
-                  "contact": [("front", "hind")], "durations": []}
+                  "contact": [("front", "hind")], "durations": [],
+                  "region": [("front", "hind"), tuple(f"r{r}" for r in range(self.shapes.region[-1]))]}
         out = []
         for name, shape in zip(Variables._fields, self.shapes):
             for index in np.ndindex(*shape):

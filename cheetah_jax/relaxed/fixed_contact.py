@@ -6,9 +6,11 @@ contact entries fixed to ``s`` and started from ``initial_guess(problem, s)`` (o
 :func:`cheetah_jax.relaxed.staged.fixed_program`: stage-ordered variables, the contacts and the task's numbers
 parameters, so one compiled solver serves every schedule and every task of one structure.
 
-**Pinned rows become bounds.** With the contacts fixed, the big-M rows ``+-Pdot / M_v <= 1 - c`` and
+**Pinned rows become bounds.** A schedule may carry foothold regions (:mod:`cheetah_jax.program.footholds`):
+its region bits are variables pinned by their bounds. With the contacts fixed, the big-M rows ``+-Pdot / M_v <= 1 - c`` and
 ``+-F / M_f <= c`` say ``|Pdot| <= M_v (1 - c)`` and ``|F| <= M_f c``, and on flat ground (height ``h0``) the
-gap and terrain rows say ``h0 <= P_y <= h0 + M_h (1 - c)``. These are applied as variable bounds too
+gap and terrain rows say ``h0 <= P_y <= h0 + M_h (1 - c)`` (on a foothold region: ``P_y = h_r`` and ``a_r <= P_x
+<= b_r`` in stance, :func:`~cheetah_jax.program.stance_foot_bounds`). These are applied as variable bounds too
 (:func:`schedule_bounds`), so a stance foot's velocity and height and a swinging foot's force are fixed
 variables rather than pairs of inequality rows with no interior (where an interior point's multipliers
 diverge). The rows stay in the program; the feasible set is unchanged. A batch of schedules is one compiled
@@ -50,19 +52,15 @@ def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
                     bounds: tuple[program.Variables, program.Variables] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Stage-ordered bounds of one schedule: ``bounds`` (default ``variable_bounds``) and the rows that pin
     variables (see above)."""
-    lower, upper = (program.Variables(*(np.array(part, float) for part in side))
-                    for side in (program.variable_bounds(problem) if bounds is None else bounds))
-    c = program.contact_per_knot(problem, np.asarray(schedule, float))[..., None]  # (N+1, 2, 1)
+    lower, upper = program.with_fixed_contacts(*(program.variable_bounds(problem) if bounds is None else bounds),
+                                               schedule)
+    lower, upper = program.stance_foot_bounds(problem, lower, upper, schedule)
+    c = program.contact_per_knot(problem, lower.contact)[..., None]  # (N+1, 2, 1)
     speed, force = float(problem.big_m_velocity) * (1.0 - c), float(problem.big_m_force) * c
     np.minimum(upper.foot_vel, speed, out=upper.foot_vel)
     np.maximum(lower.foot_vel, -speed, out=lower.foot_vel)
     np.minimum(upper.force, force, out=upper.force)
     np.maximum(lower.force, -force, out=lower.force)
-    if problem.terrain.angle == 0.0:
-        ground = float(problem.terrain.height(0.0, np))
-        top = ground + float(problem.big_m_height) * (1.0 - c[..., 0])
-        lower.foot_pos[..., 1] = np.maximum(lower.foot_pos[..., 1], ground)
-        upper.foot_pos[..., 1] = np.minimum(upper.foot_pos[..., 1], top)
     return fcp.to_x(lower), fcp.to_x(upper)
 
 
@@ -100,7 +98,8 @@ def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], sche
     tasks = _per_schedule(problems, len(schedules))
     bounds = [schedule_bounds(fcp, p, s) for p, s in zip(tasks, schedules)]
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
-    return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(np.asarray(schedules, float)),
+    contacts, _ = program.footholds.split(schedules, fcp.example.n_regions)
+    return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(contacts),
             jnp.asarray(np.stack([lo for lo, _ in bounds])), jnp.asarray(np.stack([hi for _, hi in bounds])))
 
 
@@ -126,10 +125,12 @@ def solve_schedules(fcp: StagedProgram, problems: Problem | Sequence[Problem], s
     """Solve every schedule (B, *contact_shape) in one batched call, from ``x0`` or its initial guess."""
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     solver = batch_solver(fcp, options) if solver is None else solver
-    sol = jax.block_until_ready(solver(*batch_inputs(fcp, problems, schedules, x0)))
+    inputs = batch_inputs(fcp, problems, schedules, x0)
+    sol = jax.block_until_ready(solver(*inputs))
+    contacts = np.asarray(inputs[2])
     x = np.asarray(sol.value)
     return FixedContactResult(
-        schedules=schedules, variables=[fcp.to_variables(x[i], schedules[i]) for i in range(len(schedules))],
+        schedules=schedules, variables=[fcp.to_variables(x[i], contacts[i]) for i in range(len(schedules))],
         cost=np.asarray(sol.objective), status=np.asarray(sol.status), iterations=np.asarray(sol.stats.iterations),
         violation=np.asarray(sol.stats.violation), solution=sol)
 

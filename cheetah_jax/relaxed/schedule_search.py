@@ -110,7 +110,8 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
         if time.time() > deadline:
             out.cut = True
             break
-        run = fixed_contact.solve_until(fixed, problem, batch, deadline, chunk=1, options=ip)
+        footholds = [program.footholds.with_nearest_regions(problem, schedule) for schedule in batch]
+        run = fixed_contact.solve_until(fixed, problem, footholds, deadline, chunk=1, options=ip)
         out.compile_time_s += run.compile_time_s
         out.solve_time_s += run.solve_time_s
         out.cut = out.cut or any(result is None for result in run.results)

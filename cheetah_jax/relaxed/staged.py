@@ -2,7 +2,8 @@
 
 The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the variables ordered by knot:
 
-    x = [w_0, w_1, ..., w_N, globals],   w_k = (body_k (6), foot_pos_k (4), foot_vel_k (4), force_k (4)[, c_k (2)]),
+    x = [w_0, w_1, ..., w_N, globals],   w_k = (body_k (6), foot_pos_k (4), foot_vel_k (4), force_k (4)[, c_k (2)]
+                                                [, s_k (2 R)]),
 
 * **fixed contacts** (:func:`fixed_program`): the contacts are a parameter, not variables; the functions take
   ``params = FixedParams(problem, contact)``;
@@ -10,6 +11,10 @@ The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the vari
   (``contact_per = "knot"``) or among the globals (``"phase"``); the functions take
   ``params = RelaxedParams(problem, weight, tau)``, the homotopy's weight on ``sum c (1 - c)`` and, with the
   Scholtes continuation, the bound ``tau`` on the contact products (:func:`scholtes_rows`).
+
+Foothold region bits ``s`` (:mod:`cheetah_jax.program.footholds`) are variables in both programs (a fixed-contact
+schedule pins them by their bounds), in their knot's stage or, per phase, among the globals; the relaxed
+program's homotopy weight multiplies ``sum c (1 - c) + sum s (1 - s)``.
 
 The globals are the phase durations, the per-phase contacts when relaxed, and for a periodic task knot 0 (the
 periodic rows tie knot N to knot 0, which would reach across every stage), so its stages are knots 1..N.
@@ -103,15 +108,17 @@ def _stage_order(problem: Problem, layout: Layout, relaxed: bool) -> tuple[np.nd
         start, size = layout.slices[name].start, math.prod(layout.shapes._asdict()[name][1:])
         return list(range(start + row * size, start + (row + 1) * size))
 
-    knot_contacts = relaxed and problem.contact_per == "knot"
+    def whole(name):
+        return list(range(layout.slices[name].start, layout.slices[name].stop))
+
+    per_knot_bits = problem.contact_per == "knot"
+    knot_contacts = relaxed and per_knot_bits
     per_knot = [sum((indices(name, k) for name in KNOT_FIELDS), []) + (indices("contact", k) if knot_contacts else [])
-                for k in range(problem.n_knots)]
-    phase_contacts = list(range(layout.slices["contact"].start, layout.slices["contact"].stop)) \
-        if relaxed and not knot_contacts else []
-    durations = list(range(layout.slices["durations"].start, layout.slices["durations"].stop))
+                + (indices("region", k) if per_knot_bits else []) for k in range(problem.n_knots)]
+    phase_bits = (whole("contact") if relaxed and not knot_contacts else []) + ([] if per_knot_bits else whole("region"))
     periodic = problem.task_kind == "periodic"
     stage_knots = per_knot[1:] if periodic else per_knot
-    globals_ = (per_knot[0] if periodic else []) + phase_contacts + durations
+    globals_ = (per_knot[0] if periodic else []) + phase_bits + whole("durations")
     return np.array(sum(stage_knots, []) + globals_), len(per_knot[0]), len(globals_)
 
 
@@ -161,9 +168,9 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
             return _to_variables(layout, order, x)
 
         def objective(x, params: RelaxedParams):
-            c = variables(x, params).contact
-            return (program.objective(params.problem, variables(x, params), JAX)
-                    + params.weight * jnp.sum(c * (1.0 - c)))
+            v = variables(x, params)
+            return (program.objective(params.problem, v, JAX)
+                    + params.weight * (jnp.sum(v.contact * (1.0 - v.contact)) + jnp.sum(v.region * (1.0 - v.region))))
 
         def inequalities(x, params: RelaxedParams):
             v = variables(x, params)

@@ -1,6 +1,8 @@
 """Enumeration: every per-phase contact sequence, each solved as a continuous NLP (Ipopt, or our JAX interior point).
 
-With contact bits per phase there are ``4^P`` sequences ``s in {0,1}^(P x 2)``. For each, the contact entries
+With contact bits per phase there are ``4^P`` sequences ``s in {0,1}^(P x 2)``; on foothold terrain each comes
+with every choice of region for its stance runs that the bounds allow (:func:`cheetah_jax.program.footholds.region_choices`,
+an exact pruning), the region part of the schedule. For each, the contact and region entries
 are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous program
 
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
@@ -51,8 +53,11 @@ def all_schedules(n_phases: int) -> list[np.ndarray]:
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     backend = options.enumerate.backend
-    count = 4 ** problem.n_phases  # the config refused per-knot contacts and more than max_sequences
-    schedules = all_schedules(problem.n_phases)
+    # the config refused per-knot contacts and more than max_sequences contact sequences
+    bounds = program.variable_bounds(problem)
+    schedules = [schedule for contact in all_schedules(problem.n_phases)
+                 for schedule in program.footholds.region_choices(problem, contact, *bounds)]
+    count = len(schedules)
     deadline = time.time() + options.time_limit
     solve_all = _solve_with_jax if backend == "jax" else _solve_with_ipopt
     rows, solutions, extra, compile_time = solve_all(problem, options, schedules, tol, deadline)
@@ -95,7 +100,7 @@ def _solve_with_ipopt(problem, options, schedules, tol, deadline):
             try:
                 rows[index], z = future.result()
             except Exception as exc:  # one sequence's crash (or a dead worker) costs only its own rows
-                rows[index], z = _row(schedules[index], f"{ERROR_PREFIX}{type(exc).__name__}: {exc}"), None
+                rows[index], z = _row(problem, schedules[index], f"{ERROR_PREFIX}{type(exc).__name__}: {exc}"), None
             if z is not None:
                 solutions[index] = z
     return rows, solutions, {"workers": workers}, None
@@ -112,7 +117,7 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     from cheetah_jax.verify import verify_variables
 
     layout = program.Layout(problem)
-    rows = [_row(s, SKIPPED) for s in schedules]
+    rows = [_row(problem, s, SKIPPED) for s in schedules]
     solutions: dict[int, np.ndarray] = {}
     with jax.enable_x64(True), tqdm(total=len(schedules), desc="enumerate (jax)", unit="seq", leave=False) as bar:
         fcp = fc.fixed_contact_program(problem)
@@ -122,7 +127,8 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     for index, result, i in run.rows():
         converged = bool(result.status[i] == OptimStatus.CONVERGED)
         check = verify_variables(problem, result.variables[i], tol)
-        rows[index] = _row(schedules[index], OptimStatus(int(result.status[i])).name.lower(), converged=converged,
+        rows[index] = _row(problem, schedules[index], OptimStatus(int(result.status[i])).name.lower(),
+                           converged=converged,
                            cost=float(result.cost[i]) if converged else None,
                            time_s=round(run.solve_time_s / max(solved, 1), 4), iterations=int(result.iterations[i]),
                            verified=converged and check.ok, max_violation=check.max_violation)
@@ -131,8 +137,9 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     return rows, solutions, {"batch": run.chunk, "batch_time_s": run.solve_time_s}, run.compile_time_s
 
 
-def _row(schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
-    row = {"sequence": program.sequence_label(schedule), "contact": np.asarray(schedule).tolist(), "status": status,
+def _row(problem: program.Problem, schedule: np.ndarray, status: str, **values) -> dict[str, Any]:
+    row = {"sequence": program.footholds.label(problem, schedule), "contact": np.asarray(schedule).tolist(),
+           "status": status,
            "converged": False, "cost": None, "time_s": 0.0, "iterations": 0, "verified": False,
            "max_violation": None}
     return row | values
@@ -168,15 +175,15 @@ def _solve_sequence(index: int, schedule: np.ndarray) -> tuple[dict[str, Any], n
     """Solve one fixed-contact NLP and verify its result; returns the table row and the solution if verified."""
     from cheetah_jax.verify import verify_variables
 
-    ipopt = _WORKER["ipopt"]
+    ipopt, problem = _WORKER["ipopt"], _WORKER["problem"]
     capped, solver = ipopt.capped(), ipopt.solver()
     if solver is None:
-        return _row(schedule, SKIPPED), None
-    problem, problem_nlp = _WORKER["problem"], _WORKER["nlp"]
+        return _row(problem, schedule, SKIPPED), None
+    problem_nlp = _WORKER["nlp"]
     result = nlp.solve_fixed_contacts(solver, problem_nlp, problem, _WORKER["bounds"], schedule)
     check = verify_variables(problem, result.variables, _WORKER["tol"])
     cut = capped and result.return_status == "Maximum_WallTime_Exceeded"
-    row = _row(schedule, CUT if cut else result.return_status, converged=result.success,
+    row = _row(problem, schedule, CUT if cut else result.return_status, converged=result.success,
                cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),
                iterations=result.iterations, verified=bool(result.success and check.ok),
                max_violation=check.max_violation)

@@ -37,7 +37,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                                      deadline, casadi_nlp.deadline_slack(options.time_limit))
     prepared = search.prepare(problem, relaxed, options.seed, start)
     weights = homotopy.penalty_schedule(relaxed.penalty_start, relaxed.penalty_end, relaxed.penalty_stages)
-    contact = nlp.layout.slices["contact"]
+    contact = np.asarray(nlp.discrete)  # the contact bits and the foothold region bits, rounded alike
 
     def run(z, **bounds):  # one Ipopt call, or None when the time limit stopped it (or left no time to start it)
         solver = ipopt.solver()

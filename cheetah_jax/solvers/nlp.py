@@ -7,7 +7,7 @@ With ``z = Layout(problem).flatten(v)`` the NLP is
 
 where ``g`` stacks every :data:`~cheetah_jax.program.CONSTRAINT_GROUPS` residual (equality rows with
 ``lbg = ubg = 0``, inequality rows with ``lbg = -inf, ubg = 0``), ``f`` is the program's objective, ``c`` are the
-contact entries and ``p`` is a parameter (the penalty weight of a relaxation homotopy; 0 gives the plain
+contact (and foothold region) entries and ``p`` is a parameter (the penalty weight of a relaxation homotopy; 0 gives the plain
 program). One NLP serves three uses, which differ only in bounds and in how the contact entries are treated:
 
 * integer contact (Bonmin): pass ``nlp.discrete`` to ``nlpsol``; contact bounds ``[0, 1]``;
@@ -109,12 +109,10 @@ def build_nlp(problem: program.Problem, lower: program.Variables | None = None,
         ubg.append(np.zeros(n))
         group_rows[group.name] = slice(start, start + n)
         start += n
-    contact = layout.slices["contact"]
+    discrete = layout.discrete()
     penalty_weight = casadi.SX.sym("penalty")
-    c = x[contact.start:contact.stop]
+    c = casadi.vertcat(*[x[i] for i in np.flatnonzero(discrete)])
     f = casadi.SX(program.objective(problem, v, BACKEND)) + penalty_weight * casadi.sum1(c * (1 - c))
-    discrete = [False] * layout.size
-    discrete[contact] = [True] * (contact.stop - contact.start)
     return CasadiNlp(
         layout=layout, x=x, p=penalty_weight, f=f, g=casadi.vertcat(*rows),
         lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
@@ -187,7 +185,7 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
     elapsed = time.perf_counter() - tic
     stats = solver.stats()
     z = np.asarray(out["x"], float).ravel()
-    c = z[nlp.layout.slices["contact"]]
+    c = z[np.asarray(nlp.discrete)]
     return NlpResult(
         variables=nlp.layout.unflatten(z), z=z,
         objective=float(out["f"]) - penalty * float(np.sum(c * (1 - c))),

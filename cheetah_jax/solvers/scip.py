@@ -4,7 +4,7 @@ The program of :mod:`cheetah_jax.program` is handed to SCIP as the MINLP
 
     min_z  t   s.t.   f(z) <= t,
                       r_e(z) = 0   for every equality group,   r_i(z) <= 0   for every inequality group,
-                      l <= z <= u,  contact bits in {0, 1},
+                      l <= z <= u,  contact (and foothold region) bits in {0, 1},
 
 where every residual is evaluated once on PySCIPOpt expressions (the object backend, with SCIP's own
 ``sin``/``cos``), so SCIP sees the exact rows the verifier checks. SCIP wants a linear objective, hence the
@@ -136,13 +136,11 @@ class ScipProgram:
         lower, upper = tightening.solver_bounds(problem, options)
         lo = self.lower = self.layout.flatten(lower, program.NUMPY)
         hi = self.upper = self.layout.flatten(upper, program.NUMPY)
-        contact = self.layout.slices["contact"]
         names = self.layout.names()
+        self.binary = np.asarray(self.layout.discrete())
         self.z = np.empty(self.layout.size, dtype=object)
         for i in range(self.layout.size):
-            binary = contact.start <= i < contact.stop
-            self.z[i] = self.model.addVar(names[i], vtype="B" if binary else "C", lb=lo[i], ub=hi[i])
-        self.contact = contact
+            self.z[i] = self.model.addVar(names[i], vtype="B" if self.binary[i] else "C", lb=lo[i], ub=hi[i])
         self.variables = self.layout.unflatten(self.z)
         self.violated_constant_rows: list[str] = []
         for group in program.CONSTRAINT_GROUPS:
@@ -167,7 +165,7 @@ class ScipProgram:
 
     def values(self, sol) -> program.Variables:
         z = np.array([self.model.getSolVal(sol, var) for var in self.z])
-        z[self.contact] = np.round(z[self.contact])  # binaries, integral within SCIP's tolerance
+        z[self.binary] = np.round(z[self.binary])  # binaries, integral within SCIP's tolerance
         return self.layout.unflatten(z)
 
     def offer_start(self, start: program.Variables, partial: bool) -> StartUse:
@@ -196,7 +194,7 @@ class ScipProgram:
         if not partial:
             return StartUse(True, accepted=False, reason="infeasible at SCIP's tolerances")
         sol = model.createPartialSol()
-        for var, value in zip(self.z[self.contact], z[self.contact]):
+        for var, value in zip(self.z[self.binary], z[self.binary]):
             model.setSolVal(sol, var, float(round(value)))
         model.addSol(sol)
         return StartUse(True, accepted=False, mode="partial (contact bits only)",

@@ -66,8 +66,7 @@ def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Va
     if not options.tight_big_m:
         return {}
     px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
-    ground = np.minimum(problem.terrain.height(lower.foot_pos[..., 0], np),
-                        problem.terrain.height(upper.foot_pos[..., 0], np))
+    ground, _ = problem.terrain.height_range(lower.foot_pos[..., 0], upper.foot_pos[..., 0])
     big_m = upper.foot_pos[..., 1] - ground  # (knots, feet)
     useful = big_m < 0.99 * float(problem.big_m_height)
     if not useful.any():

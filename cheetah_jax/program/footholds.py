@@ -1,0 +1,122 @@
+"""Foothold schedules: the contact bits and the region each stance stands on, as one integer array.
+
+On a terrain of foothold regions (:class:`~cheetah_jax.terrain.Regions`, R regions) every contact location
+(phase, or knot) and foot has region bits ``s_r`` beside its contact bit ``c`` (``Variables.region``); the rows of
+:mod:`cheetah_jax.program.constraints` (``foothold``, ``foothold_choice``) make a stance foot stand on exactly one
+region and a swinging one on none. Wherever a solver fixes the discrete choices (the enumeration, a fixed
+schedule, the relaxed planner's fixed-contact solves) it takes a *schedule* of the contact shape holding
+
+    0 (swing)   or   1 + r (stance on region r),
+
+so the region choice is part of the schedule and every fixed-contact path pins it like the contacts
+(:func:`split`). Off foothold regions (R = 0) a schedule is the 0/1 contact schedule itself.
+
+**Region choices of a contact schedule** (:func:`region_choices`, what the enumeration solves). A stance foot holds
+its position from knot to knot, so a *run* of consecutive stance locations of one foot stands at one point, on one
+region (regions are disjoint). A run may take region r only if r's interval meets the foot's x bounds at every
+knot of the run (:func:`~cheetah_jax.program.variable_bounds`, which every plan obeys); the choices are the
+product over runs. Both prunings are exact: no feasible plan is left out.
+
+A contact-only schedule (from letters, or a rounding of relaxed contacts) gets, run by run, the region nearest to
+where :func:`~cheetah_jax.program.initial_guess` puts the foot (:func:`with_nearest_regions`): a deterministic
+choice, not a search.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from cheetah_jax.program.problem import Problem
+
+
+def split(schedule, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Contact bits (contact shape) and region bits (contact shape + (R,)) of a schedule, R = ``n_regions``."""
+    schedule = np.rint(np.asarray(schedule, float)).astype(int)
+    contact = (schedule > 0).astype(float)
+    region = (schedule[..., None] == 1 + np.arange(n_regions)).astype(float)
+    return contact, region
+
+
+def join(contact, region) -> np.ndarray:
+    """The schedule of binary contact and region bits (the inverse of :func:`split`)."""
+    contact, region = np.asarray(contact, float), np.asarray(region, float)
+    chosen = 1 + np.argmax(region, axis=-1) if region.shape[-1] else np.ones(contact.shape, int)
+    return np.where(contact > 0.5, chosen, 0).astype(float)
+
+
+def label(problem: Problem, schedule) -> str:
+    """``D.F.`` letters, and on foothold regions each stance's region per foot: ``D.F. 0-1-/0---``."""
+    from cheetah_jax.config.schedule import sequence_label
+
+    contact, _ = split(schedule, problem.n_regions)
+    letters = sequence_label(contact) if problem.contact_per == "phase" else "".join(
+        str(int(c)) for c in contact.ravel())
+    if problem.n_regions == 0:
+        return letters
+    schedule = np.rint(np.asarray(schedule, float)).astype(int)
+    per_foot = ["".join("-" if s == 0 else str(s - 1) for s in schedule[:, foot]) for foot in range(2)]
+    return f"{letters} {'/'.join(per_foot)}"
+
+
+def stance_runs(contact) -> list[tuple[int, int, int]]:
+    """Maximal runs of stance locations ``(foot, first, last)`` (inclusive), per foot in order."""
+    runs = []
+    for foot in range(contact.shape[1]):
+        location = 0
+        while location < contact.shape[0]:
+            if contact[location, foot] > 0.5:
+                last = location
+                while last + 1 < contact.shape[0] and contact[last + 1, foot] > 0.5:
+                    last += 1
+                runs.append((foot, location, last))
+                location = last + 1
+            else:
+                location += 1
+    return runs
+
+
+def _run_knots(problem: Problem, first: int, last: int) -> np.ndarray:
+    """Knots of locations first..last and the knot after them: where a stance foot of that run stands still."""
+    size = 1 if problem.contact_per == "knot" else problem.knots_per_phase
+    return np.arange(first * size, min((last + 1) * size, problem.n_knots - 1) + 1)
+
+
+def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.ndarray]:
+    """Every schedule of ``contact_schedule`` with a region per stance run (see the module docstring); for R = 0
+    the contact schedule alone."""
+    contact = np.asarray(contact_schedule, float)
+    if problem.n_regions == 0:
+        return [contact.copy()]
+    terrain = problem.terrain
+    options = []
+    runs = stance_runs(contact)
+    for foot, first, last in runs:
+        knots = _run_knots(problem, first, last)
+        x_lo = lower.foot_pos[knots, foot, 0].max()
+        x_hi = upper.foot_pos[knots, foot, 0].min()
+        options.append([r for r in range(problem.n_regions) if terrain.starts[r] <= x_hi and terrain.ends[r] >= x_lo])
+    schedules = []
+    for choice in itertools.product(*options):
+        schedule = np.zeros(contact.shape)
+        for (foot, first, last), r in zip(runs, choice):
+            schedule[first:last + 1, foot] = 1 + r
+        schedules.append(schedule)
+    return schedules
+
+
+def with_nearest_regions(problem: Problem, contact_schedule) -> np.ndarray:
+    """A contact schedule with, per stance run, the region nearest to the initial guess's foot there."""
+    contact = np.asarray(contact_schedule, float)
+    if problem.n_regions == 0:
+        return contact.copy()
+    from cheetah_jax.program.initial_guess import nominal_foot_x
+
+    foot_x = nominal_foot_x(problem, contact)
+    schedule = np.zeros(contact.shape)
+    for foot, first, last in stance_runs(contact):
+        knots = _run_knots(problem, first, last)
+        schedule[first:last + 1, foot] = 1 + problem.terrain.nearest(foot_x[knots, foot].mean())
+    return schedule
+
