@@ -111,6 +111,8 @@ class Regions(Terrain):
     def height(self, x, xp):
         h = 0.0 * x + self.regions[0][2]
         for (_, end, low), (start, _, high) in zip(self.regions[:-1], self.regions[1:]):
+            if high == low:
+                continue  # a level gap: no riser (and no kink for the solvers)
             t = (x - end) / (start - end)
             h = h + (high - low) * 0.5 * (1.0 + xp.abs(t) - xp.abs(t - 1.0))
         return h

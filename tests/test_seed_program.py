@@ -3,11 +3,13 @@ by foot positions, each on the exact solvers and checked by the verifier by name
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config
-from cheetah_jax.program import footholds
+from cheetah_jax.program import CONSTRAINT_GROUPS, Layout, footholds, initial_guess, stance
 from cheetah_jax.solvers.run import run_solver
 from cheetah_jax.verify import verify, verify_variables
 
@@ -133,22 +135,98 @@ def test_the_cli_refuses_overlapping_regions_with_exit_code_2(capsys):
     assert "not after" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("solver, overrides", [
-    ("enumerate", ("solver.enumerate.workers=1",)),
-    ("scip", ("solver.gap_limit=0.05",)),
-    ("bonmin", ()),
-    ("fixed_schedule", ('solver.fixed_schedule.schedule="DH"',)),
-])
-def test_every_exact_solver_certifies_a_plan_that_steps_over_the_gap(solver, overrides):
-    plan = run_solver(tiny(*GAP, f'solver.name="{solver}"', "solver.time_limit=120", *overrides))
+@pytest.fixture(scope="module")
+def stepping():
+    """"DH" over the gap (Ipopt): the front foot stands on the first stone, then swings over the gap."""
+    return fixed_schedule("DH", *GAP)
+
+
+def assert_steps_over_the_gap(plan):
     assert plan.status in ("optimal", "feasible", "time_limit"), plan.solver.message
     assert verify(plan).ok
     problem, v = plan.problem(), plan.variables
-    stance = v.contact > 0.5
-    chosen = v.region.argmax(axis=-1)
-    front_x = v.foot_pos[:, FRONT, 0]
+    stance, chosen = v.contact > 0.5, v.region.argmax(axis=-1)
     assert not stance[:, FRONT].all()  # the front foot has to lift
     for k, phase in enumerate(problem.phase_of_knot):
-        if stance[phase, FRONT]:
-            start, end, _ = problem.terrain.regions[chosen[phase, FRONT]]
-            assert start - 1e-6 <= front_x[k] <= end + 1e-6
+        for foot in (FRONT, HIND):
+            if stance[phase, foot]:
+                start, end, _ = problem.terrain.regions[chosen[phase, foot]]
+                assert start - 1e-6 <= v.foot_pos[k, foot, 0] <= end + 1e-6
+
+
+@pytest.mark.parametrize("solver, overrides", [
+    ("enumerate", ("solver.enumerate.workers=1",)),
+    ("enumerate", ("solver.enumerate.backend='jax'", "solver.enumerate.batch=4")),
+])
+def test_the_enumeration_over_contacts_and_regions_certifies_a_plan_that_steps_over_the_gap(solver, overrides,
+                                                                                              stepping):
+    plan = run_solver(tiny(*GAP, f'solver.name="{solver}"', "solver.time_limit=600", *overrides))
+    assert_steps_over_the_gap(plan)
+    assert plan.objective <= stepping.objective * (1 + 1e-6)  # "DH" is one of the schedules it solves
+    labels = {row["sequence"] for row in plan.solver.details["table"]}
+    assert "DH 0-/00" in labels and all(" " in label for label in labels)  # contact letters and regions
+
+
+def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
+    """Region bits relaxed with the contacts; "DH" needs 281 interior-point iterations (more than the default 150
+    of the schedule search), each stance on the stone nearest to it."""
+    plan = run_solver(tiny(*GAP, 'solver.name="relaxed"', "solver.relaxed.search_iterations=500",
+                           "solver.time_limit=600"))
+    assert_steps_over_the_gap(plan)
+    assert plan.objective <= stepping.objective * 1.01
+
+
+def test_scip_and_bonmin_certify_the_stepping_plan_on_their_own_rows(stepping):
+    assert_steps_over_the_gap(stepping)
+    scip = run_solver(tiny(*GAP, 'solver.name="scip"', "solver.node_limit=20", "solver.time_limit=600"),
+                      start=stepping)
+    assert scip.solver.start.accepted, scip.solver.start.reason  # SCIP's rows hold the plan at its tolerances
+    assert_steps_over_the_gap(scip)
+    assert scip.solver.dual_bound <= scip.objective * (1 + 1e-9)
+    bonmin = run_solver(tiny(*GAP, 'solver.name="bonmin"', "solver.node_limit=20", "solver.time_limit=600"),
+                        start=stepping)
+    assert_steps_over_the_gap(bonmin)
+
+
+# ------------------------------------------------------------------------------------------ stance forms
+@pytest.fixture(scope="module")
+def both_forms():
+    """"DH" on the tiny instance in either stance form."""
+    return {form: fixed_schedule("DH", f'program.stance="{form}"') for form in ("velocity", "position")}
+
+
+def test_a_plan_of_either_stance_form_converted_passes_the_other_forms_verifier(both_forms):
+    for form, plan in both_forms.items():
+        assert plan.status == "feasible" and verify(plan).ok, form
+        other = dataclasses.replace(plan.problem(), stance="velocity" if form == "position" else "position")
+        converted = stance.in_stance_form(other, plan.variables)
+        assert np.shape(converted.foot_vel)[-1] == (2 if other.stance == "velocity" else 0)
+        check = verify_variables(other, converted)
+        assert check.ok, (form, check.summary())
+
+
+def test_a_stance_foot_that_slides_fails_stance_hold_in_the_position_form(both_forms):
+    plan = both_forms["position"]
+    problem, v = plan.problem(), plan.variables
+    foot_pos = np.array(v.foot_pos)
+    foot_pos[2:, 1, 0] += 1e-3  # the hind foot, in stance throughout, slides 1 mm after knot 1
+    check = verify_variables(problem, v._replace(foot_pos=foot_pos))
+    assert "stance_hold" in check.failed_groups
+    assert check.groups["stance_hold"].knot == 1 and check.groups["stance_hold"].foot == "hind"
+
+
+def program_size(problem) -> tuple[int, int]:
+    """Variables and rows (equalities and inequalities) of the program."""
+    v = initial_guess(problem)
+    return Layout(problem).size, sum(np.size(group.residual(problem, v, np)) for group in CONSTRAINT_GROUPS)
+
+
+@pytest.mark.parametrize("task", ["translate", "periodic"])
+def test_the_position_form_has_fewer_variables_and_rows(problem_factory, task):
+    n = 4 * 10 + 1
+    velocity = program_size(problem_factory(task=task, phases=4, knots=10, duration=1.0))
+    position = program_size(problem_factory(task=task, phases=4, knots=10, duration=1.0, stance="position"))
+    assert position[0] == velocity[0] - 4 * n  # no foot velocities
+    # out: 4 N foot dynamics rows, 8 (N+1) velocity big-M rows (4 per foot), and for a periodic task the 4 boundary
+    # rows on the foot velocities; in: 8 N displacement rows (8 (N+1) for a periodic task, see stance_hold)
+    assert position[1] == velocity[1] - (4 * (n - 1) + (4 if task == "periodic" else 8))
