@@ -49,8 +49,9 @@ def test_standing_on_both_feet_with_half_the_weight_each_satisfies_everything(st
     assert np.allclose(torque(v.body, v.foot_pos, v.force), 0.0)
     result = verify(plan_of(cfg, problem, v))
     assert result.ok, result.summary()
-    assert set(result.groups) == {"body_dynamics", "foot_dynamics", "contact", "terrain", "swing_clearance",
-                                  "foothold", "foothold_choice", "kinematics", "friction", "boundary", "timing"}
+    assert set(result.groups) == {"body_dynamics", "foot_dynamics", "contact", "stance_hold", "terrain",
+                                  "swing_clearance", "foothold", "foothold_choice", "kinematics", "friction",
+                                  "boundary", "timing"}
 
 
 def plant_force_in_swing(problem, v):

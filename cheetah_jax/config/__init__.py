@@ -39,7 +39,8 @@ from cheetah_jax.config.solvers import (
 
 __all__ = [
     "SOLVER_NAMES", "BonminOptions", "ConfigError", "CostConfig", "EnumerateOptions", "FixedScheduleOptions",
-    "GridConfig", "IpoptOptions", "PlanConfig", "ProgramConfig", "RelaxedOptions", "RobotConfig", "ScipOptions", "SolverConfig",
-    "TaskConfig", "TerrainConfig", "apply_overrides", "config_to_dict", "load_flat_config", "load_plan_config",
-    "load_section", "load_toml", "parse_sequence", "plan_config_from_dict", "require_positive", "sequence_label",
+    "GridConfig", "IpoptOptions", "PlanConfig", "ProgramConfig", "RelaxedOptions", "RobotConfig", "ScipOptions",
+    "SolverConfig", "TaskConfig", "TerrainConfig", "apply_overrides", "config_to_dict", "load_flat_config",
+    "load_plan_config", "load_section", "load_toml", "parse_sequence", "plan_config_from_dict", "require_positive",
+    "sequence_label",
 ]

@@ -1,9 +1,10 @@
 """Array backends the one program definition is evaluated with.
 
 Every residual, the cost and the terrain are written with NumPy-style broadcasting plus the few functions a
-:class:`Backend` carries (``abs`` for the piecewise-linear terrain of foothold regions). The same code then runs on float64 NumPy arrays (the verifier), on JAX arrays (the
-relaxed planner, jitted and differentiated), and on NumPy *object* arrays of symbolic scalars (CasADi ``SX``
-for Ipopt/Bonmin, PySCIPOpt expressions for SCIP), which is how the exact solvers receive the very same rows.
+:class:`Backend` carries (``abs`` for the piecewise-linear terrain of foothold regions). The same code then runs on
+float64 NumPy arrays (the verifier), on JAX arrays (the relaxed planner, jitted and differentiated), and on NumPy
+*object* arrays of symbolic scalars (CasADi ``SX`` for Ipopt/Bonmin, PySCIPOpt expressions for SCIP), which is how
+the exact solvers receive the very same rows.
 """
 
 from __future__ import annotations

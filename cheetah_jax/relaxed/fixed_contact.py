@@ -7,10 +7,10 @@ contact entries fixed to ``s`` and started from ``initial_guess(problem, s)`` (o
 parameters, so one compiled solver serves every schedule and every task of one structure.
 
 **Pinned rows become bounds.** A schedule may carry foothold regions (:mod:`cheetah_jax.program.footholds`):
-its region bits are variables pinned by their bounds. With the contacts fixed, the big-M rows ``+-Pdot / M_v <= 1 - c`` and
-``+-F / M_f <= c`` say ``|Pdot| <= M_v (1 - c)`` and ``|F| <= M_f c``, and on flat ground (height ``h0``) the
-gap and terrain rows say ``h0 <= P_y <= h0 + M_h (1 - c)`` (on a foothold region: ``P_y = h_r`` and ``a_r <= P_x
-<= b_r`` in stance, :func:`~cheetah_jax.program.stance_foot_bounds`). These are applied as variable bounds too
+its region bits are variables pinned by their bounds. With the contacts fixed, the big-M rows
+``+-Pdot / M_v <= 1 - c`` and ``+-F / M_f <= c`` say ``|Pdot| <= M_v (1 - c)`` and ``|F| <= M_f c``, and on flat
+ground (height ``h0``) the gap and terrain rows say ``h0 <= P_y <= h0 + M_h (1 - c)`` (on a foothold region:
+``P_y = h_r`` and ``a_r <= P_x <= b_r`` in stance, :func:`~cheetah_jax.program.stance_foot_bounds`). These are applied as variable bounds too
 (:func:`schedule_bounds`), so a stance foot's velocity and height and a swinging foot's force are fixed
 variables rather than pairs of inequality rows with no interior (where an interior point's multipliers
 diverge). The rows stay in the program; the feasible set is unchanged. A batch of schedules is one compiled

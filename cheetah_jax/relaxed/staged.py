@@ -115,7 +115,8 @@ def _stage_order(problem: Problem, layout: Layout, relaxed: bool) -> tuple[np.nd
     knot_contacts = relaxed and per_knot_bits
     per_knot = [sum((indices(name, k) for name in KNOT_FIELDS), []) + (indices("contact", k) if knot_contacts else [])
                 + (indices("region", k) if per_knot_bits else []) for k in range(problem.n_knots)]
-    phase_bits = (whole("contact") if relaxed and not knot_contacts else []) + ([] if per_knot_bits else whole("region"))
+    phase_bits = ((whole("contact") if relaxed and not knot_contacts else [])
+                  + ([] if per_knot_bits else whole("region")))
     periodic = problem.task_kind == "periodic"
     stage_knots = per_knot[1:] if periodic else per_knot
     globals_ = (per_knot[0] if periodic else []) + phase_bits + whole("durations")

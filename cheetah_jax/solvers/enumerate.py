@@ -1,9 +1,9 @@
 """Enumeration: every per-phase contact sequence, each solved as a continuous NLP (Ipopt, or our JAX interior point).
 
 With contact bits per phase there are ``4^P`` sequences ``s in {0,1}^(P x 2)``; on foothold terrain each comes
-with every choice of region for its stance runs that the bounds allow (:func:`cheetah_jax.program.footholds.region_choices`,
-an exact pruning), the region part of the schedule. For each, the contact and region entries
-are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous program
+with every choice of region for its stance runs that the bounds allow (an exact pruning,
+:func:`cheetah_jax.program.footholds.region_choices`), the region part of the schedule. For each, the contact and
+region entries are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous program
 
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 

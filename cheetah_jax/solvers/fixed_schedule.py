@@ -7,8 +7,8 @@ the solver solves the continuous program
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 
 from ``initial_guess(problem, s)``: one row of the enumeration's table (on foothold terrain each stance takes the
-region nearest to it, :func:`~cheetah_jax.program.footholds.with_nearest_regions`). It answers what a given gait costs, and
-makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
+region nearest to it, :func:`~cheetah_jax.program.footholds.with_nearest_regions`). It answers what a given gait
+costs, and makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
 of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
 (:mod:`cheetah_jax.relaxed.fixed_contact`) is bounded by its iteration limit once started, and reports its
@@ -31,15 +31,15 @@ GUARANTEE = {"ipopt": "local (Ipopt) for the fixed contact schedule; no claim ab
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     """One NLP solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
     label = options.fixed_schedule.schedule
+    schedule = program.footholds.with_nearest_regions(problem, program.parse_sequence(label))
     start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
     if options.fixed_schedule.backend == "jax":
-        return _solve_with_jax(problem, options, label, start_use)
+        return _solve_with_jax(problem, options, label, schedule, start_use)
     started = time.perf_counter()
     nlp = casadi_nlp.build_nlp(problem)
     wall = max(options.time_limit - (time.perf_counter() - started), 1e-3)  # the NLP's build counts too
     solver = casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall)
-    result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem),
-                                             program.footholds.with_nearest_regions(problem, program.parse_sequence(label)))
+    result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem), schedule)
     common = dict(start=start_use, guarantee=GUARANTEE["ipopt"],
                   details={"schedule": label, "return_status": result.return_status, "iterations": result.iterations})
     if result.return_status == "Maximum_WallTime_Exceeded":
@@ -54,7 +54,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     return SolverOutput(result.variables, PlanStatus.FEASIBLE, result.objective, **common)
 
 
-def _solve_with_jax(problem: program.Problem, options, label: str, start_use) -> SolverOutput:
+def _solve_with_jax(problem: program.Problem, options, label: str, schedule, start_use) -> SolverOutput:
     import jax
 
     from cheetah_jax.optim.solution import OptimStatus
@@ -62,7 +62,7 @@ def _solve_with_jax(problem: program.Problem, options, label: str, start_use) ->
 
     with jax.enable_x64(True):
         fcp = fc.fixed_contact_program(problem)
-        run = fc.solve_until(fcp, problem, [program.footholds.with_nearest_regions(problem, program.parse_sequence(label))], time.time() + options.time_limit, chunk=1)
+        run = fc.solve_until(fcp, problem, [schedule], time.time() + options.time_limit, chunk=1)
     common = dict(start=start_use, guarantee=GUARANTEE["jax"], compile_time_s=run.compile_time_s)
     result = run.results[0]
     if result is None:

@@ -7,8 +7,8 @@ With ``z = Layout(problem).flatten(v)`` the NLP is
 
 where ``g`` stacks every :data:`~cheetah_jax.program.CONSTRAINT_GROUPS` residual (equality rows with
 ``lbg = ubg = 0``, inequality rows with ``lbg = -inf, ubg = 0``), ``f`` is the program's objective, ``c`` are the
-contact (and foothold region) entries and ``p`` is a parameter (the penalty weight of a relaxation homotopy; 0 gives the plain
-program). One NLP serves three uses, which differ only in bounds and in how the contact entries are treated:
+contact (and foothold region) entries and ``p`` is a parameter (the penalty weight of a relaxation homotopy; 0 gives
+the plain program). One NLP serves three uses, which differ only in bounds and in how the contact entries are treated:
 
 * integer contact (Bonmin): pass ``nlp.discrete`` to ``nlpsol``; contact bounds ``[0, 1]``;
 * fixed contacts (enumeration): contact bounds pinned to a schedule (``with_fixed_contacts``), Ipopt;
