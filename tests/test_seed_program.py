@@ -1,0 +1,232 @@
+"""The seed's program, whole: swing-foot clearance, foothold regions (stepping stones and gaps), and stance held
+by foot positions, each on the exact solvers and checked by the verifier by name."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cheetah_jax.config import ConfigError, load_plan_config
+from cheetah_jax.program import CONSTRAINT_GROUPS, Layout, footholds, initial_guess, stance
+from cheetah_jax.solvers.run import run_solver
+from cheetah_jax.verify import verify, verify_variables
+
+from conftest import CONFIGS
+
+CLEARANCE = 0.03  # m: the tiny instance's kinematic box (0.12 m tall) leaves no room for 0.05 m on "DH"
+
+
+def tiny(*overrides: str):
+    return load_plan_config(CONFIGS / "tiny.toml", overrides)
+
+
+def fixed_schedule(schedule: str, *overrides: str):
+    return run_solver(tiny('solver.name="fixed_schedule"', f'solver.fixed_schedule.schedule="{schedule}"', *overrides))
+
+
+@pytest.fixture(scope="module")
+def skimming():
+    """"DH" without clearance: the front foot swings through phase 1 at the ground."""
+    return fixed_schedule("DH")
+
+
+def test_swing_clearance_lifts_the_swinging_foot_and_the_verifier_names_a_plan_that_skims(skimming):
+    lifted = fixed_schedule("DH", f"program.swing_clearance={CLEARANCE}")
+    assert skimming.status == lifted.status == "feasible"
+    assert verify(lifted).ok and verify(skimming).ok
+    problem = lifted.problem()
+    middle = problem.middle_knots[1]  # phase 1: the front foot swings
+    front = 0
+    assert lifted.variables.foot_pos[middle, front, 1] >= CLEARANCE - 1e-6
+    assert skimming.variables.foot_pos[middle, front, 1] < CLEARANCE / 2
+    check = verify_variables(problem, skimming.variables)
+    assert check.failed_groups == ["swing_clearance"]
+    assert check.groups["swing_clearance"].knot == middle and check.groups["swing_clearance"].foot == "front"
+
+
+@pytest.mark.parametrize("value, message", [(-0.01, "program.swing_clearance"), (0.5, "program.swing_clearance")])
+def test_a_swing_clearance_out_of_range_is_a_config_error(value, message):
+    with pytest.raises(ConfigError, match=message):
+        tiny(f"program.swing_clearance={value}")
+
+
+# ------------------------------------------------------------------------------------------ foothold regions
+#: Tiny's front foot starts in [0.39, 0.66] and ends in [0.59, 0.86] (its kinematic box): a gap over [0.58, 0.68]
+#: leaves no point it could stand on throughout, so it must lift and step.
+GAP = ('terrain.kind="regions"', "terrain.regions=[[-1.5, 0.58, 0.0], [0.68, 2.0, 0.0]]")
+STONES = ((-1.5, -0.3, 0.0), (0.3, 2.0, 0.0))  # the standing plan's feet (x = -+0.56) on one stone each
+FRONT, HIND = 0, 1
+
+
+@pytest.fixture(scope="module")
+def stones(problem_factory):
+    from test_verify import standing_variables
+
+    problem = problem_factory(task="stand", phases=2, knots=3, terrain="regions", regions=STONES)
+    region = np.zeros(problem.contact_shape + (2,))
+    region[:, HIND, 0] = region[:, FRONT, 1] = 1.0
+    return problem, standing_variables(problem)._replace(region=region)
+
+
+def test_standing_on_two_stones_is_verified_and_a_foot_in_a_gap_is_named(stones, problem_factory):
+    problem, v = stones
+    assert verify_variables(problem, v).ok
+    in_gap = problem_factory(task="stand", phases=2, knots=3, terrain="regions",
+                             regions=(STONES[0], (0.6, 2.0, 0.0)))  # the front foot (0.56) now stands in the gap
+    check = verify_variables(in_gap, v)
+    assert check.failed_groups == ["foothold"]
+    assert check.groups["foothold"].knot == 0 and check.groups["foothold"].foot == "front"
+
+
+@pytest.mark.parametrize("bits, name", [((0.0, 0.0), "no region"), ((0.5, 0.5), "fractional")])
+def test_a_stance_foot_must_choose_one_whole_region(stones, bits, name):
+    problem, v = stones
+    region = v.region.copy()
+    region[1, FRONT] = bits
+    check = verify_variables(problem, v._replace(region=region))
+    assert check.failed_groups == ["foothold_choice"], name
+    assert check.groups["foothold_choice"].knot == problem.knots_per_phase
+
+
+def test_a_foot_below_a_raised_stone_fails_terrain(problem_factory, stones):
+    _, v = stones
+    raised = problem_factory(task="stand", phases=2, knots=3, terrain="regions",
+                             regions=(STONES[0], (0.3, 2.0, 0.05)))
+    check = verify_variables(raised, v)
+    assert "terrain" in check.failed_groups and "foothold" not in check.failed_groups
+
+
+def test_region_choices_are_one_region_per_stance_run_and_pruned_by_reach(problem_factory):
+    from cheetah_jax.program import variable_bounds
+
+    far = (5.0, 6.0, 0.0)  # beyond any foot's reach: never a choice
+    problem = problem_factory(terrain="regions", regions=((-1.5, 0.58, 0.0), (0.68, 2.0, 0.0), far))
+    bounds = variable_bounds(problem)
+    standing = footholds.region_choices(problem, np.ones((2, 2)), *bounds)
+    assert [footholds.label(problem, s) for s in standing] == ["DD 00/00", "DD 11/00"]  # the hind foot: stone 0 only
+    stepping = footholds.region_choices(problem, np.array([[1.0, 1.0], [0.0, 1.0]]), *bounds)
+    assert [footholds.label(problem, s) for s in stepping] == ["DH 0-/00", "DH 1-/00"]
+    for schedule in standing + stepping:
+        contact, region = footholds.split(schedule, problem.n_regions)
+        assert np.array_equal(footholds.join(contact, region), schedule)
+        assert np.array_equal(region.sum(axis=-1), contact)  # one region per stance, none in swing
+
+
+@pytest.mark.parametrize("regions, message", [
+    ("[]", "needs terrain.regions"),
+    ("[[0.0, 0.0, 0.0]]", r"regions\[0\].*empty"),
+    ("[[0.0, 1.0, 0.0], [0.5, 2.0, 0.1]]", r"regions\[1\] starts at 0.5 m, not after"),
+    ("[[1.0, 2.0, 0.0], [0.0, 0.5, 0.1]]", r"regions\[1\] starts at 0 m, not after"),
+])
+def test_empty_overlapping_or_unordered_regions_are_one_line_config_errors(regions, message):
+    with pytest.raises(ConfigError, match=message) as error:
+        tiny('terrain.kind="regions"', f"terrain.regions={regions}")
+    assert "\n" not in str(error.value)
+
+
+def test_the_cli_refuses_overlapping_regions_with_exit_code_2(capsys):
+    from cheetah_jax.cli import main
+
+    code = main(["plan", str(CONFIGS / "tiny.toml"), "--set", 'terrain.kind="regions"',
+                 "--set", "terrain.regions=[[0.0, 1.0, 0.0], [0.5, 2.0, 0.1]]"])
+    assert code == 2
+    assert "not after" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def stepping():
+    """"DH" over the gap (Ipopt): the front foot stands on the first stone, then swings over the gap."""
+    return fixed_schedule("DH", *GAP)
+
+
+def assert_steps_over_the_gap(plan):
+    assert plan.status in ("optimal", "feasible", "time_limit"), plan.solver.message
+    assert verify(plan).ok
+    problem, v = plan.problem(), plan.variables
+    stance, chosen = v.contact > 0.5, v.region.argmax(axis=-1)
+    assert not stance[:, FRONT].all()  # the front foot has to lift
+    for k, phase in enumerate(problem.phase_of_knot):
+        for foot in (FRONT, HIND):
+            if stance[phase, foot]:
+                start, end, _ = problem.terrain.regions[chosen[phase, foot]]
+                assert start - 1e-6 <= v.foot_pos[k, foot, 0] <= end + 1e-6
+
+
+@pytest.mark.parametrize("solver, overrides", [
+    ("enumerate", ("solver.enumerate.workers=1",)),
+    ("enumerate", ("solver.enumerate.backend='jax'", "solver.enumerate.batch=4")),
+])
+def test_the_enumeration_over_contacts_and_regions_certifies_a_plan_that_steps_over_the_gap(solver, overrides,
+                                                                                              stepping):
+    plan = run_solver(tiny(*GAP, f'solver.name="{solver}"', "solver.time_limit=600", *overrides))
+    assert_steps_over_the_gap(plan)
+    assert plan.objective <= stepping.objective * (1 + 1e-6)  # "DH" is one of the schedules it solves
+    labels = {row["sequence"] for row in plan.solver.details["table"]}
+    assert "DH 0-/00" in labels and all(" " in label for label in labels)  # contact letters and regions
+
+
+def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
+    """Region bits relaxed with the contacts; "DH" needs 281 interior-point iterations (more than the default 150
+    of the schedule search), each stance on the stone nearest to it."""
+    plan = run_solver(tiny(*GAP, 'solver.name="relaxed"', "solver.relaxed.search_iterations=500",
+                           "solver.time_limit=600"))
+    assert_steps_over_the_gap(plan)
+    assert plan.objective <= stepping.objective * 1.01
+
+
+def test_scip_and_bonmin_certify_the_stepping_plan_on_their_own_rows(stepping):
+    assert_steps_over_the_gap(stepping)
+    scip = run_solver(tiny(*GAP, 'solver.name="scip"', "solver.node_limit=20", "solver.time_limit=600"),
+                      start=stepping)
+    assert scip.solver.start.accepted, scip.solver.start.reason  # SCIP's rows hold the plan at its tolerances
+    assert_steps_over_the_gap(scip)
+    assert scip.solver.dual_bound <= scip.objective * (1 + 1e-9)
+    bonmin = run_solver(tiny(*GAP, 'solver.name="bonmin"', "solver.node_limit=20", "solver.time_limit=600"),
+                        start=stepping)
+    assert_steps_over_the_gap(bonmin)
+
+
+# ------------------------------------------------------------------------------------------ stance forms
+@pytest.fixture(scope="module")
+def both_forms():
+    """"DH" on the tiny instance in either stance form."""
+    return {form: fixed_schedule("DH", f'program.stance="{form}"') for form in ("velocity", "position")}
+
+
+def test_a_plan_of_either_stance_form_converted_passes_the_other_forms_verifier(both_forms):
+    for form, plan in both_forms.items():
+        assert plan.status == "feasible" and verify(plan).ok, form
+        other = dataclasses.replace(plan.problem(), stance="velocity" if form == "position" else "position")
+        converted = stance.in_stance_form(other, plan.variables)
+        assert np.shape(converted.foot_vel)[-1] == (2 if other.stance == "velocity" else 0)
+        check = verify_variables(other, converted)
+        assert check.ok, (form, check.summary())
+
+
+def test_a_stance_foot_that_slides_fails_stance_hold_in_the_position_form(both_forms):
+    plan = both_forms["position"]
+    problem, v = plan.problem(), plan.variables
+    foot_pos = np.array(v.foot_pos)
+    foot_pos[2:, 1, 0] += 1e-3  # the hind foot, in stance throughout, slides 1 mm after knot 1
+    check = verify_variables(problem, v._replace(foot_pos=foot_pos))
+    assert "stance_hold" in check.failed_groups
+    assert check.groups["stance_hold"].knot == 1 and check.groups["stance_hold"].foot == "hind"
+
+
+def program_size(problem) -> tuple[int, int]:
+    """Variables and rows (equalities and inequalities) of the program."""
+    v = initial_guess(problem)
+    return Layout(problem).size, sum(np.size(group.residual(problem, v, np)) for group in CONSTRAINT_GROUPS)
+
+
+@pytest.mark.parametrize("task", ["translate", "periodic"])
+def test_the_position_form_has_fewer_variables_and_rows(problem_factory, task):
+    n = 4 * 10 + 1
+    velocity = program_size(problem_factory(task=task, phases=4, knots=10, duration=1.0))
+    position = program_size(problem_factory(task=task, phases=4, knots=10, duration=1.0, stance="position"))
+    assert position[0] == velocity[0] - 4 * n  # no foot velocities
+    # out: 4 N foot dynamics rows, 8 (N+1) velocity big-M rows (4 per foot), and for a periodic task the 4 boundary
+    # rows on the foot velocities; in: 8 N displacement rows (8 (N+1) for a periodic task, see stance_hold)
+    assert position[1] == velocity[1] - (4 * (n - 1) + (4 if task == "periodic" else 8))
