@@ -29,6 +29,7 @@ import itertools
 import numpy as np
 
 from cheetah_jax.program.problem import Problem
+from cheetah_jax.program.variables import contact_per_knot
 
 
 def split(schedule, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -106,13 +107,28 @@ def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.
     return schedules
 
 
+def body_x(problem: Problem) -> np.ndarray:
+    """The nominal body x at every knot (N+1,): constant speed along the task's travel."""
+    return float(problem.travel) / problem.duration * np.linspace(0.0, problem.duration, problem.n_knots)
+
+
+def nominal_foot_x(problem: Problem, contact) -> np.ndarray:
+    """Foot x at every knot (N+1, 2): a stance foot at the box centre under the body at the middle of its phase,
+    a swinging foot at the box centre under the body."""
+    x = body_x(problem)
+    angle, phases = problem.terrain.angle, problem.n_phases
+    stance = contact_per_knot(problem, np.asarray(contact, float)) > 0.5
+    center_x = np.cos(angle) * problem.foot_center[:, 0] - np.sin(angle) * problem.foot_center[:, 1]
+    mid_x = float(problem.travel) / problem.duration * (np.arange(phases) + 0.5) * problem.duration / phases
+    hold = mid_x[problem.phase_of_knot][:, None] + center_x
+    return np.where(stance, hold, x[:, None] + center_x)
+
+
 def with_nearest_regions(problem: Problem, contact_schedule) -> np.ndarray:
     """A contact schedule with, per stance run, the region nearest to the initial guess's foot there."""
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return contact.copy()
-    from cheetah_jax.program.initial_guess import nominal_foot_x
-
     foot_x = nominal_foot_x(problem, contact)
     schedule = np.zeros(contact.shape)
     for foot, first, last in stance_runs(contact):

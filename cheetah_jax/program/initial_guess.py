@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from cheetah_jax.program import footholds
+from cheetah_jax.program.footholds import body_x, nominal_foot_x
 from cheetah_jax.program.problem import Problem
 from cheetah_jax.program.variables import Variables, contact_per_knot, variable_shapes
 
@@ -20,27 +21,11 @@ SWING_CLEARANCE = 0.05  # m above the terrain for a swinging foot (or the progra
 REGION_MARGIN = 0.02  # m, how far inside its region's ends a stance foot is placed
 
 
-def _body_x(problem: Problem) -> np.ndarray:
-    return float(problem.travel) / problem.duration * np.linspace(0.0, problem.duration, problem.n_knots)
-
-
-def nominal_foot_x(problem: Problem, contact) -> np.ndarray:
-    """Foot x at every knot (N+1, 2): a stance foot at the box centre under the body at the middle of its phase,
-    a swinging foot at the box centre under the body."""
-    x = _body_x(problem)
-    angle, phases = problem.terrain.angle, problem.n_phases
-    stance = contact_per_knot(problem, np.asarray(contact, float)) > 0.5
-    center_x = np.cos(angle) * problem.foot_center[:, 0] - np.sin(angle) * problem.foot_center[:, 1]
-    mid_x = float(problem.travel) / problem.duration * (np.arange(phases) + 0.5) * problem.duration / phases
-    hold = mid_x[problem.phase_of_knot][:, None] + center_x
-    return np.where(stance, hold, x[:, None] + center_x)
-
-
 def initial_guess(problem: Problem, schedule=None) -> Variables:
     n, phases = problem.n_knots, problem.n_phases
     durations = np.full(phases, problem.duration / phases)
     speed = float(problem.travel) / problem.duration
-    x = _body_x(problem)
+    x = body_x(problem)
     terrain, angle = problem.terrain, problem.terrain.angle
     body = np.zeros((n, 6))
     body[:, 0] = x
