@@ -130,6 +130,7 @@ def run_cells(work: Callable[[Path, Cell], dict], cells: Sequence[Cell], run_dir
         return done
     executor = make_executor(executor_kind, workers, address)
     running: dict[cf.Future, Cell] = {}
+    last = ""  # the cell that finished last, and its status: shown beside the cells still running
     interrupted = False
     try:
         while pending or running:
@@ -140,11 +141,12 @@ def run_cells(work: Callable[[Path, Cell], dict], cells: Sequence[Cell], run_dir
             if not running:
                 missing = sorted({c.depends_on for c in pending})
                 raise RuntimeError(f"cells wait for unknown or failed cells: {missing}")
+            bar.set_postfix_str(f"{last}running {', '.join(describe(c) for c in running.values())}")
             finished, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
             for future in finished:
                 cell = running.pop(future)
                 done[cell.key] = future.result()
-                bar.set_postfix_str(f"{describe(cell)}: {done[cell.key].get('status')}")
+                last = f"{describe(cell)}: {done[cell.key].get('status')}; "
                 bar.update(1)
     except KeyboardInterrupt:
         interrupted = True
