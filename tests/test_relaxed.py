@@ -87,6 +87,23 @@ def test_newton_pipeline_finds_the_enumerations_best_plan(tiny, planned):
     assert report["roundings"] and report["schedules"][0]["schedule"] in report["roundings"]
 
 
+def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certified_cheaper(tiny, planned):
+    """A narrow search (the rounding and one flip first) still ends at a local optimum over single flips."""
+    from cheetah_jax import program
+    from cheetah_jax.relaxed import schedule_search as ss
+
+    cfg, problem = tiny
+    options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1)
+    best, report = search.plan(problem, options, seed=0)
+    rows = {row["schedule"]: row for row in report["schedules"]}
+    assert len(rows) == len(report["schedules"])  # no schedule solved twice
+    assert any(row["move"] == "one-flip" for row in rows.values())  # the local search ran
+    neighbours = [program.sequence_label(s) for s in ss.flipped(program.parse_sequence(report["best_schedule"]), 1)]
+    assert set(neighbours) <= set(rows)
+    assert not [n for n in neighbours if rows[n]["verified"] and rows[n]["objective"] < best.objective]
+    assert report["one_flip_optimal"]
+
+
 def test_scholtes_continuation_certifies(tiny):
     cfg, problem = tiny
     options = dataclasses.replace(cfg.solver.relaxed, continuation="scholtes", starts=2)

@@ -1,6 +1,8 @@
 """The stage-ordered programs (fixed and relaxed contacts, traced task numbers) and the schedule search's
 candidates (roundings, multiplier-priced flips, cyclic shifts). Host-side and small: no interior-point solve."""
 
+from types import SimpleNamespace
+
 import jax
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ from cheetah_jax import program  # noqa: E402
 from cheetah_jax.relaxed import schedule_search as ss  # noqa: E402
 from cheetah_jax.relaxed import staged  # noqa: E402
 
-from conftest import make_problem  # noqa: E402
+from conftest import make_config, make_problem, replace  # noqa: E402
 
 
 @pytest.mark.parametrize("contact_per", ["phase", "knot"])
@@ -78,3 +80,57 @@ def test_a_periodic_roundings_cyclic_shifts_come_right_after_it():
     assert [program.sequence_label(s) for s in batch[:1]] == ["H.F."]
     assert sorted(program.sequence_label(s) for s in batch[1:4]) == [".F.H", ".H.F", "F.H."]
     assert len(ss.candidates(translate, bound[None], np.zeros((1, 4, 2)), flips=0, width=4)) == 1
+
+
+class Landscape:
+    """A stand-in for the fixed-contact solves on 4 phases: a schedule is feasible when its first and last phases
+    have a foot down, and costs its Hamming distance to ``target``; its prices point away from the target (the
+    multipliers mislead), so the search must solve every neighbour, not only those its prices favour."""
+
+    def __init__(self, target: str):
+        self.target = program.parse_sequence(target)
+        self.batches: list[list[str]] = []
+
+    def __call__(self, batch, deadline):
+        self.batches.append([program.sequence_label(s) for s in batch])
+        out = []
+        for s in batch:
+            ok = bool(s[0].any() and s[-1].any())
+            cost = float(np.abs(s - self.target).sum())
+            row = {"schedule": program.sequence_label(s), "status": "converged", "iterations": 1,
+                   "objective": cost, "verified": ok, "max_violation": 0.0 if ok else 1.0,
+                   "failed_groups": [] if ok else ["contact"]}
+            check = SimpleNamespace(ok=ok, max_violation=row["max_violation"])
+            out.append(ss.Solved(row, None, check, lambda s=s: np.where(s == self.target, -1.0, 1.0)))
+        return out
+
+
+def test_the_search_ends_at_a_schedule_whose_every_one_flip_neighbour_is_solved_and_none_cheaper():
+    problem = make_problem(phases=4)
+    options = replace(make_config(phases=4).solver.relaxed, search_width=3, search_flips=2, search_rounds=2)
+    landscape = Landscape("D.DD")
+    relaxed = program.parse_sequence("HFH.")[None] * 0.9  # rounds to HFH. (infeasible: its last phase is flight)
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=landscape)
+    labels = [row["schedule"] for row in found.rows]
+    assert len(labels) == len(set(labels))  # no schedule solved twice
+    assert found.best is not None and found.rows[found.best]["schedule"] == "D.DD" and found.one_flip_optimal
+    best = program.parse_sequence("D.DD")
+    assert {program.sequence_label(s) for s in ss.flipped(best, 1)} <= set(labels)
+    assert all(len(batch) <= 3 for batch in landscape.batches)
+    # A two-flip move is tried only once every one-flip neighbour of the best schedule by then is solved.
+    for i, row in enumerate(found.rows):
+        if row["move"] == "two-flip":
+            earlier = found.rows[:i]
+            best_then = min((r for r in earlier if r["verified"]), key=lambda r: r["objective"])
+            neighbours = ss.flipped(program.parse_sequence(best_then["schedule"]), 1)
+            assert {program.sequence_label(s) for s in neighbours} <= {r["schedule"] for r in earlier}
+    assert sum(row["move"] == "two-flip" for row in found.rows) <= 2 * 3  # search_rounds batches of width 3
+
+
+def test_the_search_stops_at_the_deadline_and_says_the_best_is_not_shown_locally_optimal():
+    problem = make_problem(phases=4)
+    options = make_config(phases=4).solver.relaxed
+    relaxed = program.parse_sequence("D.DD")[None] * 0.9
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=Landscape("D.DD"),
+                      deadline=0.0)
+    assert found.cut and found.rows == [] and found.best is None and not found.one_flip_optimal

@@ -94,11 +94,12 @@ class RelaxedOptions:
     stage_iterations: int = 100  # newton: interior-point iterations per homotopy stage
     stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of a stage
     warm_mu: float = 0.01  # newton: barrier parameter a warm-started stage restarts from (at least)
-    search_flips: int = 2  # schedule search: bit flips of the rounded contacts to consider (0: the rounding only)
-    search_width: int = 16  # schedule search: fixed-contact NLPs solved (nearest to the relaxed contacts first)
+    search_flips: int = 2  # schedule search: bit flips of the rounded contacts in the first batch (0: the roundings
+    # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
+    search_width: int = 16  # schedule search: fixed-contact NLPs per batch (cheapest predicted first)
     search_iterations: int = 150  # schedule search: interior-point iterations per fixed-contact NLP
-    search_rounds: int = 3  # schedule search: rounds; after the first, flips of the best certified schedule priced by
-    # its own multipliers (stops early when a round finds nothing cheaper)
+    search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
+    # schedule are always all solved before the search stops)
 
     def validate(self) -> None:
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",

@@ -8,7 +8,8 @@ The default pipeline (``[solver.relaxed] inner = "newton"``), second order:
 2. :mod:`newton_homotopy`: stages ``min f + w_s sum c (1 - c)`` s.t. the program's rows (and, for the Scholtes
    continuation, contact products ``<= tau_s``), each an interior-point solve warm-started from the last.
 3. :mod:`schedule_search`: the relaxation's roundings and their flips, priced by its multipliers, re-solved with
-   the contacts pinned (:mod:`fixed_contact`), in rounds; the best certified plan wins.
+   the contacts pinned (:mod:`fixed_contact`), then a local search that solves every one-flip neighbour of the
+   best certified schedule (and two-flip moves) before it stops; the best certified plan wins.
 
 The first-order pipeline (``inner = "lbfgs"`` or ``"adam"``), one traced function per start
 (:func:`planner.solve_start`): :mod:`transcription` (variables scaled to their bounds), :mod:`homotopy`

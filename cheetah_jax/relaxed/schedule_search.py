@@ -1,21 +1,32 @@
-"""Which contact schedules to re-solve with fixed contacts, chosen by the relaxed solution.
+"""Which contact schedules to re-solve with fixed contacts: the relaxation's candidates, then a local search.
 
-The homotopy ends with contacts ``c_b`` per start ``b``, mostly near 0 or 1, and the multipliers of its rows.
-The candidates are every start's rounding ``r_b = [c_b >= 1/2]``, then every schedule ``s`` within ``flips`` bit
-flips of a rounding, ranked by the first-order change of the program's Lagrangian (cost plus rows priced by
-their multipliers; the homotopy penalty left out) when the contacts move from ``c_b`` to ``s``,
+**The relaxation's candidates.** The homotopy ends with contacts ``c_b`` per start ``b``, mostly near 0 or 1, and
+the multipliers of its rows. The first batch is every start's rounding ``r_b = [c_b >= 1/2]``, then every schedule
+``s`` within ``search_flips`` bit flips of a rounding, ranked by the first-order change of the program's
+Lagrangian (cost plus rows priced by their multipliers; the homotopy penalty left out) when the contacts move
+from ``c_b`` to ``s``,
 
     Delta(s) = min_b  g_b . (s - c_b),     g_b = d/dc (J + y^T h + lam^T g) at the start's point,
 
-so a flip that the relaxation's prices say would pay comes before one they say would cost (the bits near 1/2
-cost little to flip either way). The ``width`` first distinct schedules are solved as one batch of fixed-contact
-NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`), every plan checked by the verifier.
+so a flip that the relaxation's prices say would pay comes before one they say would cost; the ``search_width``
+first distinct schedules are solved as fixed-contact NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`), every plan
+checked by the verifier.
 
-**Rounds** (:func:`search`). When a round certifies a cheaper plan, the next round re-prices the flips of that
-plan's schedule with the multipliers of its own fixed-contact solution (the same first-order change, now in the
-binary program's terms) and solves the ``width`` cheapest not yet solved. While nothing is certified, the next
-round starts from the least violated schedule instead, as long as the violation falls. The search stops after
-``search_rounds`` rounds, when a round improves neither, or at the deadline (checked between solves).
+**The local search** (:func:`search`). The *centre* is the cheapest certified schedule (the incumbent), or while
+nothing is certified the least violated one. Its moves are priced by the multipliers of its own fixed-contact
+solution (the same first-order change, now in the binary program's terms) and solved cheapest first, in batches
+of ``search_width``:
+
+1. every one-flip neighbour of the centre not yet solved (for a periodic task with one contact pair per phase,
+   its cyclic shifts too: the same gait started at another phase, not the same program);
+2. only when all of those are solved, its two-flip neighbours, at most ``search_rounds`` batches of them in the
+   whole search (``search_flips = 1`` leaves them out).
+
+A batch that certifies a cheaper plan (or, with nothing certified, a less violated one) moves the centre, and
+the search starts again at step 1 around it. A neighbour of the centre is never passed over for a more distant
+schedule, so the search stops only at the deadline (checked between solves) or at a schedule whose every
+one-flip neighbour is solved and none certified cheaper: a local optimum over single flips (``one_flip_optimal``
+says which), and over two flips where their batches covered every neighbour.
 
 **Cyclic shifts.** A periodic gait can start at any phase, so for a periodic task with one contact pair per
 phase every cyclic shift of a rounding is a candidate too, right after the roundings. The shifts are not
@@ -28,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import time
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -49,6 +61,34 @@ def canonical(schedule: np.ndarray) -> bytes:
     return np.asarray(schedule, np.int8).tobytes()
 
 
+def flipped(schedule: np.ndarray, flips: int) -> list[np.ndarray]:
+    """Every schedule exactly ``flips`` bit flips from ``schedule``, in a fixed order."""
+    bits = np.asarray(schedule, float).ravel()
+    out = []
+    for chosen in itertools.combinations(range(bits.size), flips):
+        moved = bits.copy()
+        moved[list(chosen)] = 1.0 - moved[list(chosen)]
+        out.append(moved.reshape(np.shape(schedule)))
+    return out
+
+
+def cyclic_shifts(schedule: np.ndarray) -> list[np.ndarray]:
+    """The schedule started at each later phase."""
+    return [np.roll(schedule, shift, axis=0) for shift in range(1, len(schedule))]
+
+
+def ranked(schedules: list[np.ndarray], centre: np.ndarray, gradient: np.ndarray,
+           exclude: frozenset | set | dict = frozenset()) -> list[np.ndarray]:
+    """The distinct ``schedules`` not in ``exclude`` (by :func:`canonical` key), cheapest predicted change
+    ``gradient . (s - centre)`` first (ties in the given order)."""
+    scored: dict[bytes, tuple[float, int, np.ndarray]] = {}
+    for order, schedule in enumerate(schedules):
+        key = canonical(schedule)
+        if key not in exclude and key not in scored:
+            scored[key] = (float(np.sum(gradient * (schedule - centre))), order, schedule)
+    return [schedule for _, _, schedule in sorted(scored.values(), key=lambda item: item[:2])]
+
+
 def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray, flips: int, width: int,
                exclude=frozenset()) -> np.ndarray:
     """Up to ``width`` distinct schedules (W, *contact_shape): every start's rounding, then the flips of at most
@@ -61,82 +101,151 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
     scored: dict[bytes, tuple[float, np.ndarray]] = {}
     for c, g in zip(relaxed, gradient):
         rounded = (c >= 0.5).astype(float)
-        for shift in range(1, len(rounded)) if shifts else ():
-            shifted = np.roll(rounded, shift, axis=0)
+        for shifted in cyclic_shifts(rounded) if shifts else ():
             key = canonical(shifted)
             if key not in exclude and key not in scored:
                 scored[key] = (-1e300, shifted)
         for k in range(min(flips, n_bits) + 1):
-            for bits in itertools.combinations(range(n_bits), k):
-                schedule = rounded.copy().ravel()
-                schedule[list(bits)] = 1.0 - schedule[list(bits)]
-                schedule = schedule.reshape(problem.contact_shape)
+            for schedule in flipped(rounded, k):
                 change = -np.inf if k == 0 else float(np.sum(g * (schedule - c)))
                 key = canonical(schedule)
                 if key in exclude:
                     continue
                 if key not in scored or change < scored[key][0]:
                     scored[key] = (change, schedule)
-    ranked = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
-    return np.array([schedule for _, (_, schedule) in ranked[:width]]).reshape((-1,) + problem.contact_shape)
+    ranked_ = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
+    return np.array([schedule for _, (_, schedule) in ranked_[:width]]).reshape((-1,) + problem.contact_shape)
+
+
+@dataclasses.dataclass
+class Solved:
+    """One schedule's fixed-contact solve: its row, plan, verdict and the prices of its contacts.
+
+    ``prices()`` is ``d/dc (J + y^T h + lam^T g)`` at its solution (computed when first asked for)."""
+
+    row: dict
+    plan: program.Variables
+    check: Verification
+    prices: Callable[[], np.ndarray]
+
+
+class BatchSolver(Protocol):
+    """Solves a batch of schedules (W, *contact_shape) until a deadline; one :class:`Solved` per schedule it
+    started (a prefix of the batch, shorter when the deadline came first)."""
+
+    def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]: ...
+
+
+@dataclasses.dataclass
+class FixedContactSolves:
+    """The fixed-contact interior point on one task's schedules, one schedule per compiled call, every plan
+    verified at ``tol``; keeps the seconds spent compiling, solving and verifying."""
+
+    problem: Problem
+    options: RelaxedOptions
+    tol: float
+    compile_time_s: float = 0.0
+    solve_time_s: float = 0.0
+    verify_time_s: float = 0.0
+
+    def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]:
+        fixed = staged.fixed_program(self.problem)
+        ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations)
+        run = fixed_contact.solve_until(fixed, self.problem, batch, deadline, chunk=1, options=ip)
+        self.compile_time_s += run.compile_time_s
+        self.solve_time_s += run.solve_time_s
+        started, out = time.perf_counter(), []
+        for index, result, i in run.rows():
+            check = verify_variables(self.problem, result.variables[i], self.tol)
+            row = {"schedule": program.sequence_label(batch[index]),
+                   "status": OptimStatus(int(result.status[i])).name.lower(),
+                   "iterations": int(result.iterations[i]), "objective": float(result.cost[i]),
+                   "verified": check.ok, "max_violation": check.max_violation, "failed_groups": check.failed_groups}
+            out.append(Solved(row, result.variables[i], check, self._prices(fixed, result, i, batch[index])))
+        self.verify_time_s += time.perf_counter() - started
+        return out
+
+    def _prices(self, fixed, result, i, schedule) -> Callable[[], np.ndarray]:
+        def prices():
+            sol = result.solution
+            return staged.contact_gradient(fixed, self.problem, np.asarray(sol.value[i])[None],
+                                           np.asarray(sol.state.y[i])[None], np.asarray(sol.state.lam[i])[None],
+                                           contact=schedule[None])[0]
+        return prices
 
 
 @dataclasses.dataclass
 class SearchResult:
-    """Every schedule solved, in order: its row (schedule, round, status, cost, verdict), plan and verification."""
+    """Every schedule solved, in order: its row (schedule, round, move, status, cost, verdict), plan and
+    verification; the best certified row; whether every one-flip neighbour of that row's schedule was solved."""
 
     rows: list[dict]
     plans: list[program.Variables]
     checks: list[Verification]
     best: int | None  # index of the cheapest certified plan
     cut: bool  # the deadline stopped the search
+    one_flip_optimal: bool  # every one-flip neighbour of the best schedule solved, none certified cheaper
     compile_time_s: float
     solve_time_s: float
     verify_time_s: float
 
 
 def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray, options: RelaxedOptions,
-           tol: float, deadline: float = np.inf) -> SearchResult:
-    """The rounds of fixed-contact solves from the relaxed contacts (B, *shape) and their contact gradient."""
-    fixed = staged.fixed_program(problem)
-    ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=options.search_iterations)
-    out = SearchResult([], [], [], None, False, 0.0, 0.0, 0.0)
-    solved: set[bytes] = set()
-    least_violation = np.inf
-    for round_ in range(options.search_rounds):
-        batch = candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width, solved)
-        if len(batch) == 0:
-            break
+           tol: float, deadline: float = np.inf, solve: BatchSolver | None = None) -> SearchResult:
+    """The relaxation's candidates from its contacts (B, *shape) and their contact gradient, then the local
+    search around the best certified schedule (see the module docstring); ``solve`` (default
+    :class:`FixedContactSolves`) solves each batch."""
+    solve = FixedContactSolves(problem, options, tol) if solve is None else solve
+    rows, schedules, plans, checks, prices = [], [], [], [], []
+    solved: dict[bytes, int] = {}
+    best = closest = None
+    cut = False
+
+    def run(batch: np.ndarray, move: str, round_: int) -> None:
+        nonlocal best, closest, cut
         if time.time() > deadline:
-            out.cut = True
+            cut = True
+            return
+        results = solve(batch, deadline)
+        cut = cut or len(results) < len(batch)
+        for schedule, result in zip(batch, results):
+            index = len(rows)
+            solved[canonical(schedule)] = index
+            rows.append({"round": round_, "move": move, **result.row})
+            schedules.append(np.asarray(schedule, float))
+            plans.append(result.plan)
+            checks.append(result.check)
+            prices.append(result.prices)
+            if result.check.ok and (best is None or result.row["objective"] < rows[best]["objective"]):
+                best = index
+            if not result.check.ok and (closest is None or result.check.max_violation
+                                        < checks[closest].max_violation):
+                closest = index
+
+    run(candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width),
+        "relaxation", 0)
+    centre_prices: dict[int, np.ndarray] = {}
+    two_flip_rounds, round_ = 0, 1
+    while not cut:
+        centre = best if best is not None else closest
+        if centre is None:
             break
-        run = fixed_contact.solve_until(fixed, problem, batch, deadline, chunk=1, options=ip)
-        out.compile_time_s += run.compile_time_s
-        out.solve_time_s += run.solve_time_s
-        out.cut = out.cut or any(result is None for result in run.results)
-        started, improved, closest = time.perf_counter(), None, None
-        for index, result, i in run.rows():
-            solved.add(canonical(batch[index]))
-            check = verify_variables(problem, result.variables[i], tol)
-            out.rows.append({"round": round_, "schedule": program.sequence_label(batch[index]),
-                             "status": OptimStatus(int(result.status[i])).name.lower(),
-                             "iterations": int(result.iterations[i]), "objective": float(result.cost[i]),
-                             "verified": check.ok, "max_violation": check.max_violation,
-                             "failed_groups": check.failed_groups})
-            out.plans.append(result.variables[i])
-            out.checks.append(check)
-            if check.ok and (out.best is None or result.cost[i] < out.rows[out.best]["objective"]):
-                out.best, improved = len(out.rows) - 1, (result.solution, i, batch[index])
-            if not check.ok and (closest is None or check.max_violation < closest[0]):
-                closest = (check.max_violation, result.solution, i, batch[index])
-        out.verify_time_s += time.perf_counter() - started
-        if improved is None and out.best is None and closest is not None and closest[0] < least_violation:
-            least_violation, improved = closest[0], closest[1:]  # nothing certified yet: go on from the closest
-        if improved is None:
+        schedule = schedules[centre]
+        if centre not in centre_prices:
+            centre_prices[centre] = np.asarray(prices[centre](), float).reshape(schedule.shape)
+        g = centre_prices[centre]
+        near = flipped(schedule, 1) + (cyclic_shifts(schedule) if shifts_are_gaits(problem) else [])
+        batch, move = ranked(near, schedule, g, solved), "one-flip"
+        if not batch and options.search_flips >= 2 and two_flip_rounds < options.search_rounds:
+            batch, move = ranked(flipped(schedule, 2), schedule, g, solved), "two-flip"
+            two_flip_rounds += bool(batch)
+        if not batch:
             break
-        solution, i, schedule = improved
-        relaxed_contacts = schedule[None]
-        gradient = staged.contact_gradient(fixed, problem, np.asarray(solution.value[i])[None],
-                                           np.asarray(solution.state.y[i])[None],
-                                           np.asarray(solution.state.lam[i])[None], contact=schedule[None])
-    return out
+        run(np.array(batch[:options.search_width]), move, round_)
+        round_ += 1
+    optimal = best is not None and all(
+        canonical(s) in solved and not (checks[solved[canonical(s)]].ok
+                                        and rows[solved[canonical(s)]]["objective"] < rows[best]["objective"])
+        for s in flipped(schedules[best], 1))
+    times = [getattr(solve, name, 0.0) for name in ("compile_time_s", "solve_time_s", "verify_time_s")]
+    return SearchResult(rows, plans, checks, best, cut, optimal, *times)

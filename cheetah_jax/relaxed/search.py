@@ -3,10 +3,10 @@
 Two pipelines, by ``[solver.relaxed] inner``:
 
 * ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.newton_homotopy`),
-  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): rounds of fixed-contact
-  NLPs (:mod:`~cheetah_jax.relaxed.fixed_contact`), the first on the relaxation's roundings and their cheapest
-  flips, the next on the flips of the best certified schedule. The deadline is checked between stages and
-  between rounds, so a cut run returns the best plan certified by then.
+  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): fixed-contact NLPs
+  (:mod:`~cheetah_jax.relaxed.fixed_contact`) on the relaxation's roundings and their cheapest flips, then a
+  local search until the best certified schedule's every one-flip neighbour is solved. The deadline is checked
+  between stages and between solves, so a cut run returns the best plan certified by then.
 * ``"lbfgs"``, ``"adam"`` (:func:`plan_first_order`): the first-order homotopy and polish of every start in one
   compiled call (:mod:`~cheetah_jax.relaxed.planner`).
 
@@ -129,6 +129,7 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
         "schedules": found.rows,
         "certified": sum(r["verified"] for r in found.rows),
         "best_schedule": None if best is None else found.rows[best.index]["schedule"],
+        "one_flip_optimal": found.one_flip_optimal,
     }
     return best, report
 
