@@ -103,6 +103,26 @@ def test_the_jax_fixed_schedule_backend_plans_what_ipopt_plans():
     assert plans["jax"].objective == pytest.approx(plans["ipopt"].objective, rel=1e-4)
 
 
+def test_plan_records_and_prints_where_its_seconds_went(tmp_path, capsys):
+    import json
+
+    from cheetah_jax.cli import main as cli_main
+
+    argv = ["plan", str(CONFIGS / "tiny.toml"), "--solver", "fixed_schedule", "--out", str(tmp_path),
+            "--set", "solver.fixed_schedule.schedule='DD'", "--set", "solver.fixed_schedule.backend='jax'"]
+    assert cli_main(argv) == 0
+    recorded = json.loads((tmp_path / "plan.json").read_text())["solver"]["phases"]
+    totals = recorded["totals_s"]
+    for name in ("imports", "problem build", "iterations", "verification", "writing"):
+        assert totals[name] >= 0.0
+    [program] = [e for e in recorded["events"] if e["event"] == "program"]
+    assert program["what"] == "the fixed-contact interior point for 2 x 3 knots, batch 1"
+    assert program["source"] in ("traced", "loaded", "in process")
+    assert ("compile or cache load" in totals) == (program["source"] != "in process")
+    printed = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("time spent"))
+    assert "iterations" in printed and "writing" in printed
+
+
 def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
     from cheetah_jax.relaxed import fixed_contact as fc
     from cheetah_jax.solvers.run import run_solver

@@ -15,7 +15,7 @@ EXPERIMENTS = ROOT / "experiments"
 # package below cheetah_jax; the longest entry that prefixes a module decides its layer.
 LAYERS = [
     {"config"},
-    {"io", "compilation"},
+    {"io", "compilation", "phases"},
     {"terrain", "robot"},
     {"program"},
     {"optim"},

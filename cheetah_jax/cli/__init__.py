@@ -13,6 +13,7 @@ import argparse
 import importlib
 import sys
 
+from cheetah_jax import phases
 from cheetah_jax.compilation import enable_compilation_cache
 from cheetah_jax.config import ConfigError
 from cheetah_jax.io import log_progress
@@ -42,6 +43,10 @@ def build_parser(verb: str | None = None) -> tuple[argparse.ArgumentParser, obje
 
 
 def main(argv: list[str] | None = None) -> int:
+    phases.reset()  # a command's record starts here (a test may call several in one process)
+    age = phases.process_age()
+    if age is not None and argv is None:  # a command of its own: its start so far was Python's and our imports
+        phases.record("imports", age, "Python's start and the command line's modules")
     argv = sys.argv[1:] if argv is None else argv
     verb = next((a for a in argv if not a.startswith("-")), None)
     parser, module = build_parser(verb if verb in VERBS else None)
@@ -49,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help()
         return 2
-    enable_compilation_cache()
+    with phases.phase("imports", "JAX"):
+        enable_compilation_cache()
     log_progress()
     try:
         return int(module.main(args) or 0)

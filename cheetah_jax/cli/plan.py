@@ -1,11 +1,15 @@
 """``cheetah-jax plan CONFIG [--solver NAME] [--set section.key=value ...] [--out DIR] [--start PLAN]``.
 
-Writes ``DIR/plan.json`` (the plan with its resolved config) and ``DIR/provenance.json`` (versions, git revision).
+Writes ``DIR/plan.json`` (the plan with its resolved config) and ``DIR/provenance.json`` (versions, git revision),
+and prints where the command's seconds went (:mod:`cheetah_jax.phases`: imports, problem build, tracing and
+lowering, compile or cache load, iterations, search, verification, writing), as ``plan.json``'s ``solver.phases``
+records them. Writing is the provenance and the plan's data; the final write of plan.json is not in it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from cheetah_jax.cli.arguments import add_overrides
@@ -22,9 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from cheetah_jax.io import provenance, write_json
-    from cheetah_jax.plan import load_plan, save_plan
-    from cheetah_jax.solvers.run import run_solver
+    from cheetah_jax import phases
+
+    with phases.phase("imports", "the plan command's modules"):
+        from cheetah_jax.io import atomic_write_text, provenance, write_json
+        from cheetah_jax.plan import load_plan
+        from cheetah_jax.solvers.run import run_solver
 
     overrides = list(args.overrides) + ([f"solver.name='{args.solver}'"] if args.solver else [])
     cfg = load_plan_config(args.config, overrides)
@@ -32,15 +39,22 @@ def main(args: argparse.Namespace) -> int:
     out_dir = args.out or Path("results") / "plans" / Path(args.config).stem / cfg.solver.name
     print(f"planning {args.config} with {cfg.solver.name} (time limit {cfg.solver.time_limit:g} s) ...", flush=True)
     plan = run_solver(cfg, start=start, tol=args.tol)
-    path = save_plan(Path(out_dir) / "plan.json", plan)
-    write_json(Path(out_dir) / "provenance.json", provenance())  # the resolved config is in plan.json
+    with phases.phase("writing", "provenance and the plan's data"):
+        write_json(Path(out_dir) / "provenance.json", provenance())  # the resolved config is in plan.json
+        data = plan.to_dict()
+    data["solver"]["phases"] = phases.snapshot()  # the whole command, not only the solve
+    plan.solver.details["phases"] = data["solver"]["phases"]
+    path = atomic_write_text(Path(out_dir) / "plan.json", json.dumps(data, indent=1) + "\n")
     print(summarize(plan))
     print(f"wrote {path}")
     return 0 if plan.solver.verification.ok else 1
 
 
 def summarize(plan) -> str:
-    """What a user reads after a solve: status, cost, bound and gap, times, the verifier's verdict, contacts."""
+    """What a user reads after a solve: status, cost, bound and gap, times and where they went, the verifier's
+    verdict, contacts."""
+    from cheetah_jax import phases
+
     solver = plan.solver
 
     def fmt(value, spec):
@@ -58,6 +72,8 @@ def summarize(plan) -> str:
         contact = plan.variables.contact
         lines.append("contacts    front " + "".join(str(int(round(c))) for c in contact[:, 0])
                      + "  hind " + "".join(str(int(round(c))) for c in contact[:, 1]))
+    if "phases" in solver.details:
+        lines.append(f"time spent  {phases.summary(solver.details['phases']['totals_s'])}")
     if solver.message:
         lines.append(f"note        {solver.message}")
     if solver.error:

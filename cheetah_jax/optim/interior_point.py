@@ -48,6 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cheetah_jax.compilation import kept
 from cheetah_jax.optim import kkt_banded, stages
 from cheetah_jax.optim.kkt_banded import BandedMatrix
 from cheetah_jax.optim.solution import Solution, Stats, OptimStatus
@@ -73,21 +74,28 @@ class StagedNlp:
 
 
 def staged_nlp(objective, equalities, inequalities, lower, upper, x_example, params_example, *,
-               n_stages: int = 1, stage_size: int | None = None, n_globals: int = 0) -> StagedNlp:
+               n_stages: int = 1, stage_size: int | None = None, n_globals: int = 0, key=None) -> StagedNlp:
     """Build a :class:`StagedNlp`, analysing its row structure at ``x_example`` (host side, once).
 
-    The defaults (one stage holding every variable) make a small dense problem a valid staged one.
+    The defaults (one stage holding every variable) make a small dense problem a valid staged one. With a
+    ``key`` that names the functions' structure the analysis (seconds of op-by-op JAX) is kept across processes
+    (:func:`cheetah_jax.compilation.kept`).
     """
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     stage_size = lower.size - n_globals if stage_size is None else stage_size
     if n_stages * stage_size + n_globals != lower.size:
         raise ValueError(f"{n_stages} stages x {stage_size} + {n_globals} globals != {lower.size} variables")
-    n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
-    structure = stages.analyse(
-        lambda x: objective(x, params_example),
-        lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
-                                   jnp.atleast_1d(inequalities(x, params_example))]),
-        np.asarray(x_example, float), n_stages, stage_size, n_globals)
+
+    def analyse():
+        n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
+        return n_eq, stages.analyse(
+            lambda x: objective(x, params_example),
+            lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
+                                       jnp.atleast_1d(inequalities(x, params_example))]),
+            np.asarray(x_example, float), n_stages, stage_size, n_globals)
+
+    shapes = (n_stages, stage_size, n_globals)
+    n_eq, structure = analyse() if key is None else kept(("staged_nlp", key, shapes), analyse, "stage structure")
     return StagedNlp(objective, equalities, inequalities, lower, upper, n_eq, structure)
 
 

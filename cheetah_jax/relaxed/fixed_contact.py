@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.optim import interior_point
 from cheetah_jax.optim.interior_point import IpOptions
@@ -173,9 +173,11 @@ def compiled_batch_solver(fcp: StagedProgram, chunk: int, options: IpOptions) ->
 
 
 def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, deadline: float,
-                chunk: int = 64, options: IpOptions = FIXED_CONTACT_OPTIONS, progress=None, x0=None) -> ChunkedSolve:
+                chunk: int = 64, options: IpOptions = FIXED_CONTACT_OPTIONS, progress=None, x0=None,
+                phase: str = "iterations") -> ChunkedSolve:
     """Solve ``schedules`` (of one task, or one task each) in compiled batches of ``chunk``, from ``x0`` (B, n)
-    or the initial guesses; no batch starts after ``deadline`` (``time.time()``).
+    or the initial guesses; no batch starts after ``deadline`` (``time.time()``). The solves' seconds are
+    recorded as ``phase`` (:mod:`cheetah_jax.phases`).
 
     A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
     is kept to within one batch's time. ``progress(done, total)`` is called after each batch.
@@ -197,7 +199,9 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
         results.append(_first(result, min(chunk, len(schedules) - first)))
         if progress is not None:
             progress(min(first + chunk, len(schedules)), len(schedules))
-    return ChunkedSolve(chunk, results, compile_time, time.perf_counter() - started)
+    solve_time = time.perf_counter() - started
+    phases.record(phase, solve_time, f"{len(schedules)} fixed-contact NLPs")
+    return ChunkedSolve(chunk, results, compile_time, solve_time)
 
 
 def _first(result: FixedContactResult, n: int) -> FixedContactResult:

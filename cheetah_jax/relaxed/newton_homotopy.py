@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cheetah_jax import phases
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim import interior_point
@@ -106,6 +107,8 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
         non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
         iterations.append(np.asarray(sol.stats.iterations))
         status.append(np.asarray(sol.status))
+    solve_time = time.perf_counter() - started
+    phases.record("iterations", solve_time, f"homotopy, {len(status)} stages x {len(x0)} starts")
     gradient = staged.contact_gradient(sp, numbers, x, state.y, state.lam)
     x = np.asarray(x)
 
@@ -113,7 +116,7 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
         return np.stack(values) if values else np.zeros((0, len(x0)))
 
     return HomotopyRun(x, _contacts(sp, x), gradient, rows(non_integrality), rows(iterations), rows(status),
-                       stages_run=len(status), compile_time_s=compile_time, solve_time_s=time.perf_counter() - started)
+                       stages_run=len(status), compile_time_s=compile_time, solve_time_s=solve_time)
 
 
 def _contacts(sp: StagedProgram, x: np.ndarray) -> np.ndarray:

@@ -43,7 +43,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
@@ -151,7 +151,7 @@ class FixedContactSolves:
     def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]:
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations)
-        run = fixed_contact.solve_until(fixed, self.problem, batch, deadline, chunk=1, options=ip)
+        run = fixed_contact.solve_until(fixed, self.problem, batch, deadline, chunk=1, options=ip, phase="search")
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
         started, out = time.perf_counter(), []
@@ -163,6 +163,7 @@ class FixedContactSolves:
                    "verified": check.ok, "max_violation": check.max_violation, "failed_groups": check.failed_groups}
             out.append(Solved(row, result.variables[i], check, self._prices(fixed, result, i, batch[index])))
         self.verify_time_s += time.perf_counter() - started
+        phases.record("verification", time.perf_counter() - started, f"{len(out)} schedules' plans")
         return out
 
     def _prices(self, fixed, result, i, schedule) -> Callable[[], np.ndarray]:

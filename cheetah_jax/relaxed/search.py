@@ -26,7 +26,7 @@ import numpy as np
 
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import multistart, newton_homotopy, planner, polish, schedule_search, staged
 from cheetah_jax.relaxed import sparse_jacobian as sj
@@ -107,9 +107,10 @@ def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables 
 
 def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
                 tol: float = DEFAULT_TOL, deadline: float = np.inf) -> tuple[Certified | None, dict]:
-    prepared = prepare(problem, options, seed, start)
     relaxed = staged.relaxed_program(problem, options.continuation)
-    x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
+    with phases.phase("problem build", "the relaxed planner's starts"):
+        prepared = prepare(problem, options, seed, start)
+        x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
     homotopy = newton_homotopy.run(problem, options, x0, deadline)
     found = schedule_search.search(problem, homotopy.contacts, homotopy.contact_gradient, options, tol, deadline)
     best = None if found.best is None else Certified(found.best, found.plans[found.best],
@@ -144,8 +145,10 @@ def plan_first_order(problem: Problem, options: RelaxedOptions, seed: int, start
     started = time.perf_counter()
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
+    phases.record("iterations", batch_time, "first-order homotopy and polish")
     started = time.perf_counter()
-    best, rows = certify(prepared, candidates, tol)
+    with phases.phase("verification", "every start's candidate"):
+        best, rows = certify(prepared, candidates, tol)
     report: dict[str, Any] = {
         "compile_time_s": compile_time,
         "batch_time_s": batch_time,

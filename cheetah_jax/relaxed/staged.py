@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.optim import interior_point
 from cheetah_jax.optim.interior_point import StagedNlp
@@ -210,7 +210,8 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
 
     n_stages = problem.n_knots - (1 if problem.task_kind == "periodic" else 0)
     nlp = interior_point.staged_nlp(objective, equalities, inequalities, lo, hi, x_example, params_example,
-                                    n_stages=n_stages, stage_size=stage_size, n_globals=n_globals)
+                                    n_stages=n_stages, stage_size=stage_size, n_globals=n_globals,
+                                    key=(problem.structure, kind))
     return StagedProgram(problem, kind, layout, order, nlp)
 
 
@@ -220,7 +221,8 @@ _PROGRAMS: dict[tuple, StagedProgram] = {}
 def _cached(problem: Problem, kind: str) -> StagedProgram:
     key = (problem.structure, kind)
     if key not in _PROGRAMS:
-        _PROGRAMS[key] = _build(problem, kind)
+        with phases.phase("problem build", f"the {kind} staged program"):
+            _PROGRAMS[key] = _build(problem, kind)
     return _PROGRAMS[key]
 
 

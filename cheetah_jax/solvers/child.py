@@ -4,7 +4,8 @@ Bonmin checks its time limit only between nodes, and the relaxed planner is one 
 be stopped where it stands. :func:`solve_before` runs such a solve (``target(*args) -> SolverOutput``, a
 module-level function) in a spawned child and waits for its answer until ``deadline + slack``; a child still
 running then is killed and ``timed_out()`` is the result. A crash inside the child comes back as an error result
-(:meth:`SolverOutput.crash`), never as a traceback on the terminal; the child logs progress as the parent does.
+(:meth:`SolverOutput.crash`), never as a traceback on the terminal; the child logs progress as the parent does,
+and its record of phases (:mod:`cheetah_jax.phases`) joins the parent's, its start and imports as ``imports``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import multiprocessing
 import time
 from typing import Callable
 
+from cheetah_jax import phases
 from cheetah_jax.io import log_progress
 from cheetah_jax.solvers.output import SolverOutput
 
@@ -26,12 +28,16 @@ def solve_before(target: Callable[..., SolverOutput], args: tuple, deadline: flo
     receive, send = context.Pipe(duplex=False)
     level = logging.getLogger("cheetah_jax").getEffectiveLevel()
     child = context.Process(target=_run, args=(send, target, args, start_given, level), daemon=True)
+    spawned = time.time()
     child.start()
     send.close()
     try:
         if receive.poll(max(deadline + slack - time.time(), 0.0)):
             try:
-                return receive.recv()
+                out, record, entered = receive.recv()
+                phases.record("imports", entered - spawned, "the solver's child process: start and imports")
+                phases.merge(record)
+                return out
             except EOFError:
                 child.join()
                 raise RuntimeError(f"the solver's process ended without an answer (exit code {child.exitcode})"
@@ -44,10 +50,11 @@ def solve_before(target: Callable[..., SolverOutput], args: tuple, deadline: flo
 
 
 def _run(send, target, args: tuple, start_given: bool, log_level: int) -> None:
+    entered = time.time()
     log_progress(log_level)
     try:
         out = target(*args)
     except Exception as exc:  # reported through the pipe like any result
         out = SolverOutput.crash(exc, start_given)
-    send.send(out)
+    send.send((out, phases.snapshot(), entered))
     send.close()

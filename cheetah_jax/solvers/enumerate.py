@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.solvers import nlp
 from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import SolverOutput, ignored_start
@@ -118,7 +118,7 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
         fcp = fc.fixed_contact_program(problem)
         run = fc.solve_until(fcp, problem, schedules, deadline, chunk=options.enumerate.batch,
                              progress=lambda done, total: bar.update(done - bar.n))
-    solved = sum(1 for _ in run.rows())
+    solved, started = sum(1 for _ in run.rows()), time.perf_counter()
     for index, result, i in run.rows():
         converged = bool(result.status[i] == OptimStatus.CONVERGED)
         check = verify_variables(problem, result.variables[i], tol)
@@ -128,6 +128,7 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
                            verified=converged and check.ok, max_violation=check.max_violation)
         if rows[index]["verified"]:
             solutions[index] = np.asarray(layout.flatten(result.variables[i], np), float)
+    phases.record("verification", time.perf_counter() - started, f"{solved} sequences' plans")
     return rows, solutions, {"batch": run.chunk, "batch_time_s": run.solve_time_s}, run.compile_time_s
 
 

@@ -27,7 +27,7 @@ from typing import Any
 import casadi
 import numpy as np
 
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.program import Kind
 
 BACKEND = program.object_backend(casadi.sin, casadi.cos)
@@ -94,6 +94,12 @@ def stack(rows: np.ndarray) -> casadi.SX:
 def build_nlp(problem: program.Problem, lower: program.Variables | None = None,
               upper: program.Variables | None = None) -> CasadiNlp:
     """The CasADi NLP of ``problem``; bounds default to :func:`~cheetah_jax.program.variable_bounds`."""
+    with phases.phase("problem build", "the CasADi NLP"):
+        return _build_nlp(problem, lower, upper)
+
+
+def _build_nlp(problem: program.Problem, lower: program.Variables | None,
+               upper: program.Variables | None) -> CasadiNlp:
     if lower is None or upper is None:
         lower, upper = program.variable_bounds(problem)
     layout = program.Layout(problem)
@@ -185,6 +191,7 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
     tic = time.perf_counter()
     out = solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg, p=penalty)
     elapsed = time.perf_counter() - tic
+    phases.record("iterations", elapsed, "Ipopt")
     stats = solver.stats()
     z = np.asarray(out["x"], float).ravel()
     c = z[nlp.layout.slices["contact"]]

@@ -9,7 +9,8 @@ SCIP, CasADi) load only when used. A solver function has the signature
 its candidates). :func:`run_solver` wraps it: it times it, catches a crash as ``PlanStatus.ERROR``, builds the
 :class:`~cheetah_jax.plan.Plan` with its :class:`~cheetah_jax.solvers.output.SolverReport`, and re-checks the
 plan with the independent verifier, downgrading any claim of a plan that fails it to
-``PlanStatus.FAILED_VERIFICATION``.
+``PlanStatus.FAILED_VERIFICATION``. The plan's ``solver.phases`` says where the seconds went
+(:mod:`cheetah_jax.phases`), the solve's seconds that no phase accounts for as ``other``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Callable
 
 import numpy as np
 
+from cheetah_jax import phases
 from cheetah_jax.config import ConfigError, PlanConfig
 from cheetah_jax.plan import Plan, make_plan
 from cheetah_jax.program import NUMPY, Problem, Variables, objective
@@ -52,16 +54,21 @@ def run_solver(cfg: PlanConfig, start: Plan | None = None, tol: float | None = N
     solver's own certification and the final check (None: :data:`~cheetah_jax.verify.DEFAULT_TOL`; 0 means 0).
     """
     tol = DEFAULT_TOL if tol is None else tol
-    cfg = resolve_plan_config(cfg)
-    problem = Problem.from_config(cfg)
-    solve = get_solver(cfg.solver.name)
+    since = phases.mark()
+    with phases.phase("problem build", "the resolved config and problem"):
+        cfg = resolve_plan_config(cfg)
+        problem = Problem.from_config(cfg)
+    with phases.phase("imports", f"the {cfg.solver.name} solver's modules"):
+        solve = get_solver(cfg.solver.name)
     start_variables = None if start is None else start.variables
-    started = time.perf_counter()
+    started, inside = time.perf_counter(), phases.mark()
     try:
         out = solve(problem, cfg.solver, start_variables, tol)
     except Exception as exc:  # a crash is a result to report, not a reason to lose the run
         out = SolverOutput.crash(exc, start_variables is not None)
     report = SolverReport.of(cfg.solver.name, time.perf_counter() - started, out)
+    phases.record("other", max(report.solve_time_s - phases.seconds(inside), 0.0),
+                  f"the {cfg.solver.name} solve, not broken down")
     variables = out.variables
     if variables is not None:
         variables = Variables(*(np.asarray(part, dtype=float) for part in variables))
@@ -69,8 +76,10 @@ def run_solver(cfg: PlanConfig, start: Plan | None = None, tol: float | None = N
     if variables is not None and value is None:
         value = float(objective(problem, variables, NUMPY))
     plan = make_plan(cfg, variables, out.status.value, value, report)
-    check = verify(plan, tol)
+    with phases.phase("verification", "the plan, by the independent verifier"):
+        check = verify(plan, tol)
     report.verification = VerificationSummary.of(check)
+    report.details["phases"] = phases.snapshot(since)
     if out.status.has_plan and not check.ok:
         report.claimed_status = out.status.value
         plan.status = PlanStatus.FAILED_VERIFICATION.value
