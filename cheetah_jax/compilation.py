@@ -63,7 +63,6 @@ def programs_dir() -> Path | None:
     return Path(folder) / PROGRAMS if folder else None
 
 
-@functools.cache
 def _source_digest() -> str:
     """A digest of this package's Python sources: a saved program is valid only for the code that traced it."""
     digest = hashlib.sha256()
@@ -73,11 +72,16 @@ def _source_digest() -> str:
     return digest.hexdigest()
 
 
+#: Taken when this module is imported (a command's first moments), not at the first compile: a file edited while
+#: a long process runs must not give that process's programs, traced from the old code, the new code's name.
+SOURCE_DIGEST = _source_digest()
+
+
 def digest(*parts) -> str:
     """A file name for what ``parts`` (reprs that name it) and this code, JAX version, platform and x64 decide."""
     import jax
 
-    parts += (_source_digest(), jax.__version__, jax.default_backend(), bool(jax.config.jax_enable_x64))
+    parts += (SOURCE_DIGEST, jax.__version__, jax.default_backend(), bool(jax.config.jax_enable_x64))
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 
 

@@ -249,3 +249,15 @@ def test_rows_reaching_past_the_next_stage_are_refused():
         ip.staged_nlp(lambda x, p: jnp.sum(x ** 2), wrap, lambda x, p: jnp.zeros(0), -np.ones(6), np.ones(6),
                       np.zeros(6), None,
                       n_stages=3, stage_size=2)
+
+
+def test_a_stalled_constraint_violation_stops_the_solve_when_asked():
+    # x0 + x1 = 1 and x0 + x1 = -1: the violation stays at 1; without a stall window the solve runs to its limit
+    nlp = ip.staged_nlp(lambda x, p: jnp.sum((x - 1.0) ** 2), lambda x, p: jnp.stack([x[0] + x[1] - 1.0,
+                                                                                      x[0] + x[1] + 1.0]),
+                        lambda x, p: jnp.zeros(0), [-INF] * 2, [INF] * 2, np.array([1.0, 2.0]), None)
+    solved = {window: jax.jit(lambda x0, o=ip.IpOptions(max_iter=60, stall_window=window): ip.solve(nlp, x0, None, o))(
+        jnp.array([1.0, 2.0])) for window in (0, 5)}
+    assert status(solved[0]) is not OptimStatus.STALLED and int(solved[0].stats.iterations) == 60
+    assert status(solved[5]) is OptimStatus.STALLED and int(solved[5].stats.iterations) < 2 * 5
+    assert "infeasible" in status(solved[5]).message and float(solved[5].stats.violation) > 0.5

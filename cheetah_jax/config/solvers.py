@@ -98,6 +98,8 @@ class RelaxedOptions:
     # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
     search_width: int = 16  # schedule search: fixed-contact NLPs per batch (cheapest predicted first)
     search_iterations: int = 150  # schedule search: interior-point iterations per fixed-contact NLP
+    search_stall_window: int = 0  # schedule search: > 0 stops a fixed-contact NLP whose constraint violation has not
+    # halved over this many iterations (above 1e-3): early detection of an infeasible schedule; 0 = off
     search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
     # schedule are always all solved before the search stops)
 
@@ -115,7 +117,8 @@ class RelaxedOptions:
             raise ConfigError("solver.relaxed.penalty_end must be >= solver.relaxed.penalty_start (the weight rises)")
         if self.tau_end > self.tau_start:
             raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
-        for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips"):
+        for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips",
+                     "search_stall_window"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

@@ -27,7 +27,10 @@ value, then x100 / x8) until the block Cholesky succeeds.
 barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. When every
 trial is rejected, Ipopt's soft restoration step: the full primal-dual step is taken if it reduces the
 barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
-cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``.
+cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``. With ``stall_window > 0``
+a solve whose constraint violation has not fallen below ``stall_decrease`` times its value of a window earlier,
+while above ``stall_violation``, ends there with ``OptimStatus.STALLED`` (early detection of local
+infeasibility; off by default).
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -118,6 +121,10 @@ class IpOptions(NamedTuple):
     max_backtracks: int = 40
     filter_size: int = 32  # static
     refinement_steps: int = 1  # static: refinement steps towards the unregularised Newton system
+    stall_window: int = 0  # static; > 0: stop as STALLED when, at the end of a window of this many iterations,
+    # the constraint violation is above stall_violation and above stall_decrease x its value a window earlier
+    stall_decrease: float = 0.5
+    stall_violation: float = 1e-3
 
 
 class IpState(NamedTuple):
@@ -145,6 +152,7 @@ class _Loop(NamedTuple):
     status: Any
     dual_inf: Any
     violation: Any
+    window_violation: Any  # the constraint violation at the start of the current stall window
 
 
 class _Bounds(NamedTuple):
@@ -457,13 +465,20 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                          jnp.where(viol > options.constr_viol_tol,
                                                                    OptimStatus.INFEASIBLE, OptimStatus.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
+        window_violation = loop.window_violation
+        if options.stall_window > 0:  # local infeasibility: the violation stopped falling, far from zero
+            edge = (loop.iteration + 1) % options.stall_window == 0
+            stalled = edge & (viol > options.stall_violation) & (viol > options.stall_decrease * window_violation)
+            status = jnp.where((status == _RUNNING) & stalled, OptimStatus.STALLED, status).astype(jnp.int32)
+            window_violation = jnp.where(edge, viol, window_violation)
         go = status == _RUNNING
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(
             x=keep(x_new, x), state=keep(stepped, state), filter_theta=filter_theta, filter_phi=filter_phi,
             filter_next=filter_next, theta_max=loop.theta_max, theta_min=loop.theta_min,
             delta_last=jnp.where(delta_w > 0, delta_w, loop.delta_last), iteration=loop.iteration + go,
-            evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol)
+            evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol,
+            window_violation=window_violation)
 
     theta0, _ = _merit(nlp, b, params, x0, start.slack, start.mu, relax)
     size = options.filter_size
@@ -472,7 +487,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         filter_next=jnp.asarray(0), theta_max=1e4 * jnp.maximum(1.0, theta0),
         theta_min=1e-4 * jnp.maximum(1.0, theta0), delta_last=jnp.asarray(0.0, dtype), iteration=jnp.asarray(0),
         evaluations=jnp.asarray(0), status=jnp.asarray(_RUNNING, jnp.int32), dual_inf=jnp.asarray(jnp.inf, dtype),
-        violation=jnp.asarray(jnp.inf, dtype))
+        violation=jnp.asarray(jnp.inf, dtype), window_violation=jnp.asarray(jnp.inf, dtype))
     out = jax.lax.while_loop(lambda lp: (lp.status == _RUNNING) & (lp.iteration < options.max_iter), iterate, init)
     status = jnp.where(out.status == _RUNNING, OptimStatus.MAX_ITERATIONS, out.status).astype(jnp.int32)
     c = nlp.constraints(out.x, params)

@@ -21,6 +21,7 @@ class OptimStatus(enum.IntEnum):
     CONSTRAINTS_VIOLATED = 4
     INFEASIBLE = 5
     REGULARISATION_FAILED = 6
+    STALLED = 7
 
     @property
     def message(self) -> str:
@@ -52,6 +53,10 @@ _MESSAGES = {
         "interior point has no feasibility restoration phase); for a fixed contact schedule the schedule most "
         "likely cannot meet the task; otherwise try another initial guess, or check that the bounds and "
         "constraints admit a point"
+    ),
+    OptimStatus.STALLED: (
+        "locally infeasible, most likely: the constraint violation stopped falling far from zero (the interior "
+        "point's stall_window); for a fixed contact schedule the schedule most likely cannot meet the task"
     ),
     OptimStatus.REGULARISATION_FAILED: (
         "the Newton matrix stayed indefinite under the largest Hessian regularisation (or holds NaN): check "

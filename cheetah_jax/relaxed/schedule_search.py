@@ -150,7 +150,8 @@ class FixedContactSolves:
 
     def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]:
         fixed = staged.fixed_program(self.problem)
-        ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations)
+        ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
+                                                          stall_window=self.options.search_stall_window)
         run = fixed_contact.solve_until(fixed, self.problem, batch, deadline, chunk=1, options=ip, phase="search")
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
