@@ -13,6 +13,13 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
 3. **Success rate**: ``random_tasks`` random tasks drawn evenly from translate, periodic and slope tasks
    (seeded), planned by the first variant with ``random_starts`` starts; a task succeeds when its best candidate
    passes the verifier.
+4. **Quality against enumeration**: on every grid of ``quality_grids`` (phases x knots), ``quality_tasks`` seeded
+   random tasks (translate, periodic and slope in turn) planned by the first variant with ``quality_starts``
+   starts and by the JAX enumeration of every schedule (``solver.enumerate.backend = "jax"``, limit
+   ``quality_time_limit``), both in this process (each structure compiled once, its compile reported apart).
+   Per task: the cost ratio relaxed / enumeration's best, both schedules and their Hamming distance, whether the
+   relaxed schedule was shown a one-flip local optimum, the fixed-contact solves and both times; per grid: the
+   share within 1 % and the worst ratio (issue 23's targets: within 1 % on at least 90 %, never above 5 %).
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
@@ -34,19 +41,21 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax.config import ConfigError, load_flat_config, load_plan_config  # noqa: E402
-from cheetah_jax.io import atomic_write_text, new_run_dir, provenance, write_json  # noqa: E402
+from cheetah_jax.io import atomic_write_text, new_recorded_run, write_json  # noqa: E402
 from cheetah_jax.plan import make_plan, save_plan  # noqa: E402
+from cheetah_jax import program  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
 from cheetah_jax.relaxed import search  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.output import SolverReport  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
-from cheetah_jax.solvers import relaxed as relaxed_solver  # noqa: E402
+from cheetah_jax.solvers import enumerate as enumerate_solver, relaxed as relaxed_solver  # noqa: E402
 from cheetah_jax.verify import DEFAULT_TOL  # noqa: E402
 
 KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": list, "peer_time_limit": float, "throughput_task": str,
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
+        "quality_grids": list, "quality_tasks": int, "quality_starts": int, "quality_time_limit": float,
         "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
@@ -58,18 +67,20 @@ def load_bench_config(path: str) -> dict:
 
 
 def random_task_configs(base: str, count: int, distance, duration, seed: int, kinds=("translate",), speed=(0.5, 2.0),
-                        slope_deg=(-8.0, 8.0)):
-    """``count`` seeded random tasks on ``base``'s grid, kinds in turn: translate (distance, duration), periodic
-    (speed, 0.6 s period) and slope (a translate task on a slope, its angle one of ``slope_deg``)."""
+                        slope_deg=(-8.0, 8.0), grid: tuple[int, int] | None = None):
+    """``count`` seeded random tasks on ``base``'s grid (or ``grid``, phases x knots per phase), kinds in turn:
+    translate (distance, duration), periodic (speed, 0.6 s period) and slope (a translate task on a slope, its
+    angle one of ``slope_deg``)."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
         kind = kinds[i % len(kinds)]
         d, t = rng.uniform(*distance), rng.uniform(*duration)
         sets = [f"task.distance={d:.6f}", f"task.duration={t:.6f}"]
+        sets += [] if grid is None else [f"grid.phases={grid[0]}", f"grid.knots_per_phase={grid[1]}"]
         if kind == "periodic":
-            sets = ["task.kind='periodic'", f"task.speed={rng.uniform(*speed):.6f}", "task.duration=0.6",
-                    "grid.max_phase_duration=0.4"]
+            sets = sets[2:] + ["task.kind='periodic'", f"task.speed={rng.uniform(*speed):.6f}", "task.duration=0.6",
+                               "grid.max_phase_duration=0.4"]
         elif kind == "slope":  # an angle is part of the compiled program's structure: a few distinct ones
             sets += ["terrain.kind='slope'", f"terrain.angle_deg={rng.choice(slope_deg):g}"]
         cfg = resolve_plan_config(load_plan_config(base, sets))
@@ -162,7 +173,7 @@ def success_rate(bench: dict) -> dict:
     for cfg, problem in tasks:
         tic = time.perf_counter()
         best, report = search.plan(problem, options, bench["seed"])
-        per_task.append({"kind": "slope" if cfg.terrain.kind == "slope" else cfg.task.kind,
+        per_task.append({"kind": task_kind(cfg),
                          "distance": cfg.task.distance, "duration": cfg.task.duration, "speed": cfg.task.speed,
                          "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0,
                          "certified": best is not None, "objective": None if best is None else best.objective,
@@ -177,11 +188,84 @@ def success_rate(bench: dict) -> dict:
     return out
 
 
+def task_kind(cfg) -> str:
+    return "slope" if cfg.terrain.kind == "slope" else cfg.task.kind
+
+
+def hamming(a: str | None, b: str | None) -> int | None:
+    """Contact bits in which two schedule labels differ."""
+    if a is None or b is None:
+        return None
+    return int(np.abs(program.parse_sequence(a) - program.parse_sequence(b)).sum())
+
+
+def quality(bench: dict) -> dict:
+    """The relaxed planner against the JAX enumeration's best schedule on seeded random tasks (part 4)."""
+    variant, rows, grids = bench["variants"][0], [], []
+    for phases, knots in bench["quality_grids"]:
+        tasks = random_task_configs(bench["throughput_task"], bench["quality_tasks"], bench["random_distance"],
+                                    bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
+                                    bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots))
+        for cfg, problem in tasks:
+            options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
+            load = os.getloadavg()[0]
+            started = time.perf_counter()
+            with jax.enable_x64(True):
+                best, report = search.plan(problem, options, bench["seed"])
+            relaxed_time = time.perf_counter() - started
+            exact_options = dataclasses.replace(
+                cfg.solver, name="enumerate", time_limit=bench["quality_time_limit"],
+                enumerate=dataclasses.replace(cfg.solver.enumerate, backend="jax", max_sequences=4 ** phases))
+            started = time.perf_counter()
+            exact = enumerate_solver.solve(problem, exact_options, None, DEFAULT_TOL)
+            exact_time = time.perf_counter() - started
+            relaxed_cost = None if best is None else best.objective
+            ratio = None if relaxed_cost is None or exact.objective is None else relaxed_cost / exact.objective
+            row = {"grid": f"{phases}x{knots}", "kind": task_kind(cfg), "distance": cfg.task.distance,
+                   "duration": cfg.task.duration, "speed": cfg.task.speed,
+                   "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0,
+                   "relaxed_cost": relaxed_cost, "enumeration_cost": exact.objective, "ratio": ratio,
+                   "relaxed_schedule": report.get("best_schedule"),
+                   "enumeration_schedule": exact.details.get("best_sequence"),
+                   "one_flip_optimal": report.get("one_flip_optimal"), "solves": len(report.get("schedules", [])),
+                   "relaxed_time_s": relaxed_time, "relaxed_compile_s": report["compile_time_s"],
+                   "enumeration_time_s": exact_time, "enumeration_compile_s": exact.compile_time_s or 0.0,
+                   "enumeration_status": exact.status.value, "sequences": exact.details["n_sequences"],
+                   "load_average": load}
+            row["flips_apart"] = hamming(row["relaxed_schedule"], row["enumeration_schedule"])
+            rows.append(row)
+            print(f"quality {len(rows)}: {row}", flush=True)
+        mine = [r for r in rows if r["grid"] == f"{phases}x{knots}"]
+        ratios = [r["ratio"] for r in mine if r["ratio"] is not None]
+        grids.append({"grid": f"{phases}x{knots}", "tasks": len(mine),
+                      "certified": sum(r["relaxed_cost"] is not None for r in mine),
+                      "compared": len(ratios), "within_1pct": sum(q <= 1.01 for q in ratios),
+                      "worst_ratio": max(ratios, default=None),
+                      "one_flip_optimal": sum(bool(r["one_flip_optimal"]) for r in mine)})
+    return {"variant": variant, "starts": bench["quality_starts"], "grids": grids, "per_task": rows}
+
+
 def fmt(value, spec=".4g"):
     return "-" if value is None else (format(value, spec) if isinstance(value, float) else str(value))
 
 
-def markdown(standard, rates, success) -> str:
+def quality_markdown(result: dict) -> list[str]:
+    lines = ["", f"## Quality against the JAX enumeration ({result['variant']}, {result['starts']} starts)", "",
+             "| grid | tasks | certified | within 1 % | worst ratio | one-flip optimal |", "|---|---|---|---|---|---|"]
+    for g in result["grids"]:
+        lines.append(f"| {g['grid']} | {g['tasks']} | {g['certified']} | {g['within_1pct']}/{g['compared']} | "
+                     f"{fmt(g['worst_ratio'], '.4f')} | {g['one_flip_optimal']} |")
+    lines += ["", "| grid | kind | ratio | relaxed | best | flips apart | solves | relaxed (s) | compile (s) | "
+              "enumeration (s) | compile (s) | load |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in result["per_task"]:
+        lines.append(f"| {r['grid']} | {r['kind']} | {fmt(r['ratio'], '.4f')} | {fmt(r['relaxed_schedule'])} | "
+                     f"{fmt(r['enumeration_schedule'])} | {fmt(r['flips_apart'])} | {r['solves']} | "
+                     f"{r['relaxed_time_s']:.1f} | {r['relaxed_compile_s']:.1f} | {r['enumeration_time_s']:.1f} | "
+                     f"{r['enumeration_compile_s']:.1f} | {r['load_average']:.1f} |")
+    return lines
+
+
+def markdown(standard, rates, success, quality_result=None) -> str:
     lines = ["## Standard tasks", "",
              "| task | solver | status | cost | gap to best exact | compile (s) | time to certified (s) | certified starts |",
              "|---|---|---|---|---|---|---|---|"] if standard is not None else []
@@ -196,6 +280,8 @@ def markdown(standard, rates, success) -> str:
     for r in rates or []:
         lines.append(f"| {r['variant']} | {r['batch']} | {r['starts']} | {r['compile_time_s']:.1f} | {r['time_s']:.2f} | "
                      f"{r['certified']} | {r['certified_per_s']:.2f} | {r['solves_per_s']:.2f} | {r['load_average']:.1f} |")
+    if quality_result is not None:
+        lines += quality_markdown(quality_result)
     if success is None:
         return "\n".join(lines) + "\n"
     kinds = sorted({r["kind"] for r in success["per_task"]})
@@ -238,7 +324,7 @@ def plot_success(run_dir: Path) -> Path:
 
 
 PARTS = {"standard": (standard_tasks, "standard.json"), "throughput": (throughput, "throughput.json"),
-         "success": (success_rate, "success.json")}
+         "success": (success_rate, "success.json"), "quality": (quality, "quality.json")}
 
 
 def main(argv=None) -> int:
@@ -257,17 +343,15 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    run_dir = new_run_dir(Path(bench["out"]), "relaxed")
-    write_json(run_dir / "config.json", {"bench": bench, "config_file": args.config, "parts": args.parts,
-                                         "load_average_start": os.getloadavg()})
-    write_json(run_dir / "provenance.json", provenance())
+    run_dir = new_recorded_run(bench["out"], "relaxed", {"bench": bench, "config_file": args.config,
+                                                         "parts": args.parts})
     results = {}
     for part, (run, file) in PARTS.items():
         if part in args.parts:
             results[part] = run(bench, run_dir) if part == "standard" else run(bench)
             write_json(run_dir / file, results[part])
     atomic_write_text(run_dir / "table.md", markdown(results.get("standard"), results.get("throughput"),
-                                                     results.get("success")))
+                                                     results.get("success"), results.get("quality")))
     if "success" in results:
         plot_success(run_dir)
     print(f"wrote {run_dir}")

@@ -107,6 +107,15 @@ def new_run_dir(root: str | os.PathLike, experiment: str) -> Path:
     raise RuntimeError(f"could not create a new run directory under {base}")
 
 
+def new_recorded_run(root: str | os.PathLike, experiment: str, config: dict[str, Any]) -> Path:
+    """A :func:`new_run_dir` holding ``config.json`` (``config`` and the load average at the start) and
+    ``provenance.json``: what a benchmark's results need beside them."""
+    run_dir = new_run_dir(root, experiment)
+    write_json(run_dir / "config.json", config | {"load_average_start": os.getloadavg()})
+    write_json(run_dir / "provenance.json", provenance())
+    return run_dir
+
+
 @contextlib.contextmanager
 def silence_fd(fd: int, enabled: bool = True):
     """Send file descriptor ``fd`` (1 stdout, 2 stderr) to the null device for the block, C libraries included.
