@@ -15,7 +15,8 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    passes the verifier.
 4. **Quality against enumeration**: on every grid of ``quality_grids`` (phases x knots), ``quality_tasks`` seeded
    random tasks (translate, periodic and slope in turn) planned by the first variant with ``quality_starts``
-   starts and by the JAX enumeration of every schedule (``solver.enumerate.backend = "jax"``, limit
+   starts (and the overrides ``quality_sets``, e.g. ``solver.relaxed.search_stall_window=25``) and by the JAX
+   enumeration of every schedule (``solver.enumerate.backend = "jax"``, limit
    ``quality_time_limit``), both in this process (each structure compiled once, its compile reported apart).
    Per task: the cost ratio relaxed / enumeration's best, both schedules and their Hamming distance, whether the
    relaxed schedule was shown a one-flip local optimum, the fixed-contact solves and both times; per grid: the
@@ -55,7 +56,7 @@ from cheetah_jax.verify import DEFAULT_TOL  # noqa: E402
 KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": list, "peer_time_limit": float, "throughput_task": str,
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
-        "quality_grids": list, "quality_tasks": int, "quality_starts": int, "quality_time_limit": float,
+        "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
         "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
@@ -67,10 +68,10 @@ def load_bench_config(path: str) -> dict:
 
 
 def random_task_configs(base: str, count: int, distance, duration, seed: int, kinds=("translate",), speed=(0.5, 2.0),
-                        slope_deg=(-8.0, 8.0), grid: tuple[int, int] | None = None):
+                        slope_deg=(-8.0, 8.0), grid: tuple[int, int] | None = None, extra: tuple[str, ...] = ()):
     """``count`` seeded random tasks on ``base``'s grid (or ``grid``, phases x knots per phase), kinds in turn:
     translate (distance, duration), periodic (speed, 0.6 s period) and slope (a translate task on a slope, its
-    angle one of ``slope_deg``)."""
+    angle one of ``slope_deg``); ``extra`` overrides (``section.key=value``) apply to every task."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
@@ -83,7 +84,7 @@ def random_task_configs(base: str, count: int, distance, duration, seed: int, ki
                                "grid.max_phase_duration=0.4"]
         elif kind == "slope":  # an angle is part of the compiled program's structure: a few distinct ones
             sets += ["terrain.kind='slope'", f"terrain.angle_deg={rng.choice(slope_deg):g}"]
-        cfg = resolve_plan_config(load_plan_config(base, sets))
+        cfg = resolve_plan_config(load_plan_config(base, sets + list(extra)))
         out.append((cfg, Problem.from_config(cfg)))
     return out
 
@@ -205,7 +206,8 @@ def quality(bench: dict) -> dict:
     for phases, knots in bench["quality_grids"]:
         tasks = random_task_configs(bench["throughput_task"], bench["quality_tasks"], bench["random_distance"],
                                     bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
-                                    bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots))
+                                    bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots),
+                                    extra=tuple(bench["quality_sets"]))
         for cfg, problem in tasks:
             options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
             load = os.getloadavg()[0]
