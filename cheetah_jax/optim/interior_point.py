@@ -27,7 +27,10 @@ value, then x100 / x8) until the block Cholesky succeeds.
 barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. When every
 trial is rejected, Ipopt's soft restoration step: the full primal-dual step is taken if it reduces the
 barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
-cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``.
+cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``. With ``stall_window > 0``
+a solve whose constraint violation has not fallen below ``stall_decrease`` times its value of a window earlier,
+while above ``stall_violation``, ends there with ``OptimStatus.STALLED`` (early detection of local
+infeasibility; off by default).
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -48,6 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cheetah_jax.compilation import kept
 from cheetah_jax.optim import kkt_banded, stages
 from cheetah_jax.optim.kkt_banded import BandedMatrix
 from cheetah_jax.optim.solution import Solution, Stats, OptimStatus
@@ -73,21 +77,28 @@ class StagedNlp:
 
 
 def staged_nlp(objective, equalities, inequalities, lower, upper, x_example, params_example, *,
-               n_stages: int = 1, stage_size: int | None = None, n_globals: int = 0) -> StagedNlp:
+               n_stages: int = 1, stage_size: int | None = None, n_globals: int = 0, key=None) -> StagedNlp:
     """Build a :class:`StagedNlp`, analysing its row structure at ``x_example`` (host side, once).
 
-    The defaults (one stage holding every variable) make a small dense problem a valid staged one.
+    The defaults (one stage holding every variable) make a small dense problem a valid staged one. With a
+    ``key`` that names the functions' structure the analysis (seconds of op-by-op JAX) is kept across processes
+    (:func:`cheetah_jax.compilation.kept`).
     """
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     stage_size = lower.size - n_globals if stage_size is None else stage_size
     if n_stages * stage_size + n_globals != lower.size:
         raise ValueError(f"{n_stages} stages x {stage_size} + {n_globals} globals != {lower.size} variables")
-    n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
-    structure = stages.analyse(
-        lambda x: objective(x, params_example),
-        lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
-                                   jnp.atleast_1d(inequalities(x, params_example))]),
-        np.asarray(x_example, float), n_stages, stage_size, n_globals)
+
+    def analyse():
+        n_eq = int(np.size(equalities(jnp.asarray(x_example), params_example)))
+        return n_eq, stages.analyse(
+            lambda x: objective(x, params_example),
+            lambda x: jnp.concatenate([jnp.atleast_1d(equalities(x, params_example)),
+                                       jnp.atleast_1d(inequalities(x, params_example))]),
+            np.asarray(x_example, float), n_stages, stage_size, n_globals)
+
+    shapes = (n_stages, stage_size, n_globals)
+    n_eq, structure = analyse() if key is None else kept(("staged_nlp", key, shapes), analyse, "stage structure")
     return StagedNlp(objective, equalities, inequalities, lower, upper, n_eq, structure)
 
 
@@ -110,6 +121,10 @@ class IpOptions(NamedTuple):
     max_backtracks: int = 40
     filter_size: int = 32  # static
     refinement_steps: int = 1  # static: refinement steps towards the unregularised Newton system
+    stall_window: int = 0  # static; > 0: stop as STALLED when, at the end of a window of this many iterations,
+    # the constraint violation is above stall_violation and above stall_decrease x its value a window earlier
+    stall_decrease: float = 0.5
+    stall_violation: float = 1e-3
 
 
 class IpState(NamedTuple):
@@ -137,6 +152,7 @@ class _Loop(NamedTuple):
     status: Any
     dual_inf: Any
     violation: Any
+    window_violation: Any  # the constraint violation at the start of the current stall window
 
 
 class _Bounds(NamedTuple):
@@ -449,13 +465,20 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                          jnp.where(viol > options.constr_viol_tol,
                                                                    OptimStatus.INFEASIBLE, OptimStatus.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
+        window_violation = loop.window_violation
+        if options.stall_window > 0:  # local infeasibility: the violation stopped falling, far from zero
+            edge = (loop.iteration + 1) % options.stall_window == 0
+            stalled = edge & (viol > options.stall_violation) & (viol > options.stall_decrease * window_violation)
+            status = jnp.where((status == _RUNNING) & stalled, OptimStatus.STALLED, status).astype(jnp.int32)
+            window_violation = jnp.where(edge, viol, window_violation)
         go = status == _RUNNING
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(
             x=keep(x_new, x), state=keep(stepped, state), filter_theta=filter_theta, filter_phi=filter_phi,
             filter_next=filter_next, theta_max=loop.theta_max, theta_min=loop.theta_min,
             delta_last=jnp.where(delta_w > 0, delta_w, loop.delta_last), iteration=loop.iteration + go,
-            evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol)
+            evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol,
+            window_violation=window_violation)
 
     theta0, _ = _merit(nlp, b, params, x0, start.slack, start.mu, relax)
     size = options.filter_size
@@ -464,7 +487,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         filter_next=jnp.asarray(0), theta_max=1e4 * jnp.maximum(1.0, theta0),
         theta_min=1e-4 * jnp.maximum(1.0, theta0), delta_last=jnp.asarray(0.0, dtype), iteration=jnp.asarray(0),
         evaluations=jnp.asarray(0), status=jnp.asarray(_RUNNING, jnp.int32), dual_inf=jnp.asarray(jnp.inf, dtype),
-        violation=jnp.asarray(jnp.inf, dtype))
+        violation=jnp.asarray(jnp.inf, dtype), window_violation=jnp.asarray(jnp.inf, dtype))
     out = jax.lax.while_loop(lambda lp: (lp.status == _RUNNING) & (lp.iteration < options.max_iter), iterate, init)
     status = jnp.where(out.status == _RUNNING, OptimStatus.MAX_ITERATIONS, out.status).astype(jnp.int32)
     c = nlp.constraints(out.x, params)

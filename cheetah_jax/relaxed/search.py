@@ -3,10 +3,10 @@
 Two pipelines, by ``[solver.relaxed] inner``:
 
 * ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.newton_homotopy`),
-  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): rounds of fixed-contact
-  NLPs (:mod:`~cheetah_jax.relaxed.fixed_contact`), the first on the relaxation's roundings and their cheapest
-  flips, the next on the flips of the best certified schedule. The deadline is checked between stages and
-  between rounds, so a cut run returns the best plan certified by then.
+  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): fixed-contact NLPs
+  (:mod:`~cheetah_jax.relaxed.fixed_contact`) on the relaxation's roundings and their cheapest flips, then a
+  local search until the best certified schedule's every one-flip neighbour is solved. The deadline is checked
+  between stages and between solves, so a cut run returns the best plan certified by then.
 * ``"lbfgs"``, ``"adam"`` (:func:`plan_first_order`): the first-order homotopy and polish of every start in one
   compiled call (:mod:`~cheetah_jax.relaxed.planner`).
 
@@ -26,7 +26,7 @@ import numpy as np
 
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
-from cheetah_jax import program
+from cheetah_jax import phases, program
 from cheetah_jax.program import Problem, Variables
 from cheetah_jax.relaxed import multistart, newton_homotopy, planner, polish, schedule_search, staged
 from cheetah_jax.relaxed import sparse_jacobian as sj
@@ -107,9 +107,10 @@ def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables 
 
 def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
                 tol: float = DEFAULT_TOL, deadline: float = np.inf) -> tuple[Certified | None, dict]:
-    prepared = prepare(problem, options, seed, start)
     relaxed = staged.relaxed_program(problem, options.continuation)
-    x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
+    with phases.phase("problem build", "the relaxed planner's starts"):
+        prepared = prepare(problem, options, seed, start)
+        x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
     homotopy = newton_homotopy.run(problem, options, x0, deadline)
     found = schedule_search.search(problem, homotopy.contacts, homotopy.contact_gradient, options, tol, deadline)
     best = None if found.best is None else Certified(found.best, found.plans[found.best],
@@ -129,6 +130,7 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
         "schedules": found.rows,
         "certified": sum(r["verified"] for r in found.rows),
         "best_schedule": None if best is None else found.rows[best.index]["schedule"],
+        "one_flip_optimal": found.one_flip_optimal,
     }
     return best, report
 
@@ -143,8 +145,10 @@ def plan_first_order(problem: Problem, options: RelaxedOptions, seed: int, start
     started = time.perf_counter()
     candidates = jax.block_until_ready(compiled(*args))
     batch_time = time.perf_counter() - started
+    phases.record("iterations", batch_time, "first-order homotopy and polish")
     started = time.perf_counter()
-    best, rows = certify(prepared, candidates, tol)
+    with phases.phase("verification", "every start's candidate"):
+        best, rows = certify(prepared, candidates, tol)
     report: dict[str, Any] = {
         "compile_time_s": compile_time,
         "batch_time_s": batch_time,
