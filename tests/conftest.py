@@ -9,6 +9,10 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports MuJoCo (via brax): GIFs without a display
+# One intra-op thread for PyTorch and BLAS in each test process (and the commands tests start): with two xdist
+# workers on two cores, two threads each spin against each other; a tiny MLP's backward pass then took 25-140x
+# longer than on one thread (measured on this 2-core machine at load 5).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import jax
 import numpy as np
