@@ -111,7 +111,7 @@ def gait_rows(cfg: GaitsConfig, results: dict[str, dict], run_dir: Path) -> list
     from cheetah_jax.plan import load_plan
 
     rows = []
-    for speed in cfg.gaits.speeds:
+    for speed in sorted(cfg.gaits.speeds):  # the table by speed, whatever order the cells ran in
         r = results[speed_key(speed)]
         plan = load_plan(run_dir / r["plan"])
         schedule = r.get("contact_schedule") or {}

@@ -184,7 +184,7 @@ def run(cfg, config_path: str) -> list[Round]:
     source, mpc_options = cfg.plans[index], cfg.mpc_for(index)
     meta = json.loads((folder / "demo.json").read_text())
     goal = options.target * float(meta["return"])
-    learner_cfg = train.load_train_config(options.train_config, [f"run.env='{cfg.demos.env}'", "run.num_envs=1"])
+    learner_cfg = train.load_train_config(options.train_config, [f"run.env='{cfg.demos.env}'"])
     if learner_cfg.run.algo != "ppo":
         raise ConfigError(f"dagger.train_config = '{options.train_config}' trains {learner_cfg.run.algo}: "
                           "the DAgger learner is a PPO policy (run.algo = 'ppo')")
@@ -200,7 +200,7 @@ def run(cfg, config_path: str) -> list[Round]:
     resets = jax.jit(jax.vmap(env.reset))
 
     th.set_num_threads(learner_cfg.run.torch_threads)
-    probe_env = BraxVecEnv(1, env_name=cfg.demos.env)
+    probe_env = BraxVecEnv(learner_cfg.run.num_envs, env_name=cfg.demos.env)  # its spaces; it never steps
 
     def fit(data: Demos):
         set_random_seed(options.bc.seed)
