@@ -347,8 +347,25 @@ def quality_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
+    """The metadata of ``source``'s demonstration if a run of this very config recorded it already (an interrupted
+    run then resumes at the next plan), else None."""
+    import json
+
+    path = Path(cfg.demos.output) / source.name / "demo.json"
+    if not path.is_file():
+        return None
+    meta = json.loads(path.read_text())
+    recording = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "dagger"}  # [dagger] records nothing here
+    same = json.loads(json.dumps(recording)) == {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
+    if same:
+        print(f"{source.name}: recorded already by this config ({path}), kept", flush=True)
+    return meta if same else None
+
+
 def run(cfg: DemosConfig, config_path: str) -> list[dict]:
-    """Every demo of the config plus the baselines; writes the quality table."""
+    """Every demo of the config plus the baselines (a demo this config recorded already is kept); writes the
+    quality table."""
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
     started = provenance()
@@ -364,7 +381,7 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     rows = []
     for i, source in enumerate(cfg.plans):
         recorder = recorder_for(cfg.mpc_for(i))
-        meta = make_demo(recorder, source, cfg, started)
+        meta = finished_demo(cfg, source) or make_demo(recorder, source, cfg, started)
         print(f"{source.name}: return {meta['return']:.1f} (min {meta['return_min']:.1f}), speed "
               f"{meta['mean_speed']:.2f} m/s (plan {meta['plan']['speed']:.2f}), falls {meta['falls']}", flush=True)
         rows.append({"name": source.name, "plan_speed": meta["plan"]["speed"],

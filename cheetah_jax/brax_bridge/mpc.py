@@ -34,6 +34,10 @@ those of the real transitions; the recorded transitions are plain `env.step` cal
 `lax.scan` over replanning rounds; `make_mpc_tracker(...)(gains, targets, state0, key)` returns a
 `tracking.Rollout` like the PD tracker's, so the demos code records either. Targets must extend H steps
 past the recorded steps (`horizon_pad`).
+
+The same update labels a learner's states for DAgger (`make_mpc_labeller`): the learner drives, and at every state
+it visits the MPC re-plans and its first action is the label; the reference window starts at the phase nearest
+to the state (`nearest_phase`) rather than at the clock's step.
 """
 
 from __future__ import annotations
