@@ -119,3 +119,24 @@ def test_bad_dagger_input_is_named(tmp_path):
         demo_folder(str(tmp_path), "gait", "halfcheetah_v5")
     with pytest.raises(ConfigError, match="dagger.beta"):
         DaggerOptions(demo="gait", beta=2.0).validate()
+
+
+def test_critic_warmup_sac_keeps_the_actor_and_entropy_weight_until_its_step_then_learns_jointly():
+    """Condition ``warmup`` (cheetah_jax/rl/demo_rl.py): only the critics move while the actor is frozen."""
+    import torch as th
+
+    from cheetah_jax.rl.demo_rl import CriticWarmupSAC
+
+    model = CriticWarmupSAC("MlpPolicy", "Pendulum-v1", learning_starts=0, batch_size=32, seed=0, device="cpu",
+                            policy_kwargs=dict(net_arch=[16]))
+    model.actor_frozen_until = 60
+
+    def flat(module):
+        return th.cat([p.detach().flatten().clone() for p in module.parameters()])
+
+    actor, critic, alpha = flat(model.actor), flat(model.critic), model.log_ent_coef.detach().clone()
+    model.learn(60)
+    assert th.equal(flat(model.actor), actor) and th.equal(model.log_ent_coef.detach(), alpha)
+    assert not th.equal(flat(model.critic), critic)
+    model.learn(20, reset_num_timesteps=False)
+    assert not th.equal(flat(model.actor), actor) and not th.equal(model.log_ent_coef.detach(), alpha)

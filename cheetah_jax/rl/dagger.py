@@ -23,7 +23,8 @@ Outputs, in the demonstration's folder: ``policy.zip`` + ``policy.pkl`` (the bes
 loadable by SB3 and ``cheetah-jax evaluate``), ``dagger.json`` (per round: data size, labels, the clone's returns,
 wall time and simulator steps: labelling costs ``samples x horizon x iterations + 1`` env steps per label,
 evaluation one per step) and ``dagger.npz`` (the aggregated data). Both are written after every round, so a run
-that stops resumes at its next round (``dagger.json``'s options must match).
+that stops resumes at its next round (``dagger.json``'s options must match, but for ``iterations`` and ``target``:
+a run that stopped at its round limit continues when the limit is raised).
 """
 
 from __future__ import annotations
@@ -247,15 +248,17 @@ def run(cfg, config_path: str) -> list[Round]:
     rounds, data = [], _load(folder / "demo.npz")
     if (folder / LOG_FILE).is_file():
         previous = json.loads((folder / LOG_FILE).read_text())
-        if previous["options"] != log["options"] or previous["mpc"] != log["mpc"]:
+        if _recipe(previous["options"]) != _recipe(log["options"]) or previous["mpc"] != log["mpc"]:
             raise ConfigError(f"{folder / LOG_FILE} holds a DAgger run with other options: delete it and "
                               f"{DATA_FILE} to start again")
         rounds = [Round(**{k: v for k, v in r.items() if k != "mean_return"}) for r in previous["rounds"]]
         if rounds and rounds[-1].labels == 0:
-            print(f"{folder / LOG_FILE}: finished already ({len(rounds)} rounds)")
-            return rounds
-        data = _load(folder / DATA_FILE)
+            if rounds[-1].mean_return >= goal or len(rounds) > options.iterations:
+                print(f"{folder / LOG_FILE}: finished already ({len(rounds)} rounds)")
+                return rounds
+            rounds.pop()  # it stopped at the round limit, now raised: label the last clone's states after all
         log["provenance"] = previous["provenance"]
+        data = _load(folder / DATA_FILE)
     best = {"return": max((r.mean_return for r in rounds), default=-np.inf)}  # the committed policy's
 
     def save(data: Demos, done: list[Round], policy) -> None:
@@ -279,6 +282,11 @@ def run(cfg, config_path: str) -> list[Round]:
                                        "best_return": best["return"], "policy": str(folder / POLICY_FILE)})
 
     return dagger_loop(data, options, goal, fit, evaluate, label, rounds, save)
+
+
+def _recipe(options: dict) -> dict:
+    """The options that make the data and clones (a resumed run must share them): all but when to stop."""
+    return {k: v for k, v in options.items() if k not in ("iterations", "target")}
 
 
 def _load(path: Path) -> Demos:
