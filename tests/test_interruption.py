@@ -21,15 +21,18 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-COMPARISON = """
+
+def tiny_comparison(name: str, phases: int) -> str:
+    """A comparison config of one tiny translate task (``phases`` x 3 knots); its solvers are appended."""
+    return f"""
 [experiment]
 kind = "compare_solvers"
-name = "interrupt"
+name = "{name}"
 workers = 1
 figures = false
 
 [base.grid]
-phases = 2
+phases = {phases}
 knots_per_phase = 3
 min_phase_duration = 0.1
 max_phase_duration = 0.5
@@ -37,6 +40,10 @@ max_phase_duration = 0.5
 [[tasks]]
 name = "tiny"
 set = ["task.kind='translate'", "task.distance=0.1", "task.duration=0.6"]
+"""
+
+
+COMPARISON = tiny_comparison("interrupt", phases=2) + """
 
 [[solvers]]
 label = "stand_still"
@@ -214,23 +221,7 @@ def train_config(directory: Path, algo: str = "ppo", condition: str = "scratch",
     return config
 
 
-ENUMERATION = """
-[experiment]
-kind = "compare_solvers"
-name = "orphans"
-workers = 1
-figures = false
-
-[base.grid]
-phases = 3
-knots_per_phase = 3
-min_phase_duration = 0.1
-max_phase_duration = 0.5
-
-[[tasks]]
-name = "tiny"
-set = ["task.kind='translate'", "task.distance=0.1", "task.duration=0.6"]
-
+ENUMERATION = tiny_comparison("orphans", phases=3) + """
 [[solvers]]
 label = "enumerate"
 exact = true
