@@ -13,6 +13,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before any test module imports MuJo
 # workers on two cores, two threads each spin against each other; a tiny MLP's backward pass then took 25-140x
 # longer than on one thread (measured on this 2-core machine at load 5).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# XLA compiles the tests' programs with its backend optimisation off and the loop emitters of old: the tiny
+# fixed-contact interior point then compiled in 34 s instead of 117 s (this 2-core machine, load 9), and the
+# suite's time is mostly compiling. The programs compute the same thing (to rounding; tests compare with
+# tolerances, and two runs of the same flags bit for bit); commands and benchmarks keep XLA's defaults, and JAX's
+# compilation cache keys on these flags, so neither ever loads a test's executable.
+TEST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
 
 import jax
 import numpy as np

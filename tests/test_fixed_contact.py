@@ -27,28 +27,31 @@ def tiny():
 
 
 def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
-    """One batched solve of three schedules (one compile), each against Ipopt from the same guess."""
+    """Three schedules, each against Ipopt from the same guess, through the one-schedule program that
+    ``fixed_schedule`` compiles too (the batched program is checked by the enumeration below)."""
     from cheetah_jax.solvers import nlp
 
     cfg, problem, fcp = tiny
     schedules = [program.parse_sequence(s) for s in SEQUENCES]
-    result = fc.solve_schedules(fcp, problem, schedules)
-    checks = fc.certify(problem, result)
+    solved = [(result, i) for _, result, i in fc.solve_until(fcp, problem, schedules, np.inf, chunk=1).rows()]
+    status = [OptimStatus(int(result.status[i])) for result, i in solved]
+    checks = [fc.certify(problem, result)[i] for result, i in solved]
     casadi_nlp = nlp.build_nlp(problem)
     solver = nlp.ipopt(casadi_nlp)
     bounds = program.variable_bounds(problem)
     ipopt = [nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, s) for s in schedules]
-    for i in range(2):  # feasible: Ipopt's cost or lower, certified, in a comparable number of iterations
-        assert ipopt[i].success
-        assert OptimStatus(int(result.status[i])) is OptimStatus.CONVERGED
-        assert checks[i].ok, checks[i].summary()
-        assert result.cost[i] <= ipopt[i].objective * (1 + 1e-4)
-        assert result.iterations[i] <= 2 * ipopt[i].iterations
-        lower, upper = fc.schedule_bounds(fcp, problem, schedules[i])  # the pinned-row bounds keep Ipopt's optimum
-        x = fcp.to_x(ipopt[i].variables)
+    for k in range(2):  # feasible: Ipopt's cost or lower, certified, in a comparable number of iterations
+        result, i = solved[k]
+        assert ipopt[k].success
+        assert status[k] is OptimStatus.CONVERGED
+        assert checks[k].ok, checks[k].summary()
+        assert result.cost[i] <= ipopt[k].objective * (1 + 1e-4)
+        assert result.iterations[i] <= 2 * ipopt[k].iterations
+        lower, upper = fc.schedule_bounds(fcp, problem, schedules[k])  # the pinned-row bounds keep Ipopt's optimum
+        x = fcp.to_x(ipopt[k].variables)
         assert np.all(x >= lower - 1e-6) and np.all(x <= upper + 1e-6)
     assert not ipopt[2].success  # infeasible: a clear status, never certified
-    assert OptimStatus(int(result.status[2])) is OptimStatus.INFEASIBLE
+    assert status[2] is OptimStatus.INFEASIBLE
     assert not checks[2].ok
 
 
