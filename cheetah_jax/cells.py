@@ -14,6 +14,7 @@ def solve_plan_cell(run_dir: Path, cell: Cell) -> dict[str, Any]:
     from cheetah_jax.compare import contact_schedule
     from cheetah_jax.config import plan_config_from_dict
     from cheetah_jax.plan import load_plan, save_plan
+    from cheetah_jax.program import Layout, row_count
     from cheetah_jax.solvers.run import run_solver
 
     payload = cell.payload
@@ -31,10 +32,12 @@ def solve_plan_cell(run_dir: Path, cell: Cell) -> dict[str, Any]:
         plot_plan(plan, plan_path.with_suffix(".png"), title=title)
         animate_plan(plan, plan_path.with_suffix(".gif"), repeats=2 if cfg.task.kind == "periodic" else 1)
     report = plan.solver
+    problem = plan.problem()
     return {
         "task": payload["task"],
         "solver": payload["solver"],
         "solver_name": cfg.solver.name,
+        "program": {"variables": Layout(problem).size, "rows": row_count(problem)},  # its size, as solvers see it
         "status": plan.status,
         "objective": plan.objective,
         "max_violation": report.verification.max_violation,

@@ -128,11 +128,10 @@ class Regions(Terrain):
     def height_span(self) -> float:
         return float(self.heights.max() - self.heights.min())
 
-    def nearest(self, x) -> np.ndarray:
-        """Index of the region nearest to each x (0 distance inside it)."""
+    def distance(self, x) -> np.ndarray:
+        """Distance from each x to every region (..., R): 0 inside it."""
         x = np.asarray(x, float)[..., None]
-        distance = np.maximum(self.starts - x, 0.0) + np.maximum(x - self.ends, 0.0)
-        return np.argmin(distance, axis=-1)
+        return np.maximum(self.starts - x, 0.0) + np.maximum(x - self.ends, 0.0)
 
 
 def terrain_from_config(cfg: TerrainConfig) -> Terrain:

@@ -159,24 +159,28 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
              "verdict, not the solver's.", "",
              "Time is the solver's wall time in its own process; for the JAX planner it includes the compilation, "
              "shown separately.", "",
-             "| task | solver | status | verified | objective | max violation | time (s) | compile (s) | gap | front | hind |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "`variables` and `rows` are the program's size (a stance form's, a terrain's) as every solver receives "
+             "it.", "",
+             "| task | solver | status | verified | objective | max violation | time (s) | compile (s) | gap | front | hind "
+             "| variables | rows |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for task in cfg.tasks:
         for spec in cfg.solvers:
             key = cell_key(task.name, spec.label)
             if key in skipped:
                 lines.append(f"| {task.name} | {spec.label} | skipped (phases > {spec.max_phases}) |"
-                             " | | | | | | | |")
+                             " | | | | | | | | | |")
                 continue
             r = results.get(key)
             if r is None:
                 continue
-            sched = r.get("contact_schedule") or {}
+            sched, size = r.get("contact_schedule") or {}, r.get("program") or {}
             lines.append(f"| {task.name} | {spec.label} | {r['status']} | {_fmt(r.get('verified'))} | "
                          f"{_fmt(r.get('objective'))} | {_fmt(r.get('max_violation'), '.1e')} | "
                          f"{_fmt(r.get('solve_time_s'), '.3g')} | {_fmt(r.get('compile_time_s'), '.3g')} | "
                          f"{_fmt(r.get('gap'), '.2%')} | "
-                         f"{sched.get('front', '-')} | {sched.get('hind', '-')} |")
+                         f"{sched.get('front', '-')} | {sched.get('hind', '-')} | "
+                         f"{_fmt(size.get('variables'))} | {_fmt(size.get('rows'))} |")
     relaxed = [s.label for s in cfg.solvers if not s.exact]
     lines += ["", "## Relaxed against the best certified exact plan", "",
               "| task | best exact | exact cost | " + " | ".join(f"{l}: cost gap, Hamming, speed-up" for l in relaxed)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config
-from cheetah_jax.program import CONSTRAINT_GROUPS, Layout, footholds, initial_guess, stance
+from cheetah_jax.program import Layout, footholds, row_count, stance
 from cheetah_jax.solvers.run import run_solver
 from cheetah_jax.verify import verify, verify_variables
 
@@ -104,11 +104,16 @@ def test_region_choices_are_one_region_per_stance_run_and_pruned_by_reach(proble
     far = (5.0, 6.0, 0.0)  # beyond any foot's reach: never a choice
     problem = problem_factory(terrain="regions", regions=((-1.5, 0.58, 0.0), (0.68, 2.0, 0.0), far))
     bounds = variable_bounds(problem)
-    standing = footholds.region_choices(problem, np.ones((2, 2)), *bounds)
-    assert [footholds.label(problem, s) for s in standing] == ["DD 00/00", "DD 11/00"]  # the hind foot: stone 0 only
+    # the rest poses pin the boxes: the front foot starts in [0.39, 0.66] and ends in [0.59, 0.86], so standing
+    # throughout it has no stone, and a stance that holds it at the start has stone 0 only
+    assert footholds.region_choices(problem, np.ones((2, 2)), *bounds) == []
     stepping = footholds.region_choices(problem, np.array([[1.0, 1.0], [0.0, 1.0]]), *bounds)
-    assert [footholds.label(problem, s) for s in stepping] == ["DH 0-/00", "DH 1-/00"]
-    for schedule in standing + stepping:
+    assert [footholds.label(problem, s) for s in stepping] == ["DH 0-/00"]
+    landing = footholds.region_choices(problem, np.array([[0.0, 1.0], [1.0, 1.0]]), *bounds)
+    assert [footholds.label(problem, s) for s in landing] == ["HD -1/00"]
+    raised = problem_factory(terrain="regions", regions=((-1.5, 0.58, 0.0), (0.68, 2.0, 0.1)))  # above its end box
+    assert footholds.region_choices(raised, np.array([[0.0, 1.0], [1.0, 1.0]]), *variable_bounds(raised)) == []
+    for schedule in stepping + landing:
         contact, region = footholds.split(schedule, problem.n_regions)
         assert np.array_equal(footholds.join(contact, region), schedule)
         assert np.array_equal(region.sum(axis=-1), contact)  # one region per stance, none in swing
@@ -167,6 +172,40 @@ def test_the_enumeration_over_contacts_and_regions_certifies_a_plan_that_steps_o
     assert "DH 0-/00" in labels and all(" " in label for label in labels)  # contact letters and regions
 
 
+#: A step up the front foot climbs on three phases of two knots: it starts on the ground in [0.39, 0.58] and can end
+#: on the raised stone in [0.68, 0.86]; 0.05 m, as the tiny task's level end pose leaves it at most 0.072 m above
+#: the ground (its box). Two phases have no schedule that ends standing on it ("DH" lifts the front foot for good).
+STEP = ('terrain.kind="regions"', "terrain.regions=[[-1.5, 0.58, 0.0], [0.68, 2.0, 0.05]]", "grid.phases=3",
+        "grid.knots_per_phase=2")
+
+
+def test_the_enumeration_certifies_the_step_task_and_the_plan_that_climbs_onto_the_stone():
+    """Every contact sequence and region choice by Ipopt, stopped at 80 iterations each (the five that converge
+    need at most 53): the best plan and the climb "DHD" (front foot down on the stone at its height) certified."""
+    plan = run_solver(tiny(*STEP, 'solver.name="enumerate"', "solver.enumerate.workers=1",
+                           "solver.enumerate.max_iter=80", "solver.time_limit=600"))
+    assert plan.status == "feasible" and verify(plan).ok, plan.solver.message
+    rows = {row["sequence"]: row for row in plan.solver.details["table"]}
+    assert rows["DHD 0-1/000"]["verified"] and plan.objective <= rows["DHD 0-1/000"]["cost"]
+    climbing = fixed_schedule("DHD", *STEP)  # the same schedule (its regions chosen by the bounds), its plan
+    assert climbing.objective == pytest.approx(rows["DHD 0-1/000"]["cost"], rel=1e-6)
+    v = climbing.variables
+    assert v.contact[-1, FRONT] == 1.0 and v.region[-1, FRONT].argmax() == 1
+    assert v.foot_pos[-1, FRONT, 1] == pytest.approx(0.05, abs=1e-6)
+
+
+def test_a_stance_run_takes_the_nearest_stone_it_may_stand_on(problem_factory):
+    """The front foot's last run of "DHD" is nearer the first stone at its guess (x = 0.69) but its end pose keeps
+    it in [0.59, 0.86]: the schedule gives it the far, raised stone (the relaxed planner's and fixed_schedule's
+    choice of regions)."""
+    problem = problem_factory(phases=3, terrain="regions", regions=((-1.5, 0.58, 0.0), (0.81, 2.0, 0.05)))
+    contact = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 1.0]])
+    guess_x = footholds.nominal_foot_x(problem, contact)[-1, FRONT]
+    assert np.argmin(problem.terrain.distance(guess_x)) == 0
+    schedule = footholds.with_nearest_regions(problem, contact)
+    assert footholds.label(problem, schedule) == "DHD 0-1/000"
+
+
 def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
     """Region bits relaxed with the contacts; "DH" needs 281 interior-point iterations (more than the default 150
     of the schedule search), each stance on the stone nearest to it."""
@@ -217,8 +256,7 @@ def test_a_stance_foot_that_slides_fails_stance_hold_in_the_position_form(both_f
 
 def program_size(problem) -> tuple[int, int]:
     """Variables and rows (equalities and inequalities) of the program."""
-    v = initial_guess(problem)
-    return Layout(problem).size, sum(np.size(group.residual(problem, v, np)) for group in CONSTRAINT_GROUPS)
+    return Layout(problem).size, row_count(problem)
 
 
 @pytest.mark.parametrize("task", ["translate", "periodic"])

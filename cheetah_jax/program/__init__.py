@@ -14,6 +14,7 @@ from cheetah_jax.program.constraints import (
     Kind,
     equality_residuals,
     inequality_residuals,
+    row_count,
 )
 from cheetah_jax.program.cost import cost_terms, objective, quadrature_weights
 from cheetah_jax.program.dynamics import body_rates, torque
@@ -26,6 +27,7 @@ __all__ = [
     "BODY_STATES", "CONSTRAINT_GROUPS", "FEET", "JAX", "NUMPY", "Backend",
     "ConstraintGroup", "Kind", "Layout", "Problem", "Variables", "body_rates", "contact_per_knot", "cost_terms",
     "equality_residuals", "inequality_residuals", "initial_guess", "interval_steps", "object_backend", "objective",
-    "footholds", "parse_sequence", "stance", "quadrature_weights", "sequence_label", "stance_foot_bounds", "torque",
+    "footholds", "parse_sequence", "row_count", "stance", "quadrature_weights", "sequence_label",
+    "stance_foot_bounds", "torque",
     "variable_bounds", "with_fixed_contacts",
 ]

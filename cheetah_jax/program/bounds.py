@@ -116,8 +116,9 @@ def tighten_bounds(problem: Problem, lower: Variables, upper: Variables) -> tupl
     * rest-to-rest tasks (stand, translate): forward from knot 0, ``|vx_k| <= a_x t_k`` and, as Euler sums left
       Riemann sums of increasing functions, ``|x_k - x_0| <= a_x t_k^2 / 2``; backward from knot N,
       ``|vx_k| <= a_x (T - t_k)`` and ``|x_N - x_k| <= a_x ((T - t_k)^2 / 2 + h_max (T - t_k))``; the same for
-      y (one-sided accelerations) and for omega; periodic tasks: ``|x_k - x_0| <= v t_k`` and from the end;
-    * feet: within the body's x/y range plus the extremes of the rotated kinematic box over the pitch range.
+      y (one-sided accelerations) and for omega and theta; periodic tasks: ``|x_k - x_0| <= v t_k`` and from the end;
+    * feet: within the body's x/y range plus the extremes of the rotated kinematic box over the pitch range, per
+      knot (at a rest pose, the level box itself: where each foot can stand at the start and the end).
     """
     lo = Variables(*(np.array(part, dtype=float) for part in lower))
     hi = Variables(*(np.array(part, dtype=float) for part in upper))
@@ -155,15 +156,18 @@ def tighten_bounds(problem: Problem, lower: Variables, upper: Variables) -> tupl
               np.minimum(start[0] + a_x * forward ** 2 / 2, goal[0] + a_x * tail))
         _clip(body_lo, body_hi, 1, np.maximum(start[1] - a_down * forward ** 2 / 2, goal[1] - a_down * tail),
               np.minimum(start[1] + a_up * forward ** 2 / 2, goal[1] + a_up * tail))
+        _clip(body_lo, body_hi, 2, np.maximum(start[2] - alpha * forward ** 2 / 2, goal[2] - alpha * tail),
+              np.minimum(start[2] + alpha * forward ** 2 / 2, goal[2] + alpha * tail))
     else:
         speed = problem.max_body_speed
         travel = float(problem.travel)
         _clip(body_lo, body_hi, 0, np.maximum(-speed * forward, travel - speed * backward),
               np.minimum(speed * forward, travel + speed * backward))
-    rel_lo, rel_hi = _foot_offset_range(problem, body_lo[:, 2].min(), body_hi[:, 2].max())
-    for axis in (0, 1):
-        lo.foot_pos[..., axis] = np.maximum(lo.foot_pos[..., axis], body_lo[:, None, axis] + rel_lo[None, :, axis])
-        hi.foot_pos[..., axis] = np.minimum(hi.foot_pos[..., axis], body_hi[:, None, axis] + rel_hi[None, :, axis])
+    rel_lo, rel_hi = (np.stack(ends) for ends in zip(*(_foot_offset_range(problem, theta_lo, theta_hi)
+                                                      for theta_lo, theta_hi in zip(body_lo[:, 2], body_hi[:, 2]))))
+    for axis in (0, 1):  # per knot, over that knot's pitch range (the rest pose's at knots 0 and N)
+        lo.foot_pos[..., axis] = np.maximum(lo.foot_pos[..., axis], body_lo[:, None, axis] + rel_lo[..., axis])
+        hi.foot_pos[..., axis] = np.minimum(hi.foot_pos[..., axis], body_hi[:, None, axis] + rel_hi[..., axis])
     return lo, hi
 
 

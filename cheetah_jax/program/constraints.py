@@ -19,6 +19,7 @@ from typing import Callable, Literal
 import numpy as np
 
 from cheetah_jax.program.dynamics import body_rates
+from cheetah_jax.program.initial_guess import initial_guess
 from cheetah_jax.program.problem import Problem
 from cheetah_jax.program.variables import Variables, contact_per_knot, interval_steps
 
@@ -271,6 +272,12 @@ CONSTRAINT_GROUPS: tuple[ConstraintGroup, ...] = (
     ConstraintGroup("boundary", Kind.EQUALITY, "task", boundary),
     ConstraintGroup("timing", Kind.INEQUALITY, "phase", timing),
 )
+
+
+def row_count(problem: Problem) -> int:
+    """Rows of the program (equalities and inequalities, every group), as a solver receives them."""
+    v = initial_guess(problem)
+    return sum(int(np.size(group.residual(problem, v, np))) for group in CONSTRAINT_GROUPS)
 
 
 def equality_residuals(problem: Problem, v: Variables, xp):

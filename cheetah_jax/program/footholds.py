@@ -13,13 +13,14 @@ so the region choice is part of the schedule and every fixed-contact path pins i
 
 **Region choices of a contact schedule** (:func:`region_choices`, what the enumeration solves). A stance foot holds
 its position from knot to knot, so a *run* of consecutive stance locations of one foot stands at one point, on one
-region (regions are disjoint). A run may take region r only if r's interval meets the foot's x bounds at every
-knot of the run (:func:`~cheetah_jax.program.variable_bounds`, which every plan obeys); the choices are the
+region (regions are disjoint). A run may take region r only if r's interval meets the foot's x bounds and r's
+height lies within its y bounds at every knot of the run (:func:`~cheetah_jax.program.variable_bounds`, which
+every plan obeys: at the rest poses of the start and the end, the level kinematic box); the choices are the
 product over runs. Both prunings are exact: no feasible plan is left out.
 
 A contact-only schedule (from letters, or a rounding of relaxed contacts) gets, run by run, the region nearest to
-where :func:`~cheetah_jax.program.initial_guess` puts the foot (:func:`with_nearest_regions`): a deterministic
-choice, not a search.
+where :func:`~cheetah_jax.program.initial_guess` puts the foot among those the run may take
+(:func:`with_nearest_regions`): a deterministic choice, not a search.
 """
 
 from __future__ import annotations
@@ -90,14 +91,8 @@ def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return [contact.copy()]
-    terrain = problem.terrain
-    options = []
     runs = stance_runs(contact)
-    for foot, first, last in runs:
-        knots = _run_knots(problem, first, last)
-        x_lo = lower.foot_pos[knots, foot, 0].max()
-        x_hi = upper.foot_pos[knots, foot, 0].min()
-        options.append([r for r in range(problem.n_regions) if terrain.starts[r] <= x_hi and terrain.ends[r] >= x_lo])
+    options = [allowed_regions(problem, foot, first, last, lower, upper) for foot, first, last in runs]
     schedules = []
     for choice in itertools.product(*options):
         schedule = np.zeros(contact.shape)
@@ -105,6 +100,17 @@ def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.
             schedule[first:last + 1, foot] = 1 + r
         schedules.append(schedule)
     return schedules
+
+
+def allowed_regions(problem: Problem, foot: int, first: int, last: int, lower, upper) -> list[int]:
+    """The regions a stance run (foot, locations first..last) may stand on: its interval meets the foot's x bounds
+    and its height lies within the foot's y bounds at every knot of the run (see the module docstring)."""
+    knots = _run_knots(problem, first, last)
+    x_lo, y_lo = lower.foot_pos[knots, foot].max(axis=0)
+    x_hi, y_hi = upper.foot_pos[knots, foot].min(axis=0)
+    terrain = problem.terrain
+    return [r for r in range(problem.n_regions) if terrain.starts[r] <= x_hi and terrain.ends[r] >= x_lo
+            and y_lo <= terrain.heights[r] <= y_hi]
 
 
 def body_x(problem: Problem) -> np.ndarray:
@@ -125,14 +131,19 @@ def nominal_foot_x(problem: Problem, contact) -> np.ndarray:
 
 
 def with_nearest_regions(problem: Problem, contact_schedule) -> np.ndarray:
-    """A contact schedule with, per stance run, the region nearest to the initial guess's foot there."""
+    """A contact schedule with, per stance run, the region nearest to the initial guess's foot there among those
+    the run may stand on (:func:`allowed_regions`; all regions if it may stand on none): so a run the bounds keep
+    off the near stone (a landing beyond a gap, a step up) takes the far one."""
+    from cheetah_jax.program.bounds import variable_bounds
+
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return contact.copy()
+    bounds = variable_bounds(problem)
     foot_x = nominal_foot_x(problem, contact)
     schedule = np.zeros(contact.shape)
     for foot, first, last in stance_runs(contact):
-        knots = _run_knots(problem, first, last)
-        schedule[first:last + 1, foot] = 1 + problem.terrain.nearest(foot_x[knots, foot].mean())
+        candidates = allowed_regions(problem, foot, first, last, *bounds) or list(range(problem.n_regions))
+        distance = problem.terrain.distance(foot_x[_run_knots(problem, first, last), foot].mean())
+        schedule[first:last + 1, foot] = 1 + min(candidates, key=lambda r: distance[r])
     return schedule
-
