@@ -147,6 +147,14 @@ def task_comparison(cfg: CompareConfig, results: dict[str, dict], task: str) -> 
     return out
 
 
+def stance_pairs(cfg: CompareConfig) -> list[tuple[str, str]]:
+    """(velocity task, position task) names: tasks whose overrides are another's plus the position form."""
+    position = "program.stance='position'"
+    by_overrides = {tuple(task.set): task.name for task in cfg.tasks}
+    return [(by_overrides[tuple(x for x in task.set if x != position)], task.name) for task in cfg.tasks
+            if position in task.set and tuple(x for x in task.set if x != position) in by_overrides]
+
+
 def _fmt(value, spec=".4g") -> str:
     if value is None:
         return "-"
@@ -195,6 +203,21 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
                         f"{_fmt(entry.get('speedup'), '.3g')}x")
         lines.append(f"| {task.name} | {best.get('solver', 'none certified')} | {_fmt(best.get('objective'))} | "
                      + " | ".join(cols) + " |")
+    pairs = stance_pairs(cfg)
+    if pairs:
+        lines += ["", "## Stance forms side by side", "",
+                  "The same task with foot velocities (`velocity`) and without (`position`): program size, the "
+                  "solver's time (s) and the certified cost (`-` when not certified).", "",
+                  "| task | solver | velocity: variables, rows | position: variables, rows | velocity: time, cost "
+                  "| position: time, cost |", "|---|---|---|---|---|---|"]
+        for velocity, position in pairs:
+            for spec in cfg.solvers:
+                forms = [results.get(cell_key(task, spec.label)) or {} for task in (velocity, position)]
+                sizes = [f"{_fmt((r.get('program') or {}).get('variables'))}, "
+                         f"{_fmt((r.get('program') or {}).get('rows'))}" for r in forms]
+                runs = [f"{_fmt(r.get('solve_time_s'), '.3g')}, "
+                        f"{_fmt(r.get('objective') if r.get('verified') else None)}" for r in forms]
+                lines.append(f"| {velocity} | {spec.label} | " + " | ".join(sizes + runs) + " |")
     errors = [r for r in results.values() if r.get("error")]
     if errors:
         lines += ["", "## Errors", ""] + [f"- {r['key']}: {r['error']}" for r in errors]

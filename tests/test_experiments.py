@@ -27,13 +27,25 @@ def test_the_full_config_names_the_whole_suite():
     cfg = compare.load(raw_compare(), quick=False)
     tasks = {t.name for t in cfg.tasks}
     assert {"translate_short", "translate_long", "periodic_slow", "periodic_medium", "periodic_fast", "slope_up",
-            "slope_down"} <= tasks
+            "slope_down", "gap", "step", "stairs", "translate_long_position", "gap_position"} <= tasks
     labels = {s.label for s in cfg.solvers}
     assert {"relaxed", "ipopt_relaxed", "scip", "scip_from_relaxed", "bonmin", "enumerate"} <= labels
     cells, skipped = compare.build_cells(cfg)
     assert len(cells) + len(skipped) == len(tasks) * len(labels)
     seeded = [c for c in cells if c.payload["solver"] == "scip_from_relaxed"]
     assert all(c.depends_on.endswith("__relaxed") for c in seeded)
+
+
+def test_the_stance_forms_of_a_task_are_reported_side_by_side():
+    cfg = compare.load(raw_compare(), quick=False)
+    assert compare.stance_pairs(cfg) == [("translate_long", "translate_long_position"), ("gap", "gap_position")]
+    cell = {"solver": "scip", "verified": True, "solve_time_s": 2.0, "objective": 1.5, "status": "feasible",
+            "gap": 0.0}
+    results = {compare.cell_key("gap", "scip"): cell | {"program": {"variables": 987, "rows": 2345}},
+               compare.cell_key("gap_position", "scip"): cell | {"program": {"variables": 823, "rows": 2177}}}
+    comparisons = {task.name: compare.task_comparison(cfg, results, task.name) for task in cfg.tasks}
+    summary = compare.summary_markdown(cfg, results, comparisons, [])
+    assert "| gap | scip | 987, 2345 | 823, 2177 | 2, 1.5 | 2, 1.5 |" in summary.split("## Stance forms")[1]
 
 
 def test_bad_experiment_configs_name_the_culprit():
@@ -87,7 +99,7 @@ def test_quick_comparison_writes_certified_plans_metrics_and_report(quick_run):
     cells = metrics["cells"]
     assert set(cells) == {f"translate_short__{s.label}" for s in cfg.solvers}
     for key, cell in cells.items():
-        for field in ("status", "objective", "max_violation", "solve_time_s", "gap", "contact_schedule"):
+        for field in ("status", "objective", "max_violation", "solve_time_s", "gap", "contact_schedule", "program"):
             assert field in cell, (key, field)
         plan_file = run_dir / cell["plan"]
         assert plan_file.is_file()
