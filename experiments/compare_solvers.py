@@ -169,8 +169,8 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
              "shown separately.", "",
              "`variables` and `rows` are the program's size (a stance form's, a terrain's) as every solver receives "
              "it.", "",
-             "| task | solver | status | verified | objective | max violation | time (s) | compile (s) | gap | front | hind "
-             "| variables | rows |",
+             "| task | solver | status | verified | objective | max violation | time (s) | compile (s) | gap | front "
+             "| hind | variables | rows |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for task in cfg.tasks:
         for spec in cfg.solvers:
