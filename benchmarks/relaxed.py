@@ -13,14 +13,18 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
 3. **Success rate**: ``random_tasks`` random tasks drawn evenly from translate, periodic and slope tasks
    (seeded), planned by the first variant with ``random_starts`` starts; a task succeeds when its best candidate
    passes the verifier.
-4. **Quality against enumeration**: on every grid of ``quality_grids`` (phases x knots), ``quality_tasks`` seeded
-   random tasks (translate, periodic and slope in turn) planned by the first variant with ``quality_starts``
-   starts (and the overrides ``quality_sets``, e.g. ``solver.relaxed.search_stall_window=25``) and by the JAX
-   enumeration of every schedule (``solver.enumerate.backend = "jax"``, limit
-   ``quality_time_limit``), both in this process (each structure compiled once, its compile reported apart).
-   Per task: the cost ratio relaxed / enumeration's best, both schedules and their Hamming distance, whether the
-   relaxed schedule was shown a one-flip local optimum, the fixed-contact solves and both times; per grid: the
-   share within 1 % and the worst ratio (issue 23's targets: within 1 % on at least 90 %, never above 5 %).
+4. **Quality against enumeration**: on every grid of ``quality_grids`` (``[phases, knots]``, or
+   ``[phases, knots, tasks]``; ``quality_tasks`` tasks by default), seeded random tasks (translate, periodic and
+   slope in turn) planned by the first variant with ``quality_starts`` starts (and the overrides ``quality_sets``,
+   e.g. ``solver.relaxed.search_stall_window=25``) and by the JAX enumeration of every schedule
+   (``solver.enumerate.backend = "jax"``, limit ``quality_time_limit``), both in this process (each structure
+   compiled once, its compile reported apart). Per task: the cost ratio relaxed / enumeration's best, both
+   schedules and their Hamming distance, whether the relaxed schedule was shown a one-flip local optimum, the
+   fixed-contact solves and both times, every schedule's certified cost by enumeration, and how the search met
+   the best schedule (never solved, or solved with which verdict; the cheapest certified one-flip neighbour of
+   the returned schedule). Per grid: the share within 1 %, above 5 %, and the worst ratio (issue 23's targets:
+   within 1 % on at least 90 %, never above 5 %). ``quality_reference`` (a finished run's ``quality.json``, or
+   ``""``) reuses that run's enumeration of the same tasks, which the planner does not change.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
@@ -57,7 +61,7 @@ KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": l
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
-        "seed": int, "out": str}
+        "quality_reference": str, "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
             "lbfgs": {"inner": "lbfgs"}}
@@ -200,11 +204,50 @@ def hamming(a: str | None, b: str | None) -> int | None:
     return int(np.abs(program.parse_sequence(a) - program.parse_sequence(b)).sum())
 
 
-def quality(bench: dict) -> dict:
-    """The relaxed planner against the JAX enumeration's best schedule on seeded random tasks (part 4)."""
+def enumeration_costs(exact) -> dict[str, float]:
+    """The enumeration's certified cost of every schedule it certified, by label."""
+    return {r["sequence"]: r["cost"] for r in exact.details["table"] if r["verified"]}
+
+
+TASK_KEYS = ("grid", "kind", "distance", "duration", "speed", "slope_deg")
+
+
+def reference_rows(path: str) -> dict[tuple, dict]:
+    """A finished quality run's enumeration results by task (``quality_reference``): the enumeration's best does not
+    depend on the relaxed planner, so a rerun after a change to the planner may reuse them."""
+    import json
+
+    if not path:
+        return {}
+    rows = json.loads(Path(path).read_text())["per_task"]
+    return {tuple(r[k] for k in TASK_KEYS): r for r in rows}
+
+
+def search_diagnosis(row: dict, report: dict) -> dict:
+    """How the search met the enumeration's best schedule: never solved, or solved with which verdict and cost,
+    and the cheapest certified one-flip neighbour of the returned schedule the enumeration knows."""
+    best, mine, costs = row["enumeration_schedule"], row["relaxed_schedule"], row["enumeration_costs"]
+    tried = [r for r in report.get("schedules", []) if r["schedule"] == best]
+    neighbours = {s: c for s, c in costs.items() if mine is not None and hamming(s, mine) == 1}
+    cheapest = min(neighbours, key=neighbours.get, default=None)
+    return {"best_tried": bool(tried),
+            "best_as_solved": None if not tried else {k: tried[0][k] for k in ("status", "objective", "verified",
+                                                                             "iterations", "move")},
+            "cheapest_neighbour": cheapest,
+            "cheapest_neighbour_ratio": None if cheapest is None or row["relaxed_cost"] is None
+            else neighbours[cheapest] / row["relaxed_cost"]}
+
+
+def quality(bench: dict, run_dir: Path) -> dict:
+    """The relaxed planner against the JAX enumeration's best schedule on seeded random tasks (part 4); the result
+    so far is written to ``quality.json`` after every task."""
     variant, rows, grids = bench["variants"][0], [], []
-    for phases, knots in bench["quality_grids"]:
-        tasks = random_task_configs(bench["throughput_task"], bench["quality_tasks"], bench["random_distance"],
+    reference = reference_rows(bench["quality_reference"])
+    result = {"variant": variant, "starts": bench["quality_starts"], "reference": bench["quality_reference"],
+              "grids": grids, "per_task": rows}
+    for grid in bench["quality_grids"]:
+        phases, knots, count = (*grid, bench["quality_tasks"])[:3]
+        tasks = random_task_configs(bench["throughput_task"], count, bench["random_distance"],
                                     bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
                                     bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots),
                                     extra=tuple(bench["quality_sets"]))
@@ -215,36 +258,54 @@ def quality(bench: dict) -> dict:
             with jax.enable_x64(True):
                 best, report = search.plan(problem, options, bench["seed"])
             relaxed_time = time.perf_counter() - started
-            exact_options = dataclasses.replace(
-                cfg.solver, name="enumerate", time_limit=bench["quality_time_limit"],
-                enumerate=dataclasses.replace(cfg.solver.enumerate, backend="jax", max_sequences=4 ** phases))
-            started = time.perf_counter()
-            exact = enumerate_solver.solve(problem, exact_options, None, DEFAULT_TOL)
-            exact_time = time.perf_counter() - started
-            relaxed_cost = None if best is None else best.objective
-            ratio = None if relaxed_cost is None or exact.objective is None else relaxed_cost / exact.objective
             row = {"grid": f"{phases}x{knots}", "kind": task_kind(cfg), "distance": cfg.task.distance,
                    "duration": cfg.task.duration, "speed": cfg.task.speed,
-                   "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0,
-                   "relaxed_cost": relaxed_cost, "enumeration_cost": exact.objective, "ratio": ratio,
-                   "relaxed_schedule": report.get("best_schedule"),
-                   "enumeration_schedule": exact.details.get("best_sequence"),
-                   "one_flip_optimal": report.get("one_flip_optimal"), "solves": len(report.get("schedules", [])),
-                   "relaxed_time_s": relaxed_time, "relaxed_compile_s": report["compile_time_s"],
-                   "enumeration_time_s": exact_time, "enumeration_compile_s": exact.compile_time_s or 0.0,
-                   "enumeration_status": exact.status.value, "sequences": exact.details["n_sequences"],
-                   "load_average": load}
+                   "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0}
+            known = reference.get(tuple(row[k] for k in TASK_KEYS))
+            if known is None:
+                exact_options = dataclasses.replace(
+                    cfg.solver, name="enumerate", time_limit=bench["quality_time_limit"],
+                    enumerate=dataclasses.replace(cfg.solver.enumerate, backend="jax", max_sequences=4 ** phases))
+                started = time.perf_counter()
+                exact = enumerate_solver.solve(problem, exact_options, None, DEFAULT_TOL)
+                known = {"enumeration_cost": exact.objective, "enumeration_schedule": exact.details.get("best_sequence"),
+                         "enumeration_time_s": time.perf_counter() - started,
+                         "enumeration_compile_s": exact.compile_time_s or 0.0,
+                         "enumeration_status": exact.status.value, "sequences": exact.details["n_sequences"],
+                         "enumeration_costs": enumeration_costs(exact), "enumeration_load_average": load}
+            relaxed_cost = None if best is None else best.objective
+            exact_cost = known["enumeration_cost"]
+            row |= {"relaxed_cost": relaxed_cost, "enumeration_cost": exact_cost,
+                    "ratio": None if relaxed_cost is None or exact_cost is None else relaxed_cost / exact_cost,
+                    "relaxed_schedule": report.get("best_schedule"),
+                    "one_flip_optimal": report.get("one_flip_optimal"), "solves": len(report.get("schedules", [])),
+                    "certified_solves": report.get("certified"),
+                    "relaxed_time_s": relaxed_time, "relaxed_compile_s": report["compile_time_s"],
+                    "load_average": load,
+                    **{k: known[k] for k in ("enumeration_schedule", "enumeration_time_s", "enumeration_compile_s",
+                                             "enumeration_status", "sequences", "enumeration_costs",
+                                             "enumeration_load_average")}}
             row["flips_apart"] = hamming(row["relaxed_schedule"], row["enumeration_schedule"])
+            row |= search_diagnosis(row, report)
             rows.append(row)
-            print(f"quality {len(rows)}: {row}", flush=True)
-        mine = [r for r in rows if r["grid"] == f"{phases}x{knots}"]
+            print(f"quality {len(rows)}: " + str({k: v for k, v in row.items() if k != "enumeration_costs"}),
+                  flush=True)
+            grids[:] = quality_summary(rows)
+            write_json(run_dir / "quality.json", result)
+    return result
+
+
+def quality_summary(rows: list[dict]) -> list[dict]:
+    """Per grid: tasks, certified, within 1 % and above 5 % of the enumeration's best, the worst ratio."""
+    out = []
+    for grid in dict.fromkeys(r["grid"] for r in rows):
+        mine = [r for r in rows if r["grid"] == grid]
         ratios = [r["ratio"] for r in mine if r["ratio"] is not None]
-        grids.append({"grid": f"{phases}x{knots}", "tasks": len(mine),
-                      "certified": sum(r["relaxed_cost"] is not None for r in mine),
-                      "compared": len(ratios), "within_1pct": sum(q <= 1.01 for q in ratios),
-                      "worst_ratio": max(ratios, default=None),
-                      "one_flip_optimal": sum(bool(r["one_flip_optimal"]) for r in mine)})
-    return {"variant": variant, "starts": bench["quality_starts"], "grids": grids, "per_task": rows}
+        out.append({"grid": grid, "tasks": len(mine), "certified": sum(r["relaxed_cost"] is not None for r in mine),
+                    "compared": len(ratios), "within_1pct": sum(q <= 1.01 for q in ratios),
+                    "above_5pct": sum(q > 1.05 for q in ratios), "worst_ratio": max(ratios, default=None),
+                    "one_flip_optimal": sum(bool(r["one_flip_optimal"]) for r in mine)})
+    return out
 
 
 def fmt(value, spec=".4g"):
@@ -253,9 +314,11 @@ def fmt(value, spec=".4g"):
 
 def quality_markdown(result: dict) -> list[str]:
     lines = ["", f"## Quality against the JAX enumeration ({result['variant']}, {result['starts']} starts)", "",
-             "| grid | tasks | certified | within 1 % | worst ratio | one-flip optimal |", "|---|---|---|---|---|---|"]
+             "| grid | tasks | certified | within 1 % | above 5 % | worst ratio | one-flip optimal |",
+             "|---|---|---|---|---|---|---|"]
     for g in result["grids"]:
         lines.append(f"| {g['grid']} | {g['tasks']} | {g['certified']} | {g['within_1pct']}/{g['compared']} | "
+                     f"{g['above_5pct']} | "
                      f"{fmt(g['worst_ratio'], '.4f')} | {g['one_flip_optimal']} |")
     lines += ["", "| grid | kind | ratio | relaxed | best | flips apart | solves | relaxed (s) | compile (s) | "
               "enumeration (s) | compile (s) | load |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -350,7 +413,7 @@ def main(argv=None) -> int:
     results = {}
     for part, (run, file) in PARTS.items():
         if part in args.parts:
-            results[part] = run(bench, run_dir) if part == "standard" else run(bench)
+            results[part] = run(bench, run_dir) if part in ("standard", "quality") else run(bench)
             write_json(run_dir / file, results[part])
     atomic_write_text(run_dir / "table.md", markdown(results.get("standard"), results.get("throughput"),
                                                      results.get("success"), results.get("quality")))

@@ -16,6 +16,10 @@ pass below: ``h_r`` over region r and, across the gap after it, the straight ris
 (``ramp`` is t clipped to [0, 1]); before the first and after the last region their heights extend. So a swing
 foot never passes below a region it is over, and does not dip into a gap (conservative: a gap has no surface,
 the riser is the simplest continuous bound that keeps the rows free of binaries). Regions are flat: n = (0, 1).
+
+**Terrains are pytrees.** A slope's angle is a leaf (traced by JAX like the task's numbers, so one compiled
+program serves every angle); what decides a program's rows is :attr:`Terrain.structure` (the kind, and a terrain
+of regions its regions, which are static).
 """
 
 from __future__ import annotations
@@ -26,6 +30,17 @@ import math
 import numpy as np
 
 from cheetah_jax.config import TerrainConfig
+
+
+def _trig(name: str, a):
+    """``sin``, ``cos`` or ``tan`` of a number, a NumPy array or a (traced) JAX value."""
+    if isinstance(a, (float, int)):
+        return getattr(math, name)(a)
+    if isinstance(a, np.ndarray | np.generic):
+        return getattr(np, name)(a)
+    import jax.numpy as jnp
+
+    return getattr(jnp, name)(a)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +56,22 @@ class Terrain:
     def angle(self) -> float:
         """Inclination (rad) the body aligns with on this terrain (0 for flat ground)."""
         return 0.0
+
+    @property
+    def grade(self) -> float:
+        """``tan(angle)``: a slope's rise per unit run (0 for flat ground and regions)."""
+        return 0.0
+
+    @property
+    def sloped(self) -> bool:
+        """Whether the ground height depends on x everywhere (a slope, whatever its angle): a standing foot's
+        height is then a row, not a bound. Structural, unlike :attr:`angle`."""
+        return False
+
+    @property
+    def structure(self) -> tuple:
+        """What a compiled program depends on: the kind (and a terrain of regions its regions), not an angle."""
+        return (type(self).__name__,)
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
@@ -75,19 +106,27 @@ class Flat(Terrain):
 
 @dataclasses.dataclass(frozen=True)
 class Slope(Terrain):
-    """h(x) = tan(a) x, n = (-sin a, cos a)."""
+    """h(x) = tan(a) x, n = (-sin a, cos a); ``angle_rad`` may be traced."""
 
     angle_rad: float = 0.0
 
     def height(self, x, xp):
-        return math.tan(self.angle_rad) * x
+        return self.grade * x
 
     def normal(self, x, xp):
-        return 0.0 * x - math.sin(self.angle_rad), 0.0 * x + math.cos(self.angle_rad)
+        return 0.0 * x - _trig("sin", self.angle_rad), 0.0 * x + _trig("cos", self.angle_rad)
 
     @property
     def angle(self) -> float:
         return self.angle_rad
+
+    @property
+    def grade(self) -> float:
+        return _trig("tan", self.angle_rad)
+
+    @property
+    def sloped(self) -> bool:
+        return True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,11 +167,26 @@ class Regions(Terrain):
     def height_span(self) -> float:
         return float(self.heights.max() - self.heights.min())
 
+    @property
+    def structure(self) -> tuple:
+        return ("Regions", self.regions)
+
     def nearest(self, x) -> np.ndarray:
         """Index of the region nearest to each x (0 distance inside it)."""
         x = np.asarray(x, float)[..., None]
         distance = np.maximum(self.starts - x, 0.0) + np.maximum(x - self.ends, 0.0)
         return np.argmin(distance, axis=-1)
+
+
+def _register_pytrees() -> None:
+    import jax
+
+    jax.tree_util.register_dataclass(Flat, data_fields=[], meta_fields=[])
+    jax.tree_util.register_dataclass(Slope, data_fields=["angle_rad"], meta_fields=[])
+    jax.tree_util.register_dataclass(Regions, data_fields=[], meta_fields=["regions"])
+
+
+_register_pytrees()
 
 
 def terrain_from_config(cfg: TerrainConfig) -> Terrain:

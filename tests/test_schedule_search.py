@@ -48,6 +48,27 @@ def test_programs_are_built_once_per_structure_and_read_the_task_numbers_they_ar
     assert not np.allclose(rows[0.5], rows[1.0])  # the speed reaches the periodic rows
 
 
+def test_one_program_serves_every_slope_angle_and_reads_the_angle_it_is_given():
+    gentle, steep = make_problem(terrain="slope", angle_deg=4.0), make_problem(terrain="slope", angle_deg=-8.0)
+    assert gentle.structure == steep.structure
+    assert staged.fixed_program(gentle) is staged.fixed_program(steep)
+    sp = staged.fixed_program(gentle)
+    schedule = np.ones(gentle.contact_shape)
+    guess = program.initial_guess(gentle, schedule)
+    x, rows = sp.to_x(guess), {}
+    for p in (gentle, steep):
+        params = staged.FixedParams(staged.numeric(p), schedule)
+        gap = guess.foot_pos[..., 1] - p.terrain.height(guess.foot_pos[..., 0], np)  # every foot down
+        expected = np.concatenate([program.equality_residuals(p, guess, np), (gap / p.big_m_height).ravel()])
+        rows[p.terrain.angle] = np.asarray(sp.nlp.equalities(x, params))
+        np.testing.assert_allclose(rows[p.terrain.angle], expected, atol=1e-12)
+        inequalities = np.asarray(sp.nlp.inequalities(x, params))
+        live = inequalities != -1.0  # a standing foot's terrain rows are inert (their equality is above)
+        np.testing.assert_allclose(inequalities[live], program.inequality_residuals(p, guess, np)[live], atol=1e-12)
+    assert not np.allclose(*rows.values())  # the angle reaches the rows
+    assert make_problem(terrain="slope", angle_deg=4.0).structure != make_problem().structure
+
+
 def test_scholtes_rows_vanish_on_binary_plans_and_cut_fractional_contacts():
     problem = make_problem()
     guess = program.initial_guess(problem, program.parse_sequence("DH"))  # stance feet on the ground

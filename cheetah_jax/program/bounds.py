@@ -92,7 +92,7 @@ def stance_foot_bounds(problem: Problem, lower: Variables, upper: Variables, sch
                                        lo.foot_pos[..., 0])
         hi.foot_pos[..., 0] = np.where(stance, np.minimum(hi.foot_pos[..., 0], knot_region @ terrain.ends),
                                        hi.foot_pos[..., 0])
-    elif problem.terrain.angle == 0.0:
+    elif not problem.terrain.sloped:
         ground = np.full(stance.shape, float(problem.terrain.height(0.0, np)))
         lo.foot_pos[..., 1] = np.maximum(lo.foot_pos[..., 1], ground)
     else:

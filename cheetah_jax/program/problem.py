@@ -13,7 +13,6 @@ rise over that reach, plus the height span of foothold regions).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Literal
 
 import jax
@@ -96,8 +95,9 @@ class Problem:
 
     @property
     def structure(self) -> tuple:
-        """The static fields: what a compiled program depends on besides the numbers (which are traced leaves)."""
-        return tuple(getattr(self, name) for name in _STATIC)
+        """The static fields: what a compiled program depends on besides the numbers (which are traced leaves;
+        a slope's angle is one, :attr:`~cheetah_jax.terrain.Terrain.structure`)."""
+        return tuple(self.terrain.structure if name == "terrain" else getattr(self, name) for name in _STATIC)
 
     # ---------------------------------------------------------------- derived physics
     @property
@@ -130,7 +130,7 @@ class Problem:
 
     @property
     def big_m_height(self):
-        return (self.max_body_height + self.max_leg_extent * (1.0 + abs(math.tan(self.terrain.angle)))
+        return (self.max_body_height + self.max_leg_extent * (1.0 + abs(self.terrain.grade))
                 + self.terrain.height_span)
 
     @property
@@ -173,8 +173,9 @@ class Problem:
 
 
 _STATIC = ("n_phases", "knots_per_phase", "contact_per", "scheme", "task_kind", "terrain", "stance", "swing_clearance")
+_META = [name for name in _STATIC if name != "terrain"]  # the terrain is a pytree: its static part is in its treedef
 jax.tree_util.register_dataclass(
     Problem,
-    data_fields=[f.name for f in dataclasses.fields(Problem) if f.name not in _STATIC],
-    meta_fields=list(_STATIC),
+    data_fields=[f.name for f in dataclasses.fields(Problem) if f.name not in _META],
+    meta_fields=_META,
 )

@@ -27,7 +27,7 @@ equality row ``c gap / M_h = 0`` instead, the pair replaced by inert rows. The f
 
 **The task's numbers are traced.** The residuals read the numbers from the :class:`~cheetah_jax.program.Problem`
 in ``params``, so one compiled solver serves every task of one structure (``Problem.structure``: grid,
-contact resolution, scheme, task kind, terrain), and a batch may mix tasks. Programs are built once per
+contact resolution, scheme, task kind, terrain kind; a slope's angle is a number), and a batch may mix tasks. Programs are built once per
 structure in a process (:func:`fixed_program`, :func:`relaxed_program` cache them).
 """
 
@@ -155,7 +155,14 @@ def _stance_rows(problem: Problem, v: program.Variables) -> np.ndarray:
     return np.stack([contact + feet * contact_shape[2], terrain + feet * terrain_shape[2]], axis=1)
 
 
+#: The slope (rad) a sloped program's derivative patterns are probed at: a zero angle would hide the terms that
+#: the height's dependence on the foot's x puts in the rows (the angle is traced, so the program serves every one).
+PROBE_ANGLE = 0.1
+
+
 def _build(problem: Problem, kind: str) -> StagedProgram:
+    if problem.terrain.sloped:
+        problem = dataclasses.replace(problem, terrain=dataclasses.replace(problem.terrain, angle_rad=PROBE_ANGLE))
     layout = Layout(problem)
     relaxed = kind != "fixed"
     order, stage_size, n_globals = _stage_order(problem, layout, relaxed)
@@ -187,7 +194,7 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
         x_example = np.asarray(layout.flatten(guess._replace(contact=np.full(problem.contact_shape, 0.5)), np),
                                float)[order]
     else:
-        sloped = problem.terrain.angle != 0.0
+        sloped = problem.terrain.sloped
         on_terrain = _stance_rows(problem, guess)
 
         def variables(x, params: FixedParams):
