@@ -116,6 +116,27 @@ def kept(key, compute, what: str):
     return value
 
 
+def _ready_path(key) -> Path | None:
+    folder = programs_dir()
+    return None if folder is None else folder / f"{digest('ready', repr(key))}.ready"
+
+
+def programs_ready(key) -> bool:
+    """Whether a process of this code marked every program of ``key`` (a solve's structure and options) saved
+    (:func:`mark_programs_ready`): a later solve of that key then loads them in seconds instead of tracing."""
+    path = _ready_path(key)
+    return path is not None and path.is_file()
+
+
+def mark_programs_ready(key) -> None:
+    """Say that every program a solve of ``key`` needs is saved (a no-op while the cache is off)."""
+    from cheetah_jax.io import atomic_write_bytes
+
+    path = _ready_path(key)
+    if path is not None:
+        atomic_write_bytes(path, repr(key).encode())
+
+
 class SavedProgram:
     """A compiled program of flattened arguments, called with the arguments' tree as they were when saved."""
 

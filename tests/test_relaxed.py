@@ -199,3 +199,32 @@ def test_bad_relaxed_option_is_a_config_error():
         load_plan_config(CONFIG, ["solver.relaxed.inner='bfgs'"])
     with pytest.raises(ConfigError, match="solver.relaxed.tau_end"):
         load_plan_config(CONFIG, ["solver.relaxed.tau_end=1.0", "solver.relaxed.tau_start=0.1"])
+
+
+def test_a_newton_solve_runs_in_a_child_until_its_programs_are_saved_then_in_this_process(tiny, monkeypatch,
+                                                                                        tmp_path):
+    from cheetah_jax import compilation
+    from cheetah_jax.solvers import relaxed as relaxed_solver
+    from cheetah_jax.solvers.output import SolverOutput, StartUse
+
+    cfg, problem = tiny
+    monkeypatch.setattr(compilation, "programs_dir", lambda: tmp_path)
+    where = []
+
+    def solve_here(*args):
+        where.append("here")
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, start=StartUse(False), details={"cut": False})
+
+    def in_child(target, args, *rest, **kwargs):
+        where.append("child")
+        return target(*args)  # as the child would, in this process: no spawn in a unit test
+
+    monkeypatch.setattr(relaxed_solver, "_solve_here", solve_here)
+    monkeypatch.setattr(relaxed_solver, "solve_before", in_child)
+    monkeypatch.setattr(relaxed_solver, "enable_compilation_cache", lambda: None)
+    for _ in range(2):
+        relaxed_solver.solve(problem, cfg.solver, None, 1e-5)
+    assert where == ["child", "here", "here"]  # the child's full solve saved its programs: the next one stays here
+    other = dataclasses.replace(cfg.solver, relaxed=dataclasses.replace(cfg.solver.relaxed, starts=3))
+    relaxed_solver.solve(problem, other, None, 1e-5)  # other options, other programs: a child again
+    assert where[3:] == ["child", "here"]
