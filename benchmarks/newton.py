@@ -54,7 +54,7 @@ def _compile_only(config: str, cache_dir: str, options) -> dict:
     """Build the program and compile the batch-64 solver ahead of time (``lower().compile()``)."""
     tic = time.perf_counter()
     cfg, problem = _setup(config, cache_dir)
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
     from cheetah_jax.solvers.enumerate import all_schedules
 
     fcp = fc.fixed_contact_program(problem)
@@ -66,8 +66,8 @@ def _compile_only(config: str, cache_dir: str, options) -> dict:
 
 
 def main(argv=None) -> None:
-    from cheetah_jax.optim.interior_point import IpOptions
-    from cheetah_jax.relaxed.fixed_contact import FIXED_CONTACT_OPTIONS
+    from cheetah_jax.optim.second_order.interior_point import IpOptions
+    from cheetah_jax.relaxed.second_order.fixed_contact import FIXED_CONTACT_OPTIONS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=str(ROOT / "configs" / "translate.toml"))
@@ -109,7 +109,7 @@ def main(argv=None) -> None:
     cfg, problem = _setup(args.config, args.cache)
     from cheetah_jax import program
     from cheetah_jax.optim.solution import OptimStatus
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
     from cheetah_jax.solvers import nlp
     from cheetah_jax.solvers.enumerate import all_schedules
 

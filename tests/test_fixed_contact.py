@@ -12,7 +12,7 @@ from cheetah_jax import program  # noqa: E402
 from cheetah_jax.config import load_plan_config  # noqa: E402
 from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
-from cheetah_jax.relaxed import fixed_contact as fc  # noqa: E402
+from cheetah_jax.relaxed.second_order import fixed_contact as fc  # noqa: E402
 
 from conftest import CONFIGS, make_config  # noqa: E402
 
@@ -124,7 +124,7 @@ def test_plan_records_and_prints_where_its_seconds_went(tmp_path, capsys):
 
 
 def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
     from cheetah_jax.solvers.run import run_solver
 
     real = fc.solve_schedules

@@ -7,8 +7,8 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-from cheetah_jax.optim import interior_point as ip  # noqa: E402
-from cheetah_jax.optim import kkt_banded, stages  # noqa: E402
+from cheetah_jax.optim.second_order import interior_point as ip  # noqa: E402
+from cheetah_jax.optim.second_order import kkt_banded, stages  # noqa: E402
 from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
 
 INF = np.inf

@@ -8,7 +8,7 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax.optim import AdamOptions, AlOptions, LbfgsOptions, OptimStatus  # noqa: E402
-from cheetah_jax.optim import adam, augmented_lagrangian, lbfgs  # noqa: E402
+from cheetah_jax.optim.first_order import adam, augmented_lagrangian, lbfgs  # noqa: E402
 
 
 def rosenbrock(x):

@@ -14,7 +14,9 @@ jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax.config import ConfigError, load_plan_config  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
-from cheetah_jax.relaxed import planner, search, sensitivity  # noqa: E402
+from cheetah_jax.relaxed.first_order import planner
+from cheetah_jax.relaxed import search
+from cheetah_jax.relaxed.second_order import sensitivity  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers.status import PlanStatus  # noqa: E402
@@ -90,7 +92,7 @@ def test_newton_pipeline_finds_the_enumerations_best_plan(tiny, planned):
 def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certified_cheaper(tiny, planned):
     """A narrow search (the rounding and one flip first) still ends at a local optimum over single flips."""
     from cheetah_jax import program
-    from cheetah_jax.relaxed import schedule_search as ss
+    from cheetah_jax.relaxed.second_order import schedule_search as ss
 
     cfg, problem = tiny
     options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1)

@@ -10,8 +10,8 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax import program  # noqa: E402
-from cheetah_jax.relaxed import schedule_search as ss  # noqa: E402
-from cheetah_jax.relaxed import staged  # noqa: E402
+from cheetah_jax.relaxed.second_order import schedule_search as ss  # noqa: E402
+from cheetah_jax.relaxed.second_order import staged  # noqa: E402
 
 from conftest import make_config, make_problem, replace  # noqa: E402
 

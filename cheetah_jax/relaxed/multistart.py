@@ -17,7 +17,7 @@ import numpy as np
 
 from cheetah_jax import program
 from cheetah_jax.program import Layout, Problem
-from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.relaxed.first_order import transcription as tr
 
 SOFTNESS = 0.2  # softened contacts are 0.2 and 0.8
 SYMMETRY_BREAK = 0.05

@@ -2,13 +2,13 @@
 
 Two pipelines, by ``[solver.relaxed] inner``:
 
-* ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.newton_homotopy`),
-  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.schedule_search`): fixed-contact NLPs
-  (:mod:`~cheetah_jax.relaxed.fixed_contact`) on the relaxation's roundings and their cheapest flips, then a
+* ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.second_order.newton_homotopy`),
+  stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.second_order.schedule_search`): fixed-contact NLPs
+  (:mod:`~cheetah_jax.relaxed.second_order.fixed_contact`) on the relaxation's roundings and their cheapest flips, then a
   local search until the best certified schedule's every one-flip neighbour is solved. The deadline is checked
   between stages and between solves, so a cut run returns the best plan certified by then.
 * ``"lbfgs"``, ``"adam"`` (:func:`plan_first_order`): the first-order homotopy and polish of every start in one
-  compiled call (:mod:`~cheetah_jax.relaxed.planner`).
+  compiled call (:mod:`~cheetah_jax.relaxed.first_order.planner`).
 
 A candidate counts only if :func:`cheetah_jax.verify.verify_variables` passes on it (binary contacts, every
 group within the run's verifier tolerance); among those the lowest objective wins, ties broken by order, so the
@@ -28,9 +28,11 @@ from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax import phases, program
 from cheetah_jax.program import Problem, Variables
-from cheetah_jax.relaxed import multistart, newton_homotopy, planner, polish, schedule_search, staged
-from cheetah_jax.relaxed import sparse_jacobian as sj
-from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.relaxed import multistart
+from cheetah_jax.relaxed.second_order import newton_homotopy, schedule_search, staged
+from cheetah_jax.relaxed.first_order import planner, polish
+from cheetah_jax.relaxed.first_order import sparse_jacobian as sj
+from cheetah_jax.relaxed.first_order import transcription as tr
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 
 #: How a start plan enters the batch (:func:`~cheetah_jax.relaxed.multistart.initial_guesses`).

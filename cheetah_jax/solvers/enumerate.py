@@ -16,7 +16,7 @@ No sequence is skipped silently: every one has a row in ``details["table"]``, in
 (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus :func:`~cheetah_jax.solvers.nlp.deadline_slack` and the pool's shutdown;
 a solve the limit cut says ``time_limit`` (best plan so far) or ``no_solution`` with a message naming the limit.
 With ``backend = "ipopt"`` sequences run in parallel processes; each gets the (picklable) problem and builds its
-NLP once. With ``backend = "jax"`` every sequence goes through :func:`cheetah_jax.relaxed.fixed_contact.solve_until`:
+NLP once. With ``backend = "jax"`` every sequence goes through :func:`cheetah_jax.relaxed.second_order.fixed_contact.solve_until`:
 one compiled interior point, batches of ``batch`` sequences, no batch started after the deadline (a batch runs to
 its end, so the limit is kept to within one batch); a JAX row's ``time_s`` is its batch's time over the batch size.
 """
@@ -114,7 +114,7 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     from tqdm import tqdm
 
     from cheetah_jax.optim.solution import OptimStatus
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
     from cheetah_jax.verify import verify_variables
 
     layout = program.Layout(problem)

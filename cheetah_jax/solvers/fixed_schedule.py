@@ -11,7 +11,7 @@ region nearest to it, :func:`~cheetah_jax.program.footholds.with_nearest_regions
 costs, and makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
 of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
-(:mod:`cheetah_jax.relaxed.fixed_contact`) is bounded by its iteration limit once started, and reports its
+(:mod:`cheetah_jax.relaxed.second_order.fixed_contact`) is bounded by its iteration limit once started, and reports its
 compile time apart.
 """
 
@@ -58,7 +58,7 @@ def _solve_with_jax(problem: program.Problem, options, label: str, schedule, sta
     import jax
 
     from cheetah_jax.optim.solution import OptimStatus
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
 
     with jax.enable_x64(True):
         fcp = fc.fixed_contact_program(problem)

@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from cheetah_jax import program
-from cheetah_jax.relaxed import homotopy, search
+from cheetah_jax.relaxed.first_order import homotopy
+from cheetah_jax.relaxed import search
 from cheetah_jax.solvers import nlp as casadi_nlp
 from cheetah_jax.solvers.output import SolverOutput, StartUse
 from cheetah_jax.solvers.status import PlanStatus

@@ -12,10 +12,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from cheetah_jax.optim import AlOptions, Multipliers, Solution, augmented_lagrangian
+from cheetah_jax.optim import AlOptions, Multipliers, Solution
+from cheetah_jax.optim.first_order import augmented_lagrangian
 from cheetah_jax.program import Layout, Problem
-from cheetah_jax.relaxed import sparse_jacobian as sj
-from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.relaxed.first_order import sparse_jacobian as sj
+from cheetah_jax.relaxed.first_order import transcription as tr
 
 
 def rounded_contacts(problem: Problem, scale: tr.Scaling, u):

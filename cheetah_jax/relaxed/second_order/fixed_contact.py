@@ -3,7 +3,7 @@
 For a 0/1 contact schedule ``s`` the continuous program is the one :func:`cheetah_jax.solvers.nlp.solve_fixed_contacts`
 hands to Ipopt: ``min J(z)`` over the program's rows and :func:`~cheetah_jax.program.variable_bounds`, with the
 contact entries fixed to ``s`` and started from ``initial_guess(problem, s)`` (or a given point). The program is
-:func:`cheetah_jax.relaxed.staged.fixed_program`: stage-ordered variables, the contacts and the task's numbers
+:func:`cheetah_jax.relaxed.second_order.staged.fixed_program`: stage-ordered variables, the contacts and the task's numbers
 parameters, so one compiled solver serves every schedule and every task of one structure.
 
 **Pinned rows become bounds.** A schedule may carry foothold regions (:mod:`cheetah_jax.program.footholds`):
@@ -29,12 +29,12 @@ import numpy as np
 
 from cheetah_jax import phases, program
 from cheetah_jax.compilation import compile_once
-from cheetah_jax.optim import interior_point
-from cheetah_jax.optim.interior_point import IpOptions
+from cheetah_jax.optim.second_order import interior_point
+from cheetah_jax.optim.second_order.interior_point import IpOptions
 from cheetah_jax.optim.solution import OptimStatus, Solution
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import staged
-from cheetah_jax.relaxed.staged import FixedParams, StagedProgram
+from cheetah_jax.relaxed.second_order import staged
+from cheetah_jax.relaxed.second_order.staged import FixedParams, StagedProgram
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 
 #: Interior-point options for these NLPs: Ipopt's defaults but mu_init = 1 (Ipopt: 0.1). Measured on
@@ -66,7 +66,7 @@ def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
 
 def batch_solver(fcp: StagedProgram, options: IpOptions = FIXED_CONTACT_OPTIONS, lanes: int | None = 1):
     """A jitted ``(problems, x0, contacts, lower, upper) -> Solution``, every argument batched (B, ...) (the
-    problems too: :func:`~cheetah_jax.relaxed.staged.stack_problems`); one compile per B and structure.
+    problems too: :func:`~cheetah_jax.relaxed.second_order.staged.stack_problems`); one compile per B and structure.
 
     ``lanes`` schedules are solved side by side by ``vmap`` and the groups one after another (``lax.map``);
     ``lanes=None`` vmaps the whole batch. A vmapped while loop runs until its slowest member stops, and on

@@ -17,7 +17,7 @@ of their block (``dy = (J_h dx + h) / delta_c``)::
         + J_g^T (mu / s + Sigma_s (g + s)) - mu / (x - l) + mu / (u - x))
 
 with W the Hessian of the Lagrangian (exact, by autodiff). This matrix is block tridiagonal with a border in
-stage order (:mod:`~cheetah_jax.optim.stages`) and is factorised by :func:`~cheetah_jax.optim.kkt_banded.factor`.
+stage order (:mod:`~cheetah_jax.optim.second_order.stages`) and is factorised by :func:`~cheetah_jax.optim.second_order.kkt_banded.factor`.
 By Sylvester's law it is positive definite exactly when the regularised KKT matrix has the inertia
 ``(n, m_e, 0)``, so **inertia correction** is: raise ``delta_w`` (Ipopt's rule: 1e-4 or a third of the last
 value, then x100 / x8) until the block Cholesky succeeds.
@@ -52,8 +52,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from cheetah_jax.compilation import kept
-from cheetah_jax.optim import kkt_banded, stages
-from cheetah_jax.optim.kkt_banded import BandedMatrix
+from cheetah_jax.optim.second_order import kkt_banded, stages
+from cheetah_jax.optim.second_order.kkt_banded import BandedMatrix
 from cheetah_jax.optim.solution import Solution, Stats, OptimStatus
 
 _RUNNING = -1

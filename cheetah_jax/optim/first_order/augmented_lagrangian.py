@@ -29,8 +29,8 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cheetah_jax.optim import adam, lbfgs
-from cheetah_jax.optim.box import projected_gradient, resolve_box
+from cheetah_jax.optim.first_order import adam, lbfgs
+from cheetah_jax.optim.first_order.box import projected_gradient, resolve_box
 from cheetah_jax.optim.solution import OptimStatus, Solution, Stats
 
 INNER_METHODS: dict[str, Callable] = {"lbfgs": lbfgs.minimize, "adam": adam.minimize}

@@ -9,7 +9,7 @@ from ``c_b`` to ``s``,
     Delta(s) = min_b  g_b . (s - c_b),     g_b = d/dc (J + y^T h + lam^T g) at the start's point,
 
 so a flip that the relaxation's prices say would pay comes before one they say would cost; the ``search_width``
-first distinct schedules are solved as fixed-contact NLPs (:mod:`cheetah_jax.relaxed.fixed_contact`), every plan
+first distinct schedules are solved as fixed-contact NLPs (:mod:`cheetah_jax.relaxed.second_order.fixed_contact`), every plan
 checked by the verifier.
 
 **The local search** (:func:`search`). The *centre* is the cheapest certified schedule (the incumbent), or while
@@ -47,7 +47,7 @@ from cheetah_jax import phases, program
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import fixed_contact, staged
+from cheetah_jax.relaxed.second_order import fixed_contact, staged
 from cheetah_jax.verify import Verification, verify_variables
 
 

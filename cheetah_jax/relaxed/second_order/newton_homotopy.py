@@ -1,14 +1,14 @@
 """The contact homotopy with interior-point Newton stages (``[solver.relaxed] inner = "newton"``, the default).
 
 With contacts relaxed to ``c in [0, 1]`` stage ``s`` of ``S`` solves the relaxed program
-(:func:`cheetah_jax.relaxed.staged.relaxed_program`)
+(:func:`cheetah_jax.relaxed.second_order.staged.relaxed_program`)
 
     min  J(z) + w_s sum_j c_j (1 - c_j)    s.t. the program's rows  [and, for "scholtes", products <= tau_s]
 
-by :func:`cheetah_jax.optim.interior_point.solve` with exact Hessians and banded Newton steps. The weight ``w_s``
+by :func:`cheetah_jax.optim.second_order.interior_point.solve` with exact Hessians and banded Newton steps. The weight ``w_s``
 rises geometrically from ``penalty_start`` to ``penalty_end`` (as in the first-order homotopy,
-:mod:`cheetah_jax.relaxed.homotopy`); the Scholtes continuation adds the rows of
-:func:`~cheetah_jax.relaxed.staged.scholtes_rows` with ``tau_s`` shrinking geometrically from ``tau_start`` to
+:mod:`cheetah_jax.relaxed.first_order.homotopy`); the Scholtes continuation adds the rows of
+:func:`~cheetah_jax.relaxed.second_order.staged.scholtes_rows` with ``tau_s`` shrinking geometrically from ``tau_start`` to
 ``tau_end``. The concave penalty makes the Hessian indefinite while contacts are fractional: the interior
 point's inertia correction handles that (as Ipopt does for the Ipopt peer, :mod:`cheetah_jax.solvers.ipopt_relaxed`).
 
@@ -16,7 +16,7 @@ Each stage starts from the previous stage's point and multipliers, the barrier p
 ``warm_mu`` (the next stage's problem differs, a barrier near zero would stall at the old optimum's active
 set). A stage is one compiled call over the batch of starts (one after another inside it, which is fastest
 on a CPU); the host loop between stages checks the deadline, so a homotopy the time limit cuts still hands its
-latest point to the schedule search (:mod:`cheetah_jax.relaxed.schedule_search`).
+latest point to the schedule search (:mod:`cheetah_jax.relaxed.second_order.schedule_search`).
 """
 
 from __future__ import annotations
@@ -31,11 +31,11 @@ import numpy as np
 from cheetah_jax import phases
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
-from cheetah_jax.optim import interior_point
-from cheetah_jax.optim.interior_point import IpOptions
+from cheetah_jax.optim.second_order import interior_point
+from cheetah_jax.optim.second_order.interior_point import IpOptions
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import staged
-from cheetah_jax.relaxed.staged import RelaxedParams, StagedProgram
+from cheetah_jax.relaxed.second_order import staged
+from cheetah_jax.relaxed.second_order.staged import RelaxedParams, StagedProgram
 
 
 def stage_values(options: RelaxedOptions) -> list[tuple[float, float]]:

@@ -1,6 +1,6 @@
 """The planning program in stage order for the interior point, its contacts fixed or relaxed.
 
-The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the variables ordered by knot:
+The banded Newton steps of :mod:`cheetah_jax.optim.second_order.interior_point` need the variables ordered by knot:
 
     x = [w_0, w_1, ..., w_N, globals],   w_k = (body_k (6), foot_pos_k (4), foot_vel_k (4), force_k (4)[, c_k (2)]
                                                 [, s_k (2 R)]),
@@ -21,7 +21,7 @@ periodic rows tie knot N to knot 0, which would reach across every stage), so it
 
 **Standing feet on a slope.** With the contacts fixed, a standing foot's rows ``gap / M_h <= 0`` and ``-gap <= 0``
 pin it to the terrain: a pair of inequalities with no interior, where an interior point's multipliers diverge.
-On flat ground :func:`~cheetah_jax.relaxed.fixed_contact.schedule_bounds` turns them into a bound on the foot's
+On flat ground :func:`~cheetah_jax.relaxed.second_order.fixed_contact.schedule_bounds` turns them into a bound on the foot's
 height; on a slope the terrain height depends on ``P_x``, so the fixed-contact program states them as one
 equality row ``c gap / M_h = 0`` instead, the pair replaced by inert rows. The feasible set is unchanged.
 
@@ -43,8 +43,8 @@ import numpy as np
 
 from cheetah_jax import phases, program
 from cheetah_jax.compilation import compile_once
-from cheetah_jax.optim import interior_point
-from cheetah_jax.optim.interior_point import StagedNlp
+from cheetah_jax.optim.second_order import interior_point
+from cheetah_jax.optim.second_order.interior_point import StagedNlp
 from cheetah_jax.program import JAX, Layout, Problem
 
 KNOT_FIELDS = ("body", "foot_pos", "foot_vel", "force")

@@ -19,9 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax.optim import AlOptions, Multipliers, augmented_lagrangian
+from cheetah_jax.optim import AlOptions, Multipliers
+from cheetah_jax.optim.first_order import augmented_lagrangian
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.relaxed.first_order import transcription as tr
 
 
 def penalty_schedule(start: float, end: float, stages: int) -> np.ndarray:

@@ -1,5 +1,5 @@
 """Stage structure of an NLP: which knot every variable and constraint row belongs to, and its derivatives
-as blocks of a :class:`~cheetah_jax.optim.kkt_banded.BandedMatrix`.
+as blocks of a :class:`~cheetah_jax.optim.second_order.kkt_banded.BandedMatrix`.
 
 The variables ``x`` are ordered by stage: ``S`` stages of ``b`` variables each, then ``g`` global variables,
 ``x = [x_0, ..., x_{S-1}, x_glob]``. A constraint row may touch one stage ``k``, or the two neighbours ``k``
@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax.optim.kkt_banded import BandedMatrix
+from cheetah_jax.optim.second_order.kkt_banded import BandedMatrix
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

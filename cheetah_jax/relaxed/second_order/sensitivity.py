@@ -11,7 +11,7 @@ because ``grad_z f = -J_h^T y - J_g^T lam`` and the active rows stay at zero: ``
 multipliers at the solution are the whole sensitivity, and one reverse pass of the Lagrangian with respect to
 the :class:`Problem` leaves gives the gradient for every parameter at once (distance, speed, mass, inertia, ...).
 It is as accurate as the KKT point: :func:`refine` re-solves the fixed-contact program with the interior point
-(:mod:`cheetah_jax.relaxed.fixed_contact`, banded Newton steps) to a tight tolerance from the plan.
+(:mod:`cheetah_jax.relaxed.second_order.fixed_contact`, banded Newton steps) to a tight tolerance from the plan.
 
 The refine uses the *physical* bounds (:func:`~cheetah_jax.program.bounds.physical_bounds`), not the tightened
 ones the planner searches in: tightening pins some variables to values the task implies (the terminal x to the
@@ -32,13 +32,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from cheetah_jax import program
-from cheetah_jax.optim import interior_point
-from cheetah_jax.optim.interior_point import IpOptions, StagedNlp
+from cheetah_jax.optim.second_order import interior_point
+from cheetah_jax.optim.second_order.interior_point import IpOptions, StagedNlp
 from cheetah_jax.optim.solution import Solution
 from cheetah_jax.program import JAX, Problem, Variables
 from cheetah_jax.program.bounds import physical_bounds
-from cheetah_jax.relaxed import fixed_contact, staged
-from cheetah_jax.relaxed.staged import FixedParams
+from cheetah_jax.relaxed.second_order import fixed_contact, staged
+from cheetah_jax.relaxed.second_order.staged import FixedParams
 
 REFINE = fixed_contact.FIXED_CONTACT_OPTIONS._replace(tol=1e-10, constr_viol_tol=1e-10, max_iter=1000)
 

@@ -19,9 +19,9 @@ import jax.numpy as jnp
 
 from cheetah_jax.optim import AlOptions, LbfgsOptions, AdamOptions
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import homotopy, polish
-from cheetah_jax.relaxed import sparse_jacobian as sj
-from cheetah_jax.relaxed import transcription as tr
+from cheetah_jax.relaxed.first_order import homotopy, polish
+from cheetah_jax.relaxed.first_order import sparse_jacobian as sj
+from cheetah_jax.relaxed.first_order import transcription as tr
 from cheetah_jax.config import RelaxedOptions
 
 

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cheetah_jax.optim.box import free_mask, project, projected_gradient, resolve_box
+from cheetah_jax.optim.first_order.box import free_mask, project, projected_gradient, resolve_box
 from cheetah_jax.optim.solution import OptimStatus, Solution, Stats
 
 
