@@ -52,6 +52,19 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
     assert not checks[2].ok
 
 
+def test_one_compiled_solver_serves_every_iteration_limit_and_keeps_each(tiny):
+    _, problem, fcp = tiny
+    short = fc.FIXED_CONTACT_OPTIONS._replace(max_iter=3)
+    compiled, _ = fc.compiled_batch_solver(fcp, 1, fc.FIXED_CONTACT_OPTIONS)
+    again, seconds = fc.compiled_batch_solver(fcp, 1, short)
+    assert again is compiled and seconds == 0.0  # the limit is an argument, not part of the program
+    schedule = [program.parse_sequence("DD")]
+    cut = fc.solve_schedules(fcp, problem, schedule, compiled, short)
+    full = fc.solve_schedules(fcp, problem, schedule, compiled, fc.FIXED_CONTACT_OPTIONS)
+    assert int(cut.iterations[0]) == 3 and OptimStatus(int(cut.status[0])) is OptimStatus.MAX_ITERATIONS
+    assert int(full.iterations[0]) > 3 and OptimStatus(int(full.status[0])) is OptimStatus.CONVERGED
+
+
 def test_round_trip_of_the_stage_order(tiny):
     _, problem, fcp = tiny
     schedule = program.parse_sequence("DH")

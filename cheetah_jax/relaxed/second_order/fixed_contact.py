@@ -65,21 +65,24 @@ def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
 
 
 def batch_solver(fcp: StagedProgram, options: IpOptions = FIXED_CONTACT_OPTIONS, lanes: int | None = 1):
-    """A jitted ``(problems, x0, contacts, lower, upper) -> Solution``, every argument batched (B, ...) (the
-    problems too: :func:`~cheetah_jax.relaxed.second_order.staged.stack_problems`); one compile per B and structure.
+    """A jitted ``(problems, x0, contacts, lower, upper, max_iter) -> Solution``, every argument but the last
+    batched (B, ...) (the problems too: :func:`~cheetah_jax.relaxed.second_order.staged.stack_problems`); one
+    compile per B and structure. ``max_iter`` is traced, replacing ``options.max_iter``: one compiled program
+    serves every iteration limit (the search's, the enumeration's, a fixed schedule's).
 
     ``lanes`` schedules are solved side by side by ``vmap`` and the groups one after another (``lax.map``);
     ``lanes=None`` vmaps the whole batch. A vmapped while loop runs until its slowest member stops, and on
     CPU the lanes do not share work, so one lane (a loop over schedules inside the compiled call) is fastest
     there; wider lanes are for accelerators.
     """
-    def one(args):
+    def one(args, max_iter):
         problem, x0, contact, lower, upper = args
-        return interior_point.solve(fcp.nlp, x0, FixedParams(problem, contact), options, bounds=(lower, upper))
+        return interior_point.solve(fcp.nlp, x0, FixedParams(problem, contact), options._replace(max_iter=max_iter),
+                                    bounds=(lower, upper))
 
     if lanes is None:
-        return jax.jit(jax.vmap(lambda *args: one(args)))
-    return jax.jit(lambda *args: jax.lax.map(one, args, batch_size=lanes))
+        return jax.jit(lambda *args: jax.vmap(lambda *batched: one(batched, args[-1]))(*args[:-1]))
+    return jax.jit(lambda *args: jax.lax.map(lambda batched: one(batched, args[-1]), args[:-1], batch_size=lanes))
 
 
 def _initial_points(fcp: StagedProgram, tasks: list[Problem], schedules) -> np.ndarray:
@@ -91,16 +94,17 @@ def _per_schedule(problems: Problem | Sequence[Problem], count: int) -> list[Pro
     return [problems] * count if isinstance(problems, Problem) else list(problems)
 
 
-def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, x0=None
-                 ) -> tuple[object, ...]:
-    """The batched arguments of :func:`batch_solver` for ``schedules`` (B, *contact_shape) of one task, or of one
-    task each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``."""
+def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, x0=None,
+                 max_iter: int = FIXED_CONTACT_OPTIONS.max_iter) -> tuple[object, ...]:
+    """The arguments of :func:`batch_solver` for ``schedules`` (B, *contact_shape) of one task, or of one task
+    each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``; the iteration limit."""
     tasks = _per_schedule(problems, len(schedules))
     bounds = [schedule_bounds(fcp, p, s) for p, s in zip(tasks, schedules)]
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     contacts, _ = program.footholds.split(schedules, fcp.example.n_regions)
     return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(contacts),
-            jnp.asarray(np.stack([lo for lo, _ in bounds])), jnp.asarray(np.stack([hi for _, hi in bounds])))
+            jnp.asarray(np.stack([lo for lo, _ in bounds])), jnp.asarray(np.stack([hi for _, hi in bounds])),
+            np.asarray(max_iter))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,7 +129,7 @@ def solve_schedules(fcp: StagedProgram, problems: Problem | Sequence[Problem], s
     """Solve every schedule (B, *contact_shape) in one batched call, from ``x0`` or its initial guess."""
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     solver = batch_solver(fcp, options) if solver is None else solver
-    inputs = batch_inputs(fcp, problems, schedules, x0)
+    inputs = batch_inputs(fcp, problems, schedules, x0, options.max_iter)
     sol = jax.block_until_ready(solver(*inputs))
     contacts = np.asarray(inputs[2])
     x = np.asarray(sol.value)
@@ -164,10 +168,11 @@ class ChunkedSolve:
 
 
 def compiled_batch_solver(fcp: StagedProgram, chunk: int, options: IpOptions) -> tuple[object, float]:
-    """:func:`batch_solver` compiled for batches of ``chunk``, cached per structure, chunk and options; returns
-    it and the compile seconds (0 when cached)."""
+    """:func:`batch_solver` compiled for batches of ``chunk``, cached per structure, chunk and options but the
+    iteration limit (traced); returns it and the compile seconds (0 when cached)."""
     example = fcp.example
     inputs = batch_inputs(fcp, example, [np.ones(example.contact_shape)] * chunk)
+    options = options._replace(max_iter=0)  # a placeholder: each call passes its limit
     return compile_once(("fixed_contact", fcp.structure, chunk, options), batch_solver(fcp, options), inputs,
                         f"the fixed-contact interior point for {example.n_phases} x {example.knots_per_phase} "
                         f"knots, batch {chunk}")
