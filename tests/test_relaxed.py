@@ -106,6 +106,17 @@ def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certifie
     assert report["one_flip_optimal"]
 
 
+def test_warm_started_moves_certify_the_same_best_plan(tiny, planned):
+    """Moves started from their centre's plan (search_warm_start) reach the cold search's best plan on tiny."""
+    cfg, problem = tiny
+    cold, _ = planned("newton")
+    options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1, search_warm_start=True)
+    best, report = search.plan(problem, options, seed=0)
+    assert best is not None and best.verification.ok and report["one_flip_optimal"]
+    assert any(row["move"] == "one-flip" for row in report["schedules"])  # warm-started moves ran
+    assert best.objective <= cold.objective * (1 + 1e-4)
+
+
 def test_scholtes_continuation_certifies(tiny):
     cfg, problem = tiny
     options = dataclasses.replace(cfg.solver.relaxed, continuation="scholtes", starts=2)

@@ -111,9 +111,11 @@ class Landscape:
     def __init__(self, target: str):
         self.target = program.parse_sequence(target)
         self.batches: list[list[str]] = []
+        self.starts: list = []
 
-    def __call__(self, batch, deadline):
+    def __call__(self, batch, deadline, start=None):
         self.batches.append([program.sequence_label(s) for s in batch])
+        self.starts.append(start)
         out = []
         for s in batch:
             ok = bool(s[0].any() and s[-1].any())
@@ -122,7 +124,8 @@ class Landscape:
                    "objective": cost, "verified": ok, "max_violation": 0.0 if ok else 1.0,
                    "failed_groups": [] if ok else ["contact"]}
             check = SimpleNamespace(ok=ok, max_violation=row["max_violation"])
-            out.append(ss.Solved(row, None, check, lambda s=s: np.where(s == self.target, -1.0, 1.0)))
+            out.append(ss.Solved(row, None, check, lambda s=s: np.where(s == self.target, -1.0, 1.0),
+                                 x=np.ravel(s).copy()))  # a stand-in "solution": the schedule's bits
         return out
 
 
@@ -155,3 +158,21 @@ def test_the_search_stops_at_the_deadline_and_says_the_best_is_not_shown_locally
     found = ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=Landscape("D.DD"),
                       deadline=0.0)
     assert found.cut and found.rows == [] and found.best is None and not found.one_flip_optimal
+
+
+def test_with_warm_starts_every_move_starts_from_its_centres_plan_and_the_search_ends_where_it_did():
+    problem = make_problem(phases=4)
+    base = replace(make_config(phases=4).solver.relaxed, search_width=3, search_flips=2, search_rounds=2)
+    relaxed = program.parse_sequence("HFH.")[None] * 0.9
+    cold, warm = Landscape("D.DD"), Landscape("D.DD")
+    found_cold = ss.search(problem, relaxed, np.zeros_like(relaxed), base, tol=1e-5, solve=cold)
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_warm_start=True), tol=1e-5,
+                      solve=warm)
+    assert all(start is None for start in cold.starts)  # the default: every NLP from its initial guess
+    assert warm.starts[0] is None  # the relaxation's candidates have no centre
+    labels = [row["schedule"] for row in found.rows]
+    for batch, start in zip(warm.batches[1:], warm.starts[1:]):
+        centre = program.sequence_label(np.reshape(start, (4, 2)))  # the stand-in solution is the centre's bits
+        assert centre in labels[:labels.index(batch[0])]  # solved before the batch, as its centre
+        assert all(np.abs(program.parse_sequence(s) - np.reshape(start, (4, 2))).sum() in (1, 2) for s in batch)
+    assert found.rows[found.best]["schedule"] == found_cold.rows[found_cold.best]["schedule"] == "D.DD"

@@ -102,6 +102,8 @@ class RelaxedOptions:
     # halved over this many iterations (above 1e-3): early detection of an infeasible schedule; 0 = off
     search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
     # schedule are always all solved before the search stops)
+    search_warm_start: bool = False  # schedule search: start each move's fixed-contact NLP from its centre's plan
+    # (pushed inside the move's bounds) instead of the schedule's initial guess
 
     def validate(self) -> None:
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",

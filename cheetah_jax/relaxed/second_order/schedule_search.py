@@ -23,7 +23,8 @@ of ``search_width``:
    whole search (``search_flips = 1`` leaves them out).
 
 A batch that certifies a cheaper plan (or, with nothing certified, a less violated one) moves the centre, and
-the search starts again at step 1 around it. A neighbour of the centre is never passed over for a more distant
+the search starts again at step 1 around it. Every NLP starts from its schedule's initial guess, or with
+``search_warm_start`` a move starts from its centre's plan (the solver pushes it inside the move's bounds). A neighbour of the centre is never passed over for a more distant
 schedule, so the search stops only at the deadline (checked between solves) or at a schedule whose every
 one-flip neighbour is solved and none certified cheaper: a local optimum over single flips (``one_flip_optimal``
 says which), and over two flips where their batches covered every neighbour.
@@ -127,13 +128,15 @@ class Solved:
     plan: program.Variables
     check: Verification
     prices: Callable[[], np.ndarray]
+    x: np.ndarray | None = None  # the solution, stage-ordered (a warm start for the moves around it)
 
 
 class BatchSolver(Protocol):
-    """Solves a batch of schedules (W, *contact_shape) until a deadline; one :class:`Solved` per schedule it
-    started (a prefix of the batch, shorter when the deadline came first)."""
+    """Solves a batch of schedules (W, *contact_shape) until a deadline, each from ``start`` (a stage-ordered
+    point) or, when None, its initial guess; one :class:`Solved` per schedule it started (a prefix of the batch,
+    shorter when the deadline came first)."""
 
-    def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]: ...
+    def __call__(self, batch: np.ndarray, deadline: float, start: np.ndarray | None = None) -> list[Solved]: ...
 
 
 @dataclasses.dataclass
@@ -148,12 +151,13 @@ class FixedContactSolves:
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
-    def __call__(self, batch: np.ndarray, deadline: float) -> list[Solved]:
+    def __call__(self, batch: np.ndarray, deadline: float, start: np.ndarray | None = None) -> list[Solved]:
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
                                                           stall_window=self.options.search_stall_window)
         footholds = [program.footholds.with_nearest_regions(self.problem, schedule) for schedule in batch]
-        run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip,
+        x0 = None if start is None else np.repeat(np.asarray(start, float)[None], len(batch), axis=0)
+        run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
                                         phase="search")
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
@@ -164,7 +168,8 @@ class FixedContactSolves:
                    "status": OptimStatus(int(result.status[i])).name.lower(),
                    "iterations": int(result.iterations[i]), "objective": float(result.cost[i]),
                    "verified": check.ok, "max_violation": check.max_violation, "failed_groups": check.failed_groups}
-            out.append(Solved(row, result.variables[i], check, self._prices(fixed, result, i, batch[index])))
+            out.append(Solved(row, result.variables[i], check, self._prices(fixed, result, i, batch[index]),
+                              np.asarray(result.solution.value[i])))
         self.verify_time_s += time.perf_counter() - started
         phases.record("verification", time.perf_counter() - started, f"{len(out)} schedules' plans")
         return out
@@ -200,17 +205,17 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     search around the best certified schedule (see the module docstring); ``solve`` (default
     :class:`FixedContactSolves`) solves each batch."""
     solve = FixedContactSolves(problem, options, tol) if solve is None else solve
-    rows, schedules, plans, checks, prices = [], [], [], [], []
+    rows, schedules, plans, checks, prices, points = [], [], [], [], [], []
     solved: dict[bytes, int] = {}
     best = closest = None
     cut = False
 
-    def run(batch: np.ndarray, move: str, round_: int) -> None:
+    def run(batch: np.ndarray, move: str, round_: int, start: np.ndarray | None = None) -> None:
         nonlocal best, closest, cut
         if time.time() > deadline:
             cut = True
             return
-        results = solve(batch, deadline)
+        results = solve(batch, deadline, start)
         cut = cut or len(results) < len(batch)
         for schedule, result in zip(batch, results):
             index = len(rows)
@@ -220,6 +225,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             plans.append(result.plan)
             checks.append(result.check)
             prices.append(result.prices)
+            points.append(result.x)
             if result.check.ok and (best is None or result.row["objective"] < rows[best]["objective"]):
                 best = index
             if not result.check.ok and (closest is None or result.check.max_violation
@@ -245,7 +251,8 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             two_flip_rounds += bool(batch)
         if not batch:
             break
-        run(np.array(batch[:options.search_width]), move, round_)
+        start = points[centre] if options.search_warm_start else None
+        run(np.array(batch[:options.search_width]), move, round_, start)
         round_ += 1
     optimal = best is not None and all(
         canonical(s) in solved and not (checks[solved[canonical(s)]].ok
