@@ -113,9 +113,9 @@ class Landscape:
         self.batches: list[list[str]] = []
         self.starts: list = []
 
-    def __call__(self, batch, deadline, start=None):
+    def __call__(self, batch, deadline, starts=None):
         self.batches.append([program.sequence_label(s) for s in batch])
-        self.starts.append(start)
+        self.starts.append(starts)
         out = []
         for s in batch:
             ok = bool(s[0].any() and s[-1].any())
@@ -168,11 +168,33 @@ def test_with_warm_starts_every_move_starts_from_its_centres_plan_and_the_search
     found_cold = ss.search(problem, relaxed, np.zeros_like(relaxed), base, tol=1e-5, solve=cold)
     found = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_warm_start=True), tol=1e-5,
                       solve=warm)
-    assert all(start is None for start in cold.starts)  # the default: every NLP from its initial guess
+    assert all(starts is None for starts in cold.starts)  # the default: every NLP from its initial guess
     assert warm.starts[0] is None  # the relaxation's candidates have no centre
     labels = [row["schedule"] for row in found.rows]
-    for batch, start in zip(warm.batches[1:], warm.starts[1:]):
-        centre = program.sequence_label(np.reshape(start, (4, 2)))  # the stand-in solution is the centre's bits
+    for batch, starts in zip(warm.batches[1:], warm.starts[1:]):
+        assert len(starts) == len(batch) and len({tuple(s) for s in starts}) == 1  # one centre per batch
+        centre = program.sequence_label(np.reshape(starts[0], (4, 2)))  # the stand-in solution: the centre's bits
         assert centre in labels[:labels.index(batch[0])]  # solved before the batch, as its centre
-        assert all(np.abs(program.parse_sequence(s) - np.reshape(start, (4, 2))).sum() in (1, 2) for s in batch)
+        assert all(np.abs(program.parse_sequence(s) - np.reshape(starts[0], (4, 2))).sum() in (1, 2) for s in batch)
     assert found.rows[found.best]["schedule"] == found_cold.rows[found_cold.best]["schedule"] == "D.DD"
+
+
+def test_warm_started_cyclic_shifts_keep_their_initial_guess():
+    problem = make_problem(task="periodic", phases=4)
+    options = replace(make_config(task="periodic", phases=4).solver.relaxed, search_width=16, search_flips=1,
+                      search_warm_start=True)
+    landscape = Landscape("H.F.")
+    relaxed = program.parse_sequence("H.F.")[None] * 0.9
+    ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=landscape)
+    cold = 0
+    for batch, starts in zip(landscape.batches[1:], landscape.starts[1:]):
+        warm = [np.reshape(start, (4, 2)) for start in starts if start is not None]  # the stand-in's bits
+        centre = warm[0] if warm else None
+        for label, start in zip(batch, starts):
+            if centre is None:  # a batch of shifts only
+                assert start is None
+                continue
+            far = np.abs(program.parse_sequence(label) - centre).sum() > 2  # a cyclic shift, not a flip
+            assert (start is None) == far
+            cold += far
+    assert cold > 0  # shifts were tried, from their initial guesses

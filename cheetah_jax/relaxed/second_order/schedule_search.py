@@ -24,7 +24,8 @@ of ``search_width``:
 
 A batch that certifies a cheaper plan (or, with nothing certified, a less violated one) moves the centre, and
 the search starts again at step 1 around it. Every NLP starts from its schedule's initial guess, or with
-``search_warm_start`` a move starts from its centre's plan (the solver pushes it inside the move's bounds). A neighbour of the centre is never passed over for a more distant
+``search_warm_start`` a flip of the centre starts from the centre's plan (the solver pushes it inside the flip's
+bounds; a cyclic shift, the whole gait moved, keeps its initial guess). A neighbour of the centre is never passed over for a more distant
 schedule, so the search stops only at the deadline (checked between solves) or at a schedule whose every
 one-flip neighbour is solved and none certified cheaper: a local optimum over single flips (``one_flip_optimal``
 says which), and over two flips where their batches covered every neighbour.
@@ -132,11 +133,11 @@ class Solved:
 
 
 class BatchSolver(Protocol):
-    """Solves a batch of schedules (W, *contact_shape) until a deadline, each from ``start`` (a stage-ordered
-    point) or, when None, its initial guess; one :class:`Solved` per schedule it started (a prefix of the batch,
-    shorter when the deadline came first)."""
+    """Solves a batch of schedules (W, *contact_shape) until a deadline, schedule ``i`` from ``starts[i]`` (a
+    stage-ordered point) or, when that or ``starts`` is None, its initial guess; one :class:`Solved` per schedule
+    it started (a prefix of the batch, shorter when the deadline came first)."""
 
-    def __call__(self, batch: np.ndarray, deadline: float, start: np.ndarray | None = None) -> list[Solved]: ...
+    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]: ...
 
 
 @dataclasses.dataclass
@@ -151,12 +152,14 @@ class FixedContactSolves:
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
-    def __call__(self, batch: np.ndarray, deadline: float, start: np.ndarray | None = None) -> list[Solved]:
+    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
                                                           stall_window=self.options.search_stall_window)
         footholds = [program.footholds.with_nearest_regions(self.problem, schedule) for schedule in batch]
-        x0 = None if start is None else np.repeat(np.asarray(start, float)[None], len(batch), axis=0)
+        x0 = None if starts is None else np.stack([
+            fixed.to_x(program.initial_guess(self.problem, schedule)) if start is None else np.asarray(start, float)
+            for schedule, start in zip(footholds, starts)])
         run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
                                         phase="search")
         self.compile_time_s += run.compile_time_s
@@ -210,12 +213,12 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     best = closest = None
     cut = False
 
-    def run(batch: np.ndarray, move: str, round_: int, start: np.ndarray | None = None) -> None:
+    def run(batch: np.ndarray, move: str, round_: int, starts: list | None = None) -> None:
         nonlocal best, closest, cut
         if time.time() > deadline:
             cut = True
             return
-        results = solve(batch, deadline, start)
+        results = solve(batch, deadline, starts)
         cut = cut or len(results) < len(batch)
         for schedule, result in zip(batch, results):
             index = len(rows)
@@ -251,8 +254,9 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             two_flip_rounds += bool(batch)
         if not batch:
             break
-        start = points[centre] if options.search_warm_start else None
-        run(np.array(batch[:options.search_width]), move, round_, start)
+        batch = np.array(batch[:options.search_width])
+        starts = [points[centre] if np.abs(s - schedule).sum() <= 2 else None for s in batch]  # flips, not shifts
+        run(batch, move, round_, starts if options.search_warm_start else None)
         round_ += 1
     optimal = best is not None and all(
         canonical(s) in solved and not (checks[solved[canonical(s)]].ok
