@@ -12,7 +12,7 @@ from cheetah_jax import program  # noqa: E402
 from cheetah_jax.config import load_plan_config  # noqa: E402
 from cheetah_jax.optim.solution import OptimStatus  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
-from cheetah_jax.relaxed import fixed_contact as fc  # noqa: E402
+from cheetah_jax.relaxed.second_order import fixed_contact as fc  # noqa: E402
 
 from conftest import CONFIGS, make_config  # noqa: E402
 
@@ -53,6 +53,19 @@ def test_tiny_grid_agrees_with_ipopt_and_certifies(tiny):
     assert not ipopt[2].success  # infeasible: a clear status, never certified
     assert status[2] is OptimStatus.INFEASIBLE
     assert not checks[2].ok
+
+
+def test_one_compiled_solver_serves_every_iteration_limit_and_keeps_each(tiny):
+    _, problem, fcp = tiny
+    short = fc.FIXED_CONTACT_OPTIONS._replace(max_iter=3)
+    compiled, _ = fc.compiled_batch_solver(fcp, 1, fc.FIXED_CONTACT_OPTIONS)
+    again, seconds = fc.compiled_batch_solver(fcp, 1, short)
+    assert again is compiled and seconds == 0.0  # the limit is an argument, not part of the program
+    schedule = [program.parse_sequence("DD")]
+    cut = fc.solve_schedules(fcp, problem, schedule, compiled, short)
+    full = fc.solve_schedules(fcp, problem, schedule, compiled, fc.FIXED_CONTACT_OPTIONS)
+    assert int(cut.iterations[0]) == 3 and OptimStatus(int(cut.status[0])) is OptimStatus.MAX_ITERATIONS
+    assert int(full.iterations[0]) > 3 and OptimStatus(int(full.status[0])) is OptimStatus.CONVERGED
 
 
 def test_round_trip_of_the_stage_order(tiny):
@@ -127,7 +140,7 @@ def test_plan_records_and_prints_where_its_seconds_went(tmp_path, capsys):
 
 
 def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
-    from cheetah_jax.relaxed import fixed_contact as fc
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
     from cheetah_jax.solvers.run import run_solver
 
     real = fc.solve_schedules

@@ -14,7 +14,9 @@ jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax.config import ConfigError, load_plan_config  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
-from cheetah_jax.relaxed import planner, search, sensitivity  # noqa: E402
+from cheetah_jax.relaxed.first_order import planner
+from cheetah_jax.relaxed import search
+from cheetah_jax.relaxed.second_order import sensitivity  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers.status import PlanStatus  # noqa: E402
@@ -90,7 +92,7 @@ def test_newton_pipeline_finds_the_enumerations_best_plan(tiny, planned):
 def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certified_cheaper(tiny, planned):
     """A narrow search (the rounding and one flip first) still ends at a local optimum over single flips."""
     from cheetah_jax import program
-    from cheetah_jax.relaxed import schedule_search as ss
+    from cheetah_jax.relaxed.second_order import schedule_search as ss
 
     cfg, problem = tiny
     options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1)
@@ -102,6 +104,17 @@ def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certifie
     assert set(neighbours) <= set(rows)
     assert not [n for n in neighbours if rows[n]["verified"] and rows[n]["objective"] < best.objective]
     assert report["one_flip_optimal"]
+
+
+def test_warm_started_moves_certify_the_same_best_plan(tiny, planned):
+    """Moves started from their centre's plan (search_warm_start) reach the cold search's best plan on tiny."""
+    cfg, problem = tiny
+    cold, _ = planned("newton")
+    options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1, search_warm_start=True)
+    best, report = search.plan(problem, options, seed=0)
+    assert best is not None and best.verification.ok and report["one_flip_optimal"]
+    assert any(row["move"] == "one-flip" for row in report["schedules"])  # warm-started moves ran
+    assert best.objective <= cold.objective * (1 + 1e-4)
 
 
 def test_scholtes_continuation_certifies(tiny):
@@ -199,3 +212,32 @@ def test_bad_relaxed_option_is_a_config_error():
         load_plan_config(CONFIG, ["solver.relaxed.inner='bfgs'"])
     with pytest.raises(ConfigError, match="solver.relaxed.tau_end"):
         load_plan_config(CONFIG, ["solver.relaxed.tau_end=1.0", "solver.relaxed.tau_start=0.1"])
+
+
+def test_a_newton_solve_runs_in_a_child_until_its_programs_are_saved_then_in_this_process(tiny, monkeypatch,
+                                                                                        tmp_path):
+    from cheetah_jax import compilation
+    from cheetah_jax.solvers import relaxed as relaxed_solver
+    from cheetah_jax.solvers.output import SolverOutput, StartUse
+
+    cfg, problem = tiny
+    monkeypatch.setattr(compilation, "programs_dir", lambda: tmp_path)
+    where = []
+
+    def solve_here(*args):
+        where.append("here")
+        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, start=StartUse(False), details={"cut": False})
+
+    def in_child(target, args, *rest, **kwargs):
+        where.append("child")
+        return target(*args)  # as the child would, in this process: no spawn in a unit test
+
+    monkeypatch.setattr(relaxed_solver, "_solve_here", solve_here)
+    monkeypatch.setattr(relaxed_solver, "solve_before", in_child)
+    monkeypatch.setattr(relaxed_solver, "enable_compilation_cache", lambda: None)
+    for _ in range(2):
+        relaxed_solver.solve(problem, cfg.solver, None, 1e-5)
+    assert where == ["child", "here", "here"]  # the child's full solve saved its programs: the next one stays here
+    other = dataclasses.replace(cfg.solver, relaxed=dataclasses.replace(cfg.solver.relaxed, starts=3))
+    relaxed_solver.solve(problem, other, None, 1e-5)  # other options, other programs: a child again
+    assert where[3:] == ["child", "here"]

@@ -10,8 +10,8 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 from cheetah_jax import program  # noqa: E402
-from cheetah_jax.relaxed import schedule_search as ss  # noqa: E402
-from cheetah_jax.relaxed import staged  # noqa: E402
+from cheetah_jax.relaxed.second_order import schedule_search as ss  # noqa: E402
+from cheetah_jax.relaxed.second_order import staged  # noqa: E402
 
 from conftest import make_config, make_problem, replace  # noqa: E402
 
@@ -46,6 +46,27 @@ def test_programs_are_built_once_per_structure_and_read_the_task_numbers_they_ar
     for speed in rows:
         np.testing.assert_allclose(rows[speed], expected[speed], atol=1e-12)
     assert not np.allclose(rows[0.5], rows[1.0])  # the speed reaches the periodic rows
+
+
+def test_one_program_serves_every_slope_angle_and_reads_the_angle_it_is_given():
+    gentle, steep = make_problem(terrain="slope", angle_deg=4.0), make_problem(terrain="slope", angle_deg=-8.0)
+    assert gentle.structure == steep.structure
+    assert staged.fixed_program(gentle) is staged.fixed_program(steep)
+    sp = staged.fixed_program(gentle)
+    schedule = np.ones(gentle.contact_shape)
+    guess = program.initial_guess(gentle, schedule)
+    x, rows = sp.to_x(guess), {}
+    for p in (gentle, steep):
+        params = staged.FixedParams(staged.numeric(p), schedule)
+        gap = guess.foot_pos[..., 1] - p.terrain.height(guess.foot_pos[..., 0], np)  # every foot down
+        expected = np.concatenate([program.equality_residuals(p, guess, np), (gap / p.big_m_height).ravel()])
+        rows[p.terrain.angle] = np.asarray(sp.nlp.equalities(x, params))
+        np.testing.assert_allclose(rows[p.terrain.angle], expected, atol=1e-12)
+        inequalities = np.asarray(sp.nlp.inequalities(x, params))
+        live = inequalities != -1.0  # a standing foot's terrain rows are inert (their equality is above)
+        np.testing.assert_allclose(inequalities[live], program.inequality_residuals(p, guess, np)[live], atol=1e-12)
+    assert not np.allclose(*rows.values())  # the angle reaches the rows
+    assert make_problem(terrain="slope", angle_deg=4.0).structure != make_problem().structure
 
 
 def test_scholtes_rows_vanish_on_binary_plans_and_cut_fractional_contacts():
@@ -90,9 +111,11 @@ class Landscape:
     def __init__(self, target: str):
         self.target = program.parse_sequence(target)
         self.batches: list[list[str]] = []
+        self.starts: list = []
 
-    def __call__(self, batch, deadline):
+    def __call__(self, batch, deadline, starts=None):
         self.batches.append([program.sequence_label(s) for s in batch])
+        self.starts.append(starts)
         out = []
         for s in batch:
             ok = bool(s[0].any() and s[-1].any())
@@ -101,7 +124,8 @@ class Landscape:
                    "objective": cost, "verified": ok, "max_violation": 0.0 if ok else 1.0,
                    "failed_groups": [] if ok else ["contact"]}
             check = SimpleNamespace(ok=ok, max_violation=row["max_violation"])
-            out.append(ss.Solved(row, None, check, lambda s=s: np.where(s == self.target, -1.0, 1.0)))
+            out.append(ss.Solved(row, None, check, lambda s=s: np.where(s == self.target, -1.0, 1.0),
+                                 x=np.ravel(s).copy()))  # a stand-in "solution": the schedule's bits
         return out
 
 
@@ -134,3 +158,43 @@ def test_the_search_stops_at_the_deadline_and_says_the_best_is_not_shown_locally
     found = ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=Landscape("D.DD"),
                       deadline=0.0)
     assert found.cut and found.rows == [] and found.best is None and not found.one_flip_optimal
+
+
+def test_with_warm_starts_every_move_starts_from_its_centres_plan_and_the_search_ends_where_it_did():
+    problem = make_problem(phases=4)
+    base = replace(make_config(phases=4).solver.relaxed, search_width=3, search_flips=2, search_rounds=2)
+    relaxed = program.parse_sequence("HFH.")[None] * 0.9
+    cold, warm = Landscape("D.DD"), Landscape("D.DD")
+    found_cold = ss.search(problem, relaxed, np.zeros_like(relaxed), base, tol=1e-5, solve=cold)
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_warm_start=True), tol=1e-5,
+                      solve=warm)
+    assert all(starts is None for starts in cold.starts)  # the default: every NLP from its initial guess
+    assert warm.starts[0] is None  # the relaxation's candidates have no centre
+    labels = [row["schedule"] for row in found.rows]
+    for batch, starts in zip(warm.batches[1:], warm.starts[1:]):
+        assert len(starts) == len(batch) and len({tuple(s) for s in starts}) == 1  # one centre per batch
+        centre = program.sequence_label(np.reshape(starts[0], (4, 2)))  # the stand-in solution: the centre's bits
+        assert centre in labels[:labels.index(batch[0])]  # solved before the batch, as its centre
+        assert all(np.abs(program.parse_sequence(s) - np.reshape(starts[0], (4, 2))).sum() in (1, 2) for s in batch)
+    assert found.rows[found.best]["schedule"] == found_cold.rows[found_cold.best]["schedule"] == "D.DD"
+
+
+def test_warm_started_cyclic_shifts_keep_their_initial_guess():
+    problem = make_problem(task="periodic", phases=4)
+    options = replace(make_config(task="periodic", phases=4).solver.relaxed, search_width=16, search_flips=1,
+                      search_warm_start=True)
+    landscape = Landscape("H.F.")
+    relaxed = program.parse_sequence("H.F.")[None] * 0.9
+    ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=landscape)
+    cold = 0
+    for batch, starts in zip(landscape.batches[1:], landscape.starts[1:]):
+        warm = [np.reshape(start, (4, 2)) for start in starts if start is not None]  # the stand-in's bits
+        centre = warm[0] if warm else None
+        for label, start in zip(batch, starts):
+            if centre is None:  # a batch of shifts only
+                assert start is None
+                continue
+            far = np.abs(program.parse_sequence(label) - centre).sum() > 2  # a cyclic shift, not a flip
+            assert (start is None) == far
+            cold += far
+    assert cold > 0  # shifts were tried, from their initial guesses

@@ -1,6 +1,6 @@
 """The planning program in stage order for the interior point, its contacts fixed or relaxed.
 
-The banded Newton steps of :mod:`cheetah_jax.optim.interior_point` need the variables ordered by knot:
+The banded Newton steps of :mod:`cheetah_jax.optim.second_order.interior_point` need the variables ordered by knot:
 
     x = [w_0, w_1, ..., w_N, globals],   w_k = (body_k (6), foot_pos_k (4), foot_vel_k (4), force_k (4)[, c_k (2)]
                                                 [, s_k (2 R)]),
@@ -21,13 +21,13 @@ periodic rows tie knot N to knot 0, which would reach across every stage), so it
 
 **Standing feet on a slope.** With the contacts fixed, a standing foot's rows ``gap / M_h <= 0`` and ``-gap <= 0``
 pin it to the terrain: a pair of inequalities with no interior, where an interior point's multipliers diverge.
-On flat ground :func:`~cheetah_jax.relaxed.fixed_contact.schedule_bounds` turns them into a bound on the foot's
+On flat ground :func:`~cheetah_jax.relaxed.second_order.fixed_contact.schedule_bounds` turns them into a bound on the foot's
 height; on a slope the terrain height depends on ``P_x``, so the fixed-contact program states them as one
 equality row ``c gap / M_h = 0`` instead, the pair replaced by inert rows. The feasible set is unchanged.
 
 **The task's numbers are traced.** The residuals read the numbers from the :class:`~cheetah_jax.program.Problem`
 in ``params``, so one compiled solver serves every task of one structure (``Problem.structure``: grid,
-contact resolution, scheme, task kind, terrain), and a batch may mix tasks. Programs are built once per
+contact resolution, scheme, task kind, terrain kind; a slope's angle is a number), and a batch may mix tasks. Programs are built once per
 structure in a process (:func:`fixed_program`, :func:`relaxed_program` cache them).
 """
 
@@ -43,8 +43,8 @@ import numpy as np
 
 from cheetah_jax import phases, program
 from cheetah_jax.compilation import compile_once
-from cheetah_jax.optim import interior_point
-from cheetah_jax.optim.interior_point import StagedNlp
+from cheetah_jax.optim.second_order import interior_point
+from cheetah_jax.optim.second_order.interior_point import StagedNlp
 from cheetah_jax.program import JAX, Layout, Problem
 
 KNOT_FIELDS = ("body", "foot_pos", "foot_vel", "force")
@@ -155,7 +155,14 @@ def _stance_rows(problem: Problem, v: program.Variables) -> np.ndarray:
     return np.stack([contact + feet * contact_shape[2], terrain + feet * terrain_shape[2]], axis=1)
 
 
+#: The slope (rad) a sloped program's derivative patterns are probed at: a zero angle would hide the terms that
+#: the height's dependence on the foot's x puts in the rows (the angle is traced, so the program serves every one).
+PROBE_ANGLE = 0.1
+
+
 def _build(problem: Problem, kind: str) -> StagedProgram:
+    if problem.terrain.sloped:
+        problem = dataclasses.replace(problem, terrain=dataclasses.replace(problem.terrain, angle_rad=PROBE_ANGLE))
     layout = Layout(problem)
     relaxed = kind != "fixed"
     order, stage_size, n_globals = _stage_order(problem, layout, relaxed)
@@ -187,7 +194,7 @@ def _build(problem: Problem, kind: str) -> StagedProgram:
         x_example = np.asarray(layout.flatten(guess._replace(contact=np.full(problem.contact_shape, 0.5)), np),
                                float)[order]
     else:
-        sloped = problem.terrain.angle != 0.0
+        sloped = problem.terrain.sloped
         on_terrain = _stance_rows(problem, guess)
 
         def variables(x, params: FixedParams):
