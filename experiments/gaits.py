@@ -1,7 +1,8 @@
 """Gaits across speeds: one periodic plan per speed, from a slow trot up to the fastest the model allows.
 
 For every speed ``v`` in ``[gaits] speeds`` the plan config ``[base]`` with ``task.kind = "periodic"`` and
-``task.speed = v`` is solved (by default by the relaxed planner) through :func:`cheetah_jax.cells.solve_plan_cell`,
+``task.speed = v`` (and the overrides of the ``[[gaits.band]]`` with the highest ``from_speed <= v``: faster gaits
+need a shorter period and their own phases or knots) is solved (by default by the relaxed planner) through :func:`cheetah_jax.cells.solve_plan_cell`,
 which certifies the plan with the verifier and draws it (``plans/v<speed>.png``, ``.gif``). The single rigid body's
 own limit is ``robot.max_body_speed`` (the bound on the body's speed, and so on the average speed); speeds above it
 are refused by the config, so the fastest certified row of the table is the fastest gait the planner found within
@@ -40,12 +41,27 @@ class ExperimentSection(experiments.ExperimentSection):  # workers: speeds plann
 
 
 @dataclasses.dataclass(frozen=True)
+class SpeedBand:
+    from_speed: float = 0.0  # m/s: the band holds for the speeds from here to the next band's from_speed
+    set: tuple[str, ...] = ()  # plan overrides for those speeds (task.duration = the period, grid.phases, ...)
+
+
+@dataclasses.dataclass(frozen=True)
 class GaitsSection:
     speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # m/s, one periodic plan each
+    band: tuple[SpeedBand, ...] = ()  # per speed band, overrides over [base]
 
     def validate(self) -> None:
         if not self.speeds or any(v <= 0 for v in self.speeds) or len(set(self.speeds)) != len(self.speeds):
             raise ConfigError("gaits.speeds must be distinct speeds > 0 (m/s)")
+        starts = [b.from_speed for b in self.band]
+        if starts != sorted(set(starts)):
+            raise ConfigError(f"gaits.band: from_speed {starts} must increase from band to band")
+
+    def overrides(self, speed: float) -> tuple[str, ...]:
+        """The overrides of the band ``speed`` falls in (none below the first band)."""
+        bands = [b for b in self.band if b.from_speed <= speed]
+        return bands[-1].set if bands else ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,7 +95,8 @@ def speed_key(speed: float) -> str:
 def build_cells(cfg: GaitsConfig) -> list[Cell]:
     cells = []
     for speed in cfg.gaits.speeds:
-        overrides = ["task.kind='periodic'", f"task.speed={speed!r}", *(cfg.quick.set if cfg.quick_run else ())]
+        overrides = ["task.kind='periodic'", f"task.speed={speed!r}", *cfg.gaits.overrides(speed),
+                     *(cfg.quick.set if cfg.quick_run else ())]
         try:
             plan_cfg = resolve_plan_config(plan_config_from_dict(apply_overrides(cfg.base, overrides)))
         except ConfigError as exc:
@@ -94,14 +111,16 @@ def gait_rows(cfg: GaitsConfig, results: dict[str, dict], run_dir: Path) -> list
     from cheetah_jax.plan import load_plan
 
     rows = []
-    for speed in cfg.gaits.speeds:
+    for speed in sorted(cfg.gaits.speeds):  # the table by speed, whatever order the cells ran in
         r = results[speed_key(speed)]
         plan = load_plan(run_dir / r["plan"])
         schedule = r.get("contact_schedule") or {}
         certified = bool(r["verified"])
         durations = np.asarray(plan.variables.durations, float) if certified else None
+        grid = plan.config["grid"]
         rows.append({
             "speed": speed, "status": r["status"], "certified": certified,
+            "grid": f"{grid['phases']} x {grid['knots_per_phase']}", "period_target_s": plan.config["task"]["duration"],
             "front": schedule.get("front"), "hind": schedule.get("hind"),
             "phase_durations": None if durations is None else [round(float(d), 4) for d in durations],
             "period_s": None if durations is None else round(float(durations.sum()), 4),
@@ -121,7 +140,8 @@ def _stance_share(plan) -> float:
 
 def table_csv(rows: list[dict]) -> str:
     out = io.StringIO()
-    fields = ["speed", "status", "certified", "front", "hind", "phase_durations", "period_s", "cost",
+    fields = ["speed", "status", "certified", "grid", "period_target_s", "front", "hind", "phase_durations", "period_s",
+              "cost",
               "stance_share", "solve_time_s", "compile_time_s", "plan"]
     writer = csv.DictWriter(out, fields)
     writer.writeheader()
@@ -162,11 +182,12 @@ def readme(cfg: GaitsConfig, rows: list[dict]) -> str:
     lines = [f"# Gaits across speeds{' (quick)' if cfg.quick_run else ''}", "",
              "One periodic plan per speed (`task.speed`), certified by the verifier against the exact "
              "binary-contact program. Schedules per phase, `1` = stance.", "",
-             "| speed (m/s) | status | certified | front | hind | phase durations (s) | cost | stance share | "
-             "time (s) |", "|---|---|---|---|---|---|---|---|---|"]
+             "| speed (m/s) | period (s) | grid | status | certified | front | hind | phase durations (s) | cost | "
+             "stance share | time (s) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         durations = " ".join(f"{d:.3f}" for d in r["phase_durations"] or []) or "-"
-        lines.append(f"| {r['speed']:g} | {r['status']} | {r['certified']} | {r['front'] or '-'} | "
+        lines.append(f"| {r['speed']:g} | {r['period_target_s']:g} | {r['grid']} | {r['status']} | {r['certified']} | "
+                     f"{r['front'] or '-'} | "
                      f"{r['hind'] or '-'} | {durations} | {'-' if r['cost'] is None else format(r['cost'], '.4g')} | "
                      f"{'-' if r['stance_share'] is None else r['stance_share']} | {r['solve_time_s']:.3g} |")
     fastest = max((r["speed"] for r in rows if r["certified"]), default=None)

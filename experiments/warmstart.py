@@ -3,7 +3,8 @@
 Conditions (:data:`CONDITIONS`, ``warmstart.condition`` of each training config, see :mod:`cheetah_jax.rl.train`):
 ``scratch``; ``clone`` (behaviour-cloning initialisation only, the first study's "warm"); ``dapg`` (PPO: the clone
 plus a decaying cloning term); ``rlpd`` (SAC: the clone plus critic pre-training and a demonstration share of
-every batch). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
+every batch); ``warmup`` (SAC: the clone, then critic-only updates on the clone's own data before joint ones, so
+untrained critics cannot pull the actor off). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
 against the plain clone and against scratch. Runs saved before the conditions (condition "warm") read as ``clone``.
 
     cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
@@ -51,7 +52,7 @@ from cheetah_jax.runner import Cell, cell_path, run_cells
 
 REPORT_FILE = "README.md"
 FINAL_EVAL_FILE = "final_eval.json"  # a run's final evaluation, written when it finishes
-CONDITIONS = ("scratch", "clone", "dapg", "rlpd")
+CONDITIONS = ("scratch", "clone", "dapg", "rlpd", "warmup")
 LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 HOLD = 2  # a threshold is reached when this many consecutive evaluations hold it

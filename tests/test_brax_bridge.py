@@ -157,6 +157,28 @@ def test_demo_files_hold_concatenated_episodes(tmp_path, episode, reference):
     np.testing.assert_array_equal(loaded["next_qpos"][STEPS - 1], out.qpos[-1])
 
 
+@pytest.mark.slow  # compiles the MPC labeller (tiny sizes)
+def test_the_mpc_labeller_labels_the_states_the_learner_drives_to(recorder, reference):
+    """DAgger's expert: the learner's actions drive the env (an open-loop replay of them gives the recorded states),
+    the labels are the MPC's own actions at those states, and with beta = 1 the labels are what is executed."""
+    import jax.numpy as jnp
+
+    options = mpc.MPCOptions(horizon=2, samples=3, replan=1)
+    label = mpc.make_mpc_labeller(recorder.env, options, 5, MODEL.torso_height,
+                                  lambda gain, obs: jnp.tanh(gain * obs[3:9]))
+    tgt, gains = tracking.targets(reference), demos.ControllerOptions().gains()
+    state0 = jax.tree.map(lambda a: a[0], recorder.initial_states(reference))
+    out = jax.tree.map(np.asarray, label(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 0.0))
+    np.testing.assert_allclose(out.actions, np.tanh(2.0 * out.obs[:, 3:9]), atol=1e-6)
+    replay = tracking.make_open_loop(recorder.env)(jnp.asarray(out.actions), state0)
+    np.testing.assert_allclose(np.asarray(replay.obs), out.obs, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(replay.rewards), out.rewards, atol=1e-5)
+    assert np.all(np.abs(out.labels) <= 1.0) and np.abs(out.labels - out.actions).max() > 0.1
+    assert np.all((out.phase >= 1) & (out.phase <= len(tgt.qpos) - options.horizon))
+    expert = jax.tree.map(np.asarray, label(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 1.0))
+    np.testing.assert_allclose(expert.actions, expert.labels)
+
+
 def test_demos_config_errors_name_the_key(tmp_path):
     bad = tmp_path / "demos.toml"
     bad.write_text('[demos]\nstart = "sideways"\n[[plan]]\nname = "a"\nfile = "p.json"\n')

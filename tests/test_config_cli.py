@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cheetah_jax.cli import main as cli_main
@@ -108,3 +109,59 @@ def test_the_robot_numbers_come_from_the_chosen_environments_model():
     assert v5.model == "halfcheetah_v5"
     for name in ("mass", "pitch_inertia", "hip_front", "leg_reach_hind", "box_size"):  # same bodies, same numbers
         assert getattr(v5, name) == pytest.approx(getattr(stock, name)), name
+
+
+def _legs_and_gears():
+    """The leg chains of `kinematics` (an FK of their own) with the MJCF's gears in action order."""
+    import mujoco
+
+    from cheetah_jax.brax_bridge import kinematics as kin
+    from cheetah_jax.robot import brax_half_cheetah_xml
+
+    model = kin.load_model()
+    gear = mujoco.MjModel.from_xml_path(str(brax_half_cheetah_xml())).actuator_gear[:, 0]
+    return model, {"hind": (model.leg("back"), gear[:3], model.damping[:3]),
+                   "front": (model.leg("front"), gear[3:], model.damping[3:])}
+
+
+def test_the_kinematic_box_lies_in_each_foot_sweep_and_the_sweep_holds_every_reachable_foot_position():
+    from cheetah_jax.brax_bridge import kinematics as kin
+
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    model, legs = _legs_and_gears()
+    rng = np.random.default_rng(0)
+    half = np.asarray(robot.box_size) / 2
+    for foot, (leg, _, _) in legs.items():
+        corners = np.stack(np.meshgrid(*[(lo, hi) for lo, hi in zip(leg.lower, leg.upper)]), -1).reshape(-1, 3)
+        q = np.concatenate([rng.uniform(leg.lower, leg.upper, (4000, 3)), corners])  # extremes lie near corners
+        contact = kin.foot_tip(leg, q) - np.array([0.0, model.foot_radius]) - np.asarray(robot.com_offset)
+        sweep = np.asarray(getattr(robot, f"sweep_{foot}"))
+        assert np.all(contact >= sweep[:2] - 1e-6) and np.all(contact <= sweep[2:] + 1e-6), foot
+        assert np.all(contact.min(axis=0) < sweep[:2] + 0.02) and np.all(contact.max(axis=0) > sweep[2:] - 0.02)
+        center = np.asarray(getattr(robot, f"foot_center_{foot}"))
+        assert np.all(center - half >= sweep[:2] - 1e-9) and np.all(center + half <= sweep[2:] + 1e-9), foot
+    gaps = [np.minimum(np.asarray(getattr(robot, f"foot_center_{f}")) - half - np.asarray(getattr(robot, f"sweep_{f}"))[:2],
+                       np.asarray(getattr(robot, f"sweep_{f}"))[2:] - np.asarray(getattr(robot, f"foot_center_{f}")) - half)
+            for f in legs]
+    assert np.min(gaps, axis=0) == pytest.approx([0.0, 0.0], abs=1e-9)  # the largest box: it touches a sweep per axis
+    assert robot.box_size[0] > 0.8 and robot.box_size[1] > 0.3  # the old default, 0.45 x 0.2 leg reaches, was 0.28 x 0.12
+
+
+def test_force_and_speed_bounds_follow_from_the_gears_through_the_leg_jacobian():
+    from cheetah_jax.brax_bridge import kinematics as kin
+
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    _, legs = _legs_and_gears()
+    capacity, sweep = [], []
+    for leg, gear, damping in legs.values():
+        jac = kin.tip_jacobian(leg, np.zeros(3))  # the contact point sits a fixed radius below the tip
+        capacity.append(np.min(gear / np.abs(jac[1])))
+        sweep.append(np.abs(jac[0]) @ (gear / damping))
+        binding = np.argmin(gear / np.abs(jac[1]))  # at the bound that joint's torque is its actuator's limit
+        assert abs(jac[1, binding]) * capacity[-1] == pytest.approx(gear[binding])
+    assert robot.max_force_body_weights * robot.mass * robot.gravity == pytest.approx(max(capacity), rel=1e-4)
+    assert robot.max_body_speed == pytest.approx(max(sweep), rel=1e-4)
+    assert robot.max_foot_speed == pytest.approx(2 * max(sweep), rel=1e-4)
+    assert 2.0 < robot.max_force_body_weights < 4.0 and 8.0 < robot.max_body_speed < 30.0
+    user = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", ["robot.max_body_speed=4.0"])).robot
+    assert user.max_body_speed == 4.0  # a value set in the config is kept

@@ -99,6 +99,7 @@ class DemosConfig:
     plans: tuple[PlanSource, ...]
     mpc: mpc.MPCOptions = mpc.MPCOptions()
     plan_mpc: tuple[mpc.MPCOptions, ...] = ()  # per plan: [mpc] with the plan's own [plan.mpc] keys over it
+    dagger: object = None  # [dagger]: cheetah_jax.rl.dagger.DaggerOptions (`cheetah-jax demos CONFIG --dagger`)
 
     def mpc_for(self, index: int) -> mpc.MPCOptions:
         return self.plan_mpc[index] if self.plan_mpc else self.mpc
@@ -107,10 +108,10 @@ class DemosConfig:
 def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
     """Read a demos config; `overrides` like "demos.episodes=2" as for plan configs."""
     raw = apply_overrides(load_toml(path), overrides)
-    unknown = set(raw) - {"demos", "controller", "tuning", "mpc", "plan"}
+    unknown = set(raw) - {"demos", "controller", "tuning", "mpc", "plan", "dagger"}
     if unknown:
         raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; "
-                          "use [demos], [controller], [tuning], [mpc], [[plan]]")
+                          "use [demos], [controller], [tuning], [mpc], [[plan]], [dagger]")
     raw_plans = [dict(p) for p in raw.get("plan", [])]
     own_mpc = [p.pop("mpc", {}) for p in raw_plans]
     plans = tuple(load_section(PlanSource, p, f"plan[{i}]") for i, p in enumerate(raw_plans))
@@ -122,7 +123,16 @@ def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
             raise ConfigError(f"plan[{i}].mpc must be a table of [mpc] keys, got {type(extra).__name__}")
     plan_mpc = tuple(load_section(mpc.MPCOptions, {**base_mpc, **extra}, f"plan[{i}].mpc")
                      for i, extra in enumerate(own_mpc))
+    dagger = None
+    if "dagger" in raw:
+        from cheetah_jax.rl.dagger import DaggerOptions
+
+        dagger = load_section(DaggerOptions, raw["dagger"], "dagger")
+        if dagger.demo not in [p.name for p in plans]:
+            raise ConfigError(f"dagger.demo = '{dagger.demo}' is no [[plan]] of {path}: choose one of "
+                              f"{[p.name for p in plans]}")
     return DemosConfig(
+        dagger=dagger,
         demos=load_section(DemoRunOptions, raw.get("demos", {}), "demos"),
         controller=load_section(ControllerOptions, raw.get("controller", {}), "controller"),
         tuning=load_section(tuning.TuningOptions, raw.get("tuning", {}), "tuning"),
@@ -337,8 +347,25 @@ def quality_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
+    """The metadata of ``source``'s demonstration if a run of this very config recorded it already (an interrupted
+    run then resumes at the next plan), else None."""
+    import json
+
+    path = Path(cfg.demos.output) / source.name / "demo.json"
+    if not path.is_file():
+        return None
+    meta = json.loads(path.read_text())
+    recording = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "dagger"}  # [dagger] records nothing here
+    same = json.loads(json.dumps(recording)) == {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
+    if same:
+        print(f"{source.name}: recorded already by this config ({path}), kept", flush=True)
+    return meta if same else None
+
+
 def run(cfg: DemosConfig, config_path: str) -> list[dict]:
-    """Every demo of the config plus the baselines; writes the quality table."""
+    """Every demo of the config plus the baselines (a demo this config recorded already is kept); writes the
+    quality table."""
     from cheetah_jax.io import atomic_write_text, provenance, write_json
 
     started = provenance()
@@ -354,7 +381,7 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
     rows = []
     for i, source in enumerate(cfg.plans):
         recorder = recorder_for(cfg.mpc_for(i))
-        meta = make_demo(recorder, source, cfg, started)
+        meta = finished_demo(cfg, source) or make_demo(recorder, source, cfg, started)
         print(f"{source.name}: return {meta['return']:.1f} (min {meta['return_min']:.1f}), speed "
               f"{meta['mean_speed']:.2f} m/s (plan {meta['plan']['speed']:.2f}), falls {meta['falls']}", flush=True)
         rows.append({"name": source.name, "plan_speed": meta["plan"]["speed"],

@@ -34,6 +34,10 @@ those of the real transitions; the recorded transitions are plain `env.step` cal
 `lax.scan` over replanning rounds; `make_mpc_tracker(...)(gains, targets, state0, key)` returns a
 `tracking.Rollout` like the PD tracker's, so the demos code records either. Targets must extend H steps
 past the recorded steps (`horizon_pad`).
+
+The same update labels a learner's states for DAgger (`make_mpc_labeller`): the learner drives, and at every state
+it visits the MPC re-plans and its first action is the label; the reference window starts at the phase nearest
+to the state (`nearest_phase`) rather than at the clock's step.
 """
 
 from __future__ import annotations
@@ -113,12 +117,12 @@ def _window(tgt: Targets, start, length: int) -> Targets:
     return jax.tree.map(lambda a: jax.lax.dynamic_slice_in_dim(a, start, length), tgt)
 
 
-def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
-    """jit(rollout(gains, targets, state0, key) -> Rollout of `steps` steps) (module docstring).
-    `targets` needs at least steps + options.horizon_pad rows."""
+def make_planner(env, options: MPCOptions, torso_height: float):
+    """The two pieces every MPC use shares: ``act(gains, state, target_k, u_k)``, the feedback law plus a residual,
+    and ``update(gains, state, window, plan, key) -> (plan, costs)``, one MPPI update of the residual sequence
+    from ``state`` over the reference ``window`` (module docstring, steps 1-3)."""
     gear = jnp.asarray(env.sys.actuator.gear, float)
-    H, M, m = options.horizon, options.samples, options.replan
-    rounds = -(-steps // m)
+    H, M = options.horizon, options.samples
 
     def act(gains, state, tgt_k, u):
         ps = state.pipeline_state
@@ -155,6 +159,16 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
         weights = jax.nn.softmax(jnp.where(finite, -(costs - best) / (options.temperature * spread), -jnp.inf))
         return jnp.einsum("i,ihj->hj", weights, cands), costs
 
+    return act, update
+
+
+def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
+    """jit(rollout(gains, targets, state0, key) -> Rollout of `steps` steps) (module docstring).
+    `targets` needs at least steps + options.horizon_pad rows."""
+    act, update = make_planner(env, options, torso_height)
+    H, m = options.horizon, options.replan
+    rounds = -(-steps // m)
+
     def rollout(gains: Gains, tgt: Targets, state0, key) -> Rollout:
         def one_round(carry: _Carry, r):
             k = r * m
@@ -188,3 +202,60 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
         return Rollout(obs, actions, rewards, next_obs, dones, qpos, qvel)
 
     return jax.jit(rollout)
+
+
+class Labels(NamedTuple):
+    """A learner's episode labelled by the MPC: the states it visited and what the expert would have done there."""
+
+    obs: jax.Array  # (T, 17) observation of each visited state
+    labels: jax.Array  # (T, 6) the MPC's action at that state (the expert label)
+    actions: jax.Array  # (T, 6) the action executed there (the learner's, or with probability beta the label)
+    rewards: jax.Array  # (T,) reward of the executed step
+    next_obs: jax.Array  # (T, 17)
+    phase: jax.Array  # (T,) the reference step the MPC's window started at
+
+
+def nearest_phase(tgt: Targets, q, qd, candidates: int, dt: float):
+    """The reference step k whose target follows the state (q, qd) most closely: with j = argmin over the first
+    ``candidates`` targets of |q[1:] - q*_j[1:]|^2 + dt^2 |qd - qd*_j|^2 (all but the forward position: a periodic
+    reference repeats), the state is taken to be target j's, so the window of what follows starts at k = j + 1."""
+    pose = jnp.sum(jnp.square(tgt.qpos[:candidates, 1:] - q[1:]), axis=-1)
+    rates = jnp.sum(jnp.square(tgt.qvel[:candidates] - qd), axis=-1)
+    return jnp.argmin(pose + dt**2 * rates) + 1
+
+
+def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner):
+    """jit(label(gains, targets, state0, key, params, beta) -> Labels of `steps` steps): DAgger's expert.
+
+    From ``state0`` the learner ``learner(params, obs) -> action`` drives the env; at every visited state the MPC
+    re-plans (``update``, ``options.iterations`` times) over the reference window that starts at the state's
+    :func:`nearest_phase` (the learner keeps no clock, so the expert reads the phase off the state) and its first
+    action is the label. With probability ``beta`` a step executes the label instead (DAgger's mixture). The
+    residual plan is shifted by one step after each, as in the tracker. ``targets`` needs at least
+    ``options.horizon + 2`` rows; the phase is searched among all but the last ``horizon + 1``."""
+    act, update = make_planner(env, options, torso_height)
+    H = options.horizon
+    dt = float(env.dt)
+
+    def label(gains: Gains, tgt: Targets, state0, key, params, beta) -> Labels:
+        candidates = tgt.qpos.shape[0] - H - 1
+
+        def step(carry, _):
+            state, plan, key = carry
+            ps = state.pipeline_state
+            k = nearest_phase(tgt, ps.q, ps.qd, candidates, dt)
+            window = _window(tgt, k, H)
+            for _ in range(options.iterations):
+                key, sub = jax.random.split(key)
+                plan, _ = update(gains, state, window, plan, sub)
+            key, coin = jax.random.split(key)
+            expert = act(gains, state, jax.tree.map(lambda a: a[0], window), plan[0])
+            executed = jnp.where(jax.random.bernoulli(coin, beta), expert, learner(params, state.obs))
+            nxt = env.step(state, executed)
+            shifted = jnp.concatenate([plan[1:], jnp.zeros((1, 6), plan.dtype)])
+            return (nxt, shifted, key), Labels(state.obs, expert, executed, nxt.reward, nxt.obs, k)
+
+        plan0 = jnp.zeros((H, 6), jnp.asarray(state0.obs).dtype)
+        return jax.lax.scan(step, (state0, plan0, key), None, length=steps)[1]
+
+    return jax.jit(label)

@@ -1,4 +1,6 @@
-"""``cheetah-jax demos CONFIG [--set section.key=value ...]``: plans -> Brax demonstrations."""
+"""``cheetah-jax demos CONFIG [--set section.key=value ...] [--dagger]``: plans -> Brax demonstrations; with
+``--dagger``, the config's ``[dagger]`` instead: a clone of one recorded demonstration, refined by DAgger with the
+MPC tracker labelling the clone's own states (:mod:`cheetah_jax.rl.dagger`; resumes an interrupted run)."""
 
 from __future__ import annotations
 
@@ -10,12 +12,23 @@ from cheetah_jax.cli.arguments import add_overrides
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", help="demos config (TOML), e.g. configs/demos.toml")
     add_overrides(parser, "demos.episodes=2")
+    parser.add_argument("--dagger", action="store_true",
+                        help="run the config's [dagger] (the demonstration must be recorded) instead of recording")
 
 
 def main(args: argparse.Namespace) -> int:
     from cheetah_jax.brax_bridge import demos
 
     cfg = demos.load_demos_config(args.config, args.overrides)
+    if args.dagger:
+        from cheetah_jax.config import ConfigError
+        from cheetah_jax.rl import dagger
+
+        if cfg.dagger is None:
+            raise ConfigError(f"{args.config} has no [dagger] section: add one (see configs/demos_v5.toml)")
+        rounds = dagger.run(cfg, args.config)
+        print(f"DAgger: {len(rounds)} rounds, best clone return {max(r.mean_return for r in rounds):.1f}")
+        return 0
     rows = demos.run(cfg, args.config)
     print(demos.quality_table(rows))
     return 0

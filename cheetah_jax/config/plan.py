@@ -54,12 +54,13 @@ class RobotConfig:
     leg_reach_hind: float | None = None
     foot_center_front: tuple[float, float] | None = None  # centre of the kinematic box, body frame (m)
     foot_center_hind: tuple[float, float] | None = None
-    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m)
+    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m): the largest inside both sweeps
+    sweep_front: tuple[float, float, float, float] | None = None  # contact point's bounds over the joint ranges,
+    sweep_hind: tuple[float, float, float, float] | None = None  # (x_lo, y_lo, x_hi, y_hi), body frame (m)
     stance_depth: float = 0.85  # box centre below the hip, as a fraction of the leg reach
-    box_fraction: tuple[float, float] = (0.45, 0.2)  # box (width, height) as fractions of the leg reach
-    max_force_body_weights: float = 2.0  # bound on each component of a foot's force, in body weights
-    max_foot_speed: float = 5.0  # m/s, bound on each foot velocity component (the seed's value)
-    max_body_speed: float = 4.0  # m/s, bound on |vx| and |vy| of the body
+    max_force_body_weights: float | None = None  # bound on each component of a foot's force: the actuators' limit
+    max_foot_speed: float | None = None  # m/s, bound on each foot velocity component: body plus leg sweep speed
+    max_body_speed: float | None = None  # m/s, bound on |vx| and |vy|: the leg's sweep at the joints' no-load speed
     max_pitch: float = 0.8  # rad, bound on |theta - terrain angle|
     max_pitch_rate: float = 8.0  # rad/s
 
@@ -72,9 +73,9 @@ class RobotConfig:
             raise ConfigError(f"robot.box_size = {list(self.box_size)} must have both sides > 0")
         if not 0 < self.stance_depth < 1:
             raise ConfigError(f"robot.stance_depth = {self.stance_depth} must lie in (0, 1) (a fraction of the leg reach)")
-        if min(self.box_fraction) <= 0:
-            raise ConfigError(f"robot.box_fraction = {list(self.box_fraction)} must have both fractions > 0")
-        for name in ("max_force_body_weights", "max_foot_speed", "max_body_speed", "max_pitch", "max_pitch_rate"):
+        for name in ("max_force_body_weights", "max_foot_speed", "max_body_speed"):
+            require_positive(getattr(self, name), f"robot.{name}", allow_none=True)
+        for name in ("max_pitch", "max_pitch_rate"):
             require_positive(getattr(self, name), f"robot.{name}")
         for name, (most, unit) in ROBOT_LIMITS.items():
             value = getattr(self, name)
@@ -246,7 +247,7 @@ class PlanConfig:
                     f"solver.enumerate.max_sequences = {self.solver.enumerate.max_sequences}: lower grid.phases or "
                     "raise the limit")
         speed = {"stand": 0.0, "translate": task.distance / task.duration, "periodic": abs(task.speed)}[task.kind]
-        if speed > self.robot.max_body_speed:
+        if self.robot.max_body_speed is not None and speed > self.robot.max_body_speed:  # derived: checked resolved
             raise ConfigError(
                 f"task asks for an average speed of {speed:g} m/s, beyond robot.max_body_speed = "
                 f"{self.robot.max_body_speed:g} m/s: shorten task.distance/task.speed or lengthen task.duration")

@@ -34,6 +34,12 @@ would move too slowly to propagate returns over ``1 / (1 - gamma)`` steps in a f
 never overwritten by online data, and every sampled batch of ``n`` holds exactly ``round(demo_ratio * n)``
 demonstration transitions (first) and ``n - round(demo_ratio * n)`` online ones, each part uniform over its
 buffer. Both buffers use NumPy's global generator, as SB3's own does, and travel in ``checkpoint.pkl``.
+
+SAC, critic warm-up (condition ``warmup``). Critics that have never seen the clone's own data pull its actor off
+the demonstration in the first updates (the study's early dip). So for the first ``steps`` env steps the cloned
+actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
+Adam step sizes to 0 while ``num_timesteps <= actor_frozen_until`` (Adam moves a parameter by ``lr x m / (sqrt(v) +
+eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow.
 """
 
 from __future__ import annotations
@@ -74,6 +80,15 @@ class RLPDConfig:
         if not 0 <= self.demo_ratio < 1 or self.critic_steps < 0 or not 0 < self.critic_tau <= 1:
             raise ConfigError(f"warmstart.rlpd = {self} is impossible: it needs 0 <= demo_ratio < 1, "
                               "critic_steps >= 0, 0 < critic_tau <= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class WarmupConfig:
+    steps: int = 10_000  # env steps of critic-only updates (actor and entropy weight frozen) after the clone
+
+    def validate(self) -> None:
+        if self.steps < 0:
+            raise ConfigError(f"warmstart.warmup.steps = {self.steps} is impossible: it must be >= 0")
 
 
 # ------------------------------------------------------------------------------------------------ PPO
@@ -195,3 +210,16 @@ def pretrain_critic(model: SAC, cfg: RLPDConfig) -> dict:
         polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
     model.policy.set_training_mode(False)
     return {"steps": cfg.critic_steps, "before": before, "after": demo_critic_fit(model, demos)}
+
+
+class CriticWarmupSAC(SAC):
+    """SAC whose actor and entropy weight stay frozen until ``actor_frozen_until`` env steps (module docstring)."""
+
+    actor_frozen_until: int = 0
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        if self.num_timesteps <= self.actor_frozen_until:  # the updates of the first `steps` env steps
+            for optimizer in (self.actor.optimizer, self.ent_coef_optimizer):
+                for group in (optimizer.param_groups if optimizer is not None else []):
+                    group["lr"] = 0.0

@@ -6,7 +6,9 @@ The condition (``warmstart.condition``) is one of
                replay buffer), the first study's "warm";
   ``dapg``     (PPO) the clone, then PPO with a decaying behaviour-cloning term (``cheetah_jax.rl.demo_rl.DAPG``);
   ``rlpd``     (SAC) the clone, critic pre-training on the demonstrations, then a fixed demonstration share of
-               every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``).
+               every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``);
+  ``warmup``   (SAC) the clone as ``clone``, then ``warmstart.warmup.steps`` env steps in which only the critics
+               learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``).
 Every warm condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
 (networks, entropy settings, update ratio, normalisation) is the same config for all conditions.
 
@@ -61,8 +63,9 @@ from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
 log = logging.getLogger(__name__)
 
 #: The conditions and the algorithms each applies to.
-CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",)}
-Condition = Literal["scratch", "clone", "dapg", "rlpd"]
+CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",),
+              "warmup": ("sac",)}
+Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup"]
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
 CHECKPOINT_FILE = "checkpoint.pkl"
 
@@ -136,11 +139,12 @@ class SACConfig:
 
 @dataclasses.dataclass(frozen=True)
 class WarmStartConfig:
-    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd (SAC): see the module docstring
+    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd, warmup (SAC): see the module docstring
     demos: tuple[str, ...] = ("results/demos/*/demo.npz",)  # glob patterns of demonstration files
     bc: bc.BCConfig = bc.BCConfig()  # cloning settings (every condition but scratch)
     dapg: demo_rl.DAPGConfig = demo_rl.DAPGConfig()  # the decaying cloning term (condition dapg)
     rlpd: demo_rl.RLPDConfig = demo_rl.RLPDConfig()  # critic pre-training and demo share (condition rlpd)
+    warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only steps after the clone (condition warmup)
 
     @property
     def enabled(self) -> bool:
@@ -204,7 +208,7 @@ def demo_env(path: str | Path) -> str | None:
 def algorithm(cfg: TrainConfig) -> type[PPO] | type[SAC]:
     if cfg.run.algo == "ppo":
         return demo_rl.DAPG if cfg.condition == "dapg" else PPO
-    return SAC
+    return demo_rl.CriticWarmupSAC if cfg.condition == "warmup" else SAC
 
 
 def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PPO | SAC:
@@ -222,7 +226,10 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
     if cfg.condition == "rlpd":
         hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
                      replay_buffer_kwargs=dict(demo_ratio=cfg.warmstart.rlpd.demo_ratio))
-    return SAC("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+    model = algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+    if cfg.condition == "warmup":
+        model.actor_frozen_until = cfg.warmstart.warmup.steps
+    return model
 
 
 def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str]) -> dict:
@@ -242,7 +249,7 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
         "held_out_action_mse_after": bc.action_error(model, env, held_out),
         "history": history,
     }
-    if cfg.condition == "clone" and cfg.run.algo == "sac":
+    if cfg.condition in ("clone", "warmup") and cfg.run.algo == "sac":
         info["replay_prefill"] = bc.add_transitions(model.replay_buffer, demos)
     elif cfg.condition == "dapg":
         model.demo_term = demo_rl.DemoTerm.create(demos, cfg.warmstart.dapg, cfg.run.seed)

@@ -1,0 +1,142 @@
+"""DAgger (cheetah_jax/rl/dagger.py): the loop aggregates the learner's own states with the expert's labels, stops at
+its goal or its round limit, resumes; the JAX port of the SB3 policy acts as SB3 does; bad input is named."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from cheetah_jax.config import ConfigError
+from cheetah_jax.rl.bc import Demos
+from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder, jax_policy, policy_action
+
+
+def _expert(s):
+    return -0.5 * s  # the synthetic expert's label at state s
+
+
+def _episode(gain: float, start: float, steps: int) -> np.ndarray:
+    """States of s' = s + a under the linear policy a = gain s."""
+    return start * (1.0 + gain) ** np.arange(steps)
+
+
+def _demos(states: np.ndarray, actions: np.ndarray) -> Demos:
+    ends = np.zeros(len(states), bool)
+    ends[-1] = True
+    column = states[:, None].astype(np.float32)
+    return Demos(column, actions[:, None].astype(np.float32), np.zeros(len(states), np.float32), column, ends)
+
+
+def _fit(data: Demos) -> float:
+    """Least-squares gain a = k s of the data's labels; the learner starts biased toward a worse gain."""
+    s, a = data.obs[:, 0], data.actions[:, 0]
+    return float((s @ a) / (s @ s)) + 0.3 / len(s)
+
+
+def test_the_dagger_loop_aggregates_learner_states_with_expert_labels_and_resumes():
+    demo_states = _episode(-0.5, 1.0, 5)
+    data = _demos(demo_states, _expert(demo_states))
+    visited = []
+
+    def label(gain, iteration):
+        states = _episode(gain, 2.0 + iteration, 4)  # the learner drives
+        visited.append(states)
+        return _demos(states, _expert(states)), 10 * len(states)
+
+    def evaluate(gain):
+        return [-abs(gain + 0.5) * 100, -abs(gain + 0.5) * 100], 7
+
+    options = DaggerOptions(demo="d", iterations=3)
+    saved = []
+    rounds = dagger_loop(data, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label,
+                         save=lambda d, r, p: saved.append((d, list(r))))
+    assert len(rounds) == 4 and [r.labels for r in rounds] == [4, 4, 4, 0]  # the round limit, then a last clone
+    final = saved[-1][0]
+    assert len(final.rewards) == 5 + 3 * 4 == rounds[-1].data_steps
+    learner_states = final.obs[5:, 0]
+    np.testing.assert_allclose(learner_states, np.concatenate(visited), rtol=1e-6)  # the learner's own states ...
+    np.testing.assert_allclose(final.actions[5:, 0], _expert(learner_states), rtol=1e-6)  # ... with expert labels
+    assert final.ends.sum() == 1 + 3  # every labelled episode its own segment
+    assert [r.label_sim_steps for r in rounds] == [40, 40, 40, 0] and all(r.eval_sim_steps == 7 for r in rounds)
+    # the gains the rounds fitted approach the expert's as data accumulate
+    gains = [_fit(saved[i][0]) for i in range(4)]
+    assert abs(gains[-1] + 0.5) < abs(_fit(data) + 0.5)
+
+    # resumed after its second round, the loop continues from the saved data and rounds, to the same end
+    data_2, rounds_2 = saved[1]
+    visited.clear()
+    resumed = dagger_loop(data_2, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label,
+                          rounds=[Round(**{k: getattr(r, k) for k in ("iteration", "data_steps", "returns", "labels")})
+                                  for r in rounds_2])
+    assert [r.iteration for r in resumed] == [0, 1, 2, 3] and resumed[-1].data_steps == rounds[-1].data_steps
+
+    # a goal met stops at once, with no labels spent
+    early = dagger_loop(data, options, goal=-1e9, fit=_fit, evaluate=evaluate, label=label)
+    assert len(early) == 1 and early[0].labels == 0
+
+
+class _Box(gym.Env):
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (17,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (6,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros(17, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(17, np.float32), 0.0, False, False, {}
+
+
+def test_the_jax_port_of_the_policy_acts_as_sb3_predicts():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    stats = VecNormalize(DummyVecEnv([_Box]), clip_obs=3.0)
+    rng = np.random.default_rng(0)
+    stats.obs_rms.mean, stats.obs_rms.var = rng.normal(size=17), rng.uniform(0.5, 2.0, 17)
+    model = PPO("MlpPolicy", stats, policy_kwargs=dict(net_arch=dict(pi=[32, 16], vf=[8])), seed=0, device="cpu")
+    with __import__("torch").no_grad():
+        model.policy.action_net.weight.normal_(0.0, 2.0)  # large actions, so the clip to [-1, 1] is exercised
+    obs = rng.normal(scale=3.0, size=(64, 17)).astype(np.float32)
+    expected, _ = model.predict(stats.normalize_obs(obs), deterministic=True)
+    got = np.asarray(policy_action(jax_policy(model, stats), obs))
+    assert np.mean(np.abs(got) == 1.0) > 0.1
+    np.testing.assert_allclose(got, np.clip(expected, -1, 1), atol=1e-5)
+
+
+def test_bad_dagger_input_is_named(tmp_path):
+    with pytest.raises(ConfigError, match="dagger.demo = 'gait': no .*demo.npz"):
+        demo_folder(str(tmp_path), "gait", "halfcheetah_v5")
+    (tmp_path / "gait").mkdir()
+    (tmp_path / "gait" / "demo.npz").write_bytes(b"")
+    (tmp_path / "gait" / "demo.json").write_text(json.dumps({"env": {"name": "halfcheetah"}, "tracker": {"kind": "mpc"}}))
+    with pytest.raises(ConfigError, match="recorded in 'halfcheetah', but demos.env = 'halfcheetah_v5'"):
+        demo_folder(str(tmp_path), "gait", "halfcheetah_v5")
+    (tmp_path / "gait" / "demo.json").write_text(json.dumps({"env": {"name": "halfcheetah_v5"}, "tracker": {"kind": "pd"}}))
+    with pytest.raises(ConfigError, match="'pd' tracker"):
+        demo_folder(str(tmp_path), "gait", "halfcheetah_v5")
+    with pytest.raises(ConfigError, match="dagger.beta"):
+        DaggerOptions(demo="gait", beta=2.0).validate()
+
+
+def test_critic_warmup_sac_keeps_the_actor_and_entropy_weight_until_its_step_then_learns_jointly():
+    """Condition ``warmup`` (cheetah_jax/rl/demo_rl.py): only the critics move while the actor is frozen."""
+    import torch as th
+
+    from cheetah_jax.rl.demo_rl import CriticWarmupSAC
+
+    model = CriticWarmupSAC("MlpPolicy", "Pendulum-v1", learning_starts=0, batch_size=32, seed=0, device="cpu",
+                            policy_kwargs=dict(net_arch=[16]))
+    model.actor_frozen_until = 60
+
+    def flat(module):
+        return th.cat([p.detach().flatten().clone() for p in module.parameters()])
+
+    actor, critic, alpha = flat(model.actor), flat(model.critic), model.log_ent_coef.detach().clone()
+    model.learn(60)
+    assert th.equal(flat(model.actor), actor) and th.equal(model.log_ent_coef.detach(), alpha)
+    assert not th.equal(flat(model.critic), critic)
+    model.learn(20, reset_num_timesteps=False)
+    assert not th.equal(flat(model.actor), actor) and not th.equal(model.log_ent_coef.detach(), alpha)
