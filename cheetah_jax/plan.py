@@ -112,11 +112,8 @@ def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
 
     ``solver.scip.objective_bound`` was a boolean until the impulse bound could be reported without being imposed:
     false meant no bound ("off"), true imposed it inside SCIP ("impose"). ``solver.threads`` was read by no solver
-    and is gone, so it is dropped. ``robot.box_fraction`` sized the kinematic box before it was derived from the
-    joint ranges; a stored config holds the resolved ``robot.box_size``, so it is dropped too.
+    and is gone, so it is dropped.
     """
-    if "box_fraction" in config.get("robot", {}):
-        config = {**config, "robot": {key: value for key, value in config["robot"].items() if key != "box_fraction"}}
     if "threads" in config.get("solver", {}):
         config = {**config, "solver": {key: value for key, value in config["solver"].items() if key != "threads"}}
     scip = config.get("solver", {}).get("scip", {})

@@ -3,18 +3,20 @@
 
 The planner models the cheetah as one rigid body (mass m, pitch inertia I about the centre of mass r) with two
 massless point feet. So that plans fit the robot the RL part runs, the numbers come from the model itself,
-compiled with ``mujoco`` at q = 0 (each derivation is one function below, its docstring the math):
+compiled with ``mujoco`` at q = 0:
 
 * m = total mass; I = composite pitch inertia of all bodies about the composite CoM (parallel-axis theorem);
 * r is the composite CoM; ``com_offset`` is its position from the torso origin in the torso frame;
 * hips are the thigh joint anchors; a foot's contact point is the lower tip of its foot capsule, one radius
   below the tip centre; the leg reach is the hip-to-contact distance with the leg straight (q = 0);
-* the kinematic box: each foot's box is centred ``stance_depth`` of the way from hip to straight-leg contact point
-  and is the largest box about that centre inside the foot's sweep, the bounds of its contact point over the
-  joint ranges (:func:`foot_sweep`, :func:`box_within_sweeps`);
-* the force bound: the largest vertical ground force a leg's actuators hold at q = 0 (:func:`leg_force_capacity`);
-* the speed bounds: the body's speed over a still stance foot, and a swing foot's on top of it, with every joint
-  at its no-load speed gear / damping (:func:`leg_sweep_speed`).
+* a foot's stance point lies ``stance_depth`` of the way from hip to straight-leg contact point;
+* the kinematic box and the bounds follow ``robot.limits``. ``"seed"`` (the planning tasks' robot): each foot's
+  box is centred on its stance point and measures ``box_fraction`` x the shorter leg's reach (every corner within
+  the reach of the hip); the force, foot speed and body speed bounds are the seed's (``SEED_BOUNDS``).
+  ``"mjcf"`` (the Brax-facing robot of the gaits and demonstrations): the largest box inside each foot's reachable
+  set over the joint ranges that holds its stance point, the actuators' force bound
+  (:mod:`cheetah_jax.leg_limits`), a body speed bound of ``MJCF_BODY_SPEED`` and a foot speed bound of twice it
+  (a swing foot moves with the body and sweeps back over the stride relative to it).
 
 Positions are planar (x forward, y up); body-frame values are relative to r.
 """
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from cheetah_jax.config import ConfigError, PlanConfig, RobotConfig
+from cheetah_jax.config.plan import SEED_BOUNDS
 from cheetah_jax.io import silence_fd
 
 _FEET = {"front": ("fthigh", "ffoot"), "hind": ("bthigh", "bfoot")}
@@ -65,98 +68,6 @@ class MjcfGeometry:
     com_offset: tuple[float, float]
     hip: dict[str, tuple[float, float]]  # torso frame, from the torso origin
     contact_point: dict[str, tuple[float, float]]  # torso frame, from the torso origin, q = 0
-    sweep: dict[str, tuple[tuple[float, float], tuple[float, float]]]  # (lower, upper) corner, as contact_point
-    force_capacity: dict[str, float]  # N, largest vertical ground force the leg holds at q = 0
-    sweep_speed: dict[str, float]  # m/s, fastest the foot moves forward relative to the torso at q = 0
-
-
-class _Leg:
-    """One leg of the compiled model: its joints, gears and damping, and its contact point as a function of q."""
-
-    def __init__(self, model, foot: str):
-        import mujoco
-
-        self.model, self.data = model, mujoco.MjData(model)
-        thigh, foot_geom = _FEET[foot]
-        self.joints = [model.joint(thigh).id + i for i in range(3)]  # thigh, shin, foot: consecutive in the MJCF
-        actuators = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
-        self.gear = np.array([model.actuator_gear[actuators[j], 0] for j in self.joints])
-        self.damping = np.array([model.dof_damping[model.jnt_dofadr[j]] for j in self.joints])
-        self.range = np.array([model.jnt_range[j] for j in self.joints])
-        self.geom = model.geom(foot_geom).id
-        self.torso = model.body("torso").id
-        self.set(np.zeros(3))
-        self.lower_end = int(np.argmin([self._ends()[i][2] for i in range(2)]))  # the end below at q = 0
-
-    def _ends(self):
-        radius, half_length = self.model.geom_size[self.geom][:2]
-        axis = self.data.geom_xmat[self.geom].reshape(3, 3)[:, 2]
-        return [self.data.geom_xpos[self.geom] + s * half_length * axis for s in (1.0, -1.0)]
-
-    def set(self, q) -> None:
-        import mujoco
-
-        self.data.qpos[:] = 0.0
-        for j, value in zip(self.joints, q):
-            self.data.qpos[self.model.jnt_qposadr[j]] = value
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def contact(self, q) -> np.ndarray:
-        """Contact point (x, y), torso frame from the torso origin: the lower capsule end one radius lower."""
-        self.set(q)
-        point = self._ends()[self.lower_end] - np.array([0.0, 0.0, self.model.geom_size[self.geom][0]])
-        return (point - self.data.xpos[self.torso])[[0, 2]]
-
-    def jacobian(self, q, step: float = 1e-6) -> np.ndarray:
-        """d contact / d (thigh, shin, foot angle), (2, 3), by central differences of :meth:`contact`."""
-        q = np.asarray(q, float)
-        return np.stack([(self.contact(q + step * e) - self.contact(q - step * e)) / (2 * step)
-                         for e in np.eye(3)], axis=1)
-
-
-def foot_sweep(leg: _Leg, grid: int = 15) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of the foot's contact point p(q) over the joint ranges: for each axis i and side,
-    ``min / max { p_i(q) : lower_j <= q_j <= upper_j }``, searched on a ``grid``^3 lattice of the range box and
-    refined by a bounded local optimisation (L-BFGS-B) from the lattice's best point, so interior extremes
-    between lattice points are found too. Returns (lower corner, upper corner)."""
-    from scipy.optimize import minimize
-
-    axes = [np.linspace(lo, hi, grid) for lo, hi in leg.range]
-    lattice = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
-    points = np.array([leg.contact(q) for q in lattice])
-    corners = np.zeros((2, 2))
-    for side, sign in ((0, 1.0), (1, -1.0)):
-        for axis in (0, 1):
-            start = lattice[np.argmin(sign * points[:, axis])]
-            best = minimize(lambda q: sign * leg.contact(q)[axis], start, method="L-BFGS-B", bounds=leg.range)
-            corners[side, axis] = min(sign * points[:, axis].min(), best.fun) * sign
-    return corners[0], corners[1]
-
-
-def leg_force_capacity(leg: _Leg) -> float:
-    """Largest vertical ground force F (N) the leg holds at q = 0: a force F e_y at the contact point needs the
-    joint torques tau = J^T F e_y = F J_y (J the contact point's Jacobian), and each actuator gives at most
-    |tau_j| <= gear_j at full action, so F_max = min_j gear_j / |J_yj| (passive springs exert nothing at q = 0)."""
-    lever = np.abs(leg.jacobian(np.zeros(3))[1])
-    return float(np.min(leg.gear / np.maximum(lever, 1e-12)))
-
-
-def leg_sweep_speed(leg: _Leg) -> float:
-    """Fastest forward speed (m/s) of the contact point relative to the torso at q = 0: joint j turns at most at
-    its no-load speed omega_j = gear_j / damping_j (there the joint damping consumes the whole actuator torque),
-    so |v_x| <= sum_j |J_xj| omega_j. A stance foot is still, so this also bounds the body's speed over it."""
-    if np.any(leg.damping <= 0):
-        raise ConfigError("the MJCF's leg joints have no damping, so no joint speed limit follows from it: "
-                          "set robot.max_body_speed and robot.max_foot_speed")
-    return float(np.abs(leg.jacobian(np.zeros(3))[0]) @ (leg.gear / leg.damping))
-
-
-def box_within_sweeps(centers: dict[str, np.ndarray], sweeps: dict[str, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """Largest (width, height) of a box centred on each foot's ``centers[foot]`` that lies inside every foot's
-    sweep [lower, upper] (one size for both feet, as the program has): per axis,
-    ``2 min_foot min(c - lower, upper - c)``."""
-    half = [np.minimum(centers[f] - sweeps[f][0], sweeps[f][1] - centers[f]) for f in centers]
-    return 2.0 * np.min(half, axis=0)
 
 
 @functools.lru_cache(maxsize=4)
@@ -179,15 +90,15 @@ def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
         inertia_world = rot @ np.diag(model.body_inertia[b]) @ rot.T
         arm = data.xipos[b] - com
         inertia += inertia_world[1, 1] + model.body_mass[b] * (arm[0] ** 2 + arm[2] ** 2)
-    hips, contacts, sweeps, forces, speeds = {}, {}, {}, {}, {}
-    for foot, (thigh, _) in _FEET.items():
+    hips, contacts = {}, {}
+    for foot, (thigh, foot_geom) in _FEET.items():
         hips[foot] = tuple(float(v) for v in data.xanchor[model.joint(thigh).id][[0, 2]] - origin)
-        leg = _Leg(model, foot)
-        contacts[foot] = tuple(float(v) for v in leg.contact(np.zeros(3)))
-        lower, upper = foot_sweep(leg)
-        sweeps[foot] = (tuple(float(v) for v in lower), tuple(float(v) for v in upper))
-        forces[foot] = leg_force_capacity(leg)
-        speeds[foot] = leg_sweep_speed(leg)
+        gid = model.geom(foot_geom).id
+        radius, half_length = model.geom_size[gid][:2]
+        axis = data.geom_xmat[gid].reshape(3, 3)[:, 2]
+        ends = [data.geom_xpos[gid] + s * half_length * axis for s in (1.0, -1.0)]
+        tip = min(ends, key=lambda p: p[2]) - np.array([0.0, 0.0, radius])
+        contacts[foot] = tuple(float(v) for v in tip[[0, 2]] - origin)
     floor = model.geom("floor").id
     return MjcfGeometry(
         mass=mass,
@@ -197,68 +108,95 @@ def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
         com_offset=tuple(float(v) for v in com[[0, 2]] - origin),
         hip=hips,
         contact_point=contacts,
-        sweep=sweeps,
-        force_capacity=forces,
-        sweep_speed=speeds,
     )
 
 
 def resolve_robot(cfg: RobotConfig) -> RobotConfig:
-    """Return ``cfg`` with every ``None`` replaced by the value derived from the MJCF.
-
-    Bounds the program holds once for both feet take the stronger leg's value (a bound that cut what either leg
-    can do would forbid real motions; the demonstrations feed no planned force forward): the force bound is the
-    larger leg force capacity in body weights, the body speed bound the faster leg sweep speed, and a foot's
-    speed bound the body's plus its leg's sweep (a swing foot moves with the body and relative to it)."""
-    geo = mjcf_geometry(cfg.mjcf or str(model_xml(cfg.model)))
+    """Return ``cfg`` with every ``None`` replaced by the value derived from the MJCF (module docstring)."""
+    xml = cfg.mjcf or str(model_xml(cfg.model))
+    geo = mjcf_geometry(xml)
     com = np.array(cfg.com_offset if cfg.com_offset is not None else geo.com_offset)
-    sweep_speed = max(geo.sweep_speed.values())
     values: dict[str, object] = {
         "mass": geo.mass, "pitch_inertia": geo.pitch_inertia, "gravity": geo.gravity,
-        "friction": geo.friction, "com_offset": tuple(com),
-        "max_force_body_weights": max(geo.force_capacity.values()) / (geo.mass * geo.gravity),
-        "max_body_speed": sweep_speed, "max_foot_speed": 2.0 * sweep_speed,
+        "friction": geo.friction, "com_offset": tuple(com), "max_body_speed": cfg.body_speed_bound,
     }
-    centers, sweeps = {}, {}
+    stance = {}
     for foot in ("front", "hind"):
         hip = np.array(getattr(cfg, f"hip_{foot}") or np.subtract(geo.hip[foot], com))
         straight = np.subtract(geo.contact_point[foot], com)
         reach = getattr(cfg, f"leg_reach_{foot}") or float(np.linalg.norm(straight - hip))
         direction = (straight - hip) / np.linalg.norm(straight - hip)
-        center = getattr(cfg, f"foot_center_{foot}")
-        if center is None:
-            center = hip + cfg.stance_depth * reach * direction
-        centers[foot] = np.asarray(center)
-        sweeps[foot] = tuple(np.subtract(corner, com) for corner in geo.sweep[foot])
-        values |= {f"hip_{foot}": tuple(hip), f"leg_reach_{foot}": reach, f"foot_center_{foot}": tuple(center),
-                   f"sweep_{foot}": tuple(np.concatenate(sweeps[foot]))}
-    values["box_size"] = cfg.box_size or tuple(box_within_sweeps(centers, sweeps))
+        stance[foot] = hip + cfg.stance_depth * reach * direction
+        values |= {f"hip_{foot}": tuple(hip), f"leg_reach_{foot}": reach, f"foot_center_{foot}": tuple(stance[foot])}
+    if cfg.limits == "seed":
+        shorter_reach = min(values["leg_reach_front"], values["leg_reach_hind"])
+        values["box_size"] = tuple(shorter_reach * np.asarray(cfg.box_fraction))
+        values |= {k: v for k, v in SEED_BOUNDS.items() if k != "max_body_speed"}
+    else:
+        box, centers, force = mjcf_limits(xml, tuple(com), tuple(tuple(stance[f]) for f in ("front", "hind")))
+        values |= {"box_size": box, "foot_center_front": centers[0], "foot_center_hind": centers[1],
+                   "max_force_body_weights": force / (geo.mass * geo.gravity),
+                   "max_foot_speed": 2.0 * cfg.body_speed_bound}
     filled = {k: (v if getattr(cfg, k) is None else getattr(cfg, k)) for k, v in values.items()}
     filled = {k: tuple(float(x) for x in v) if isinstance(v, tuple) else float(v) for k, v in filled.items()}
     return dataclasses.replace(cfg, **filled)
 
 
+@functools.lru_cache(maxsize=4)
+def mjcf_limits(xml: str, com_offset: tuple[float, float], stance: tuple[tuple[float, float], ...]):
+    """``robot.limits = "mjcf"``: (box size, (front centre, hind centre), force bound in N), from
+    :mod:`cheetah_jax.leg_limits`; ``stance`` holds the front and hind stance points."""
+    from cheetah_jax import leg_limits
+
+    reaches = reachable_sets(xml, com_offset)
+    box, centers = leg_limits.inscribed_box(reaches, dict(zip(("front", "hind"), map(np.asarray, stance))))
+    force = max(leg_limits.force_capacity(xml, foot) for foot in reaches)
+    return (tuple(box), tuple(tuple(centers[f]) for f in ("front", "hind")), force)
+
+
+@functools.lru_cache(maxsize=4)
+def reachable_sets(xml: str, com_offset: tuple[float, float]) -> dict:
+    """Each foot's :class:`cheetah_jax.leg_limits.ReachableSet` (body frame, from the CoM at ``com_offset``)."""
+    from cheetah_jax import leg_limits
+
+    return {foot: leg_limits.reachable_set(xml, foot, com_offset) for foot in ("front", "hind")}
+
+
 def resolve_plan_config(cfg: PlanConfig) -> PlanConfig:
-    """``cfg`` with every derived robot value filled from the MJCF, re-checked (validity, the task's speed, the box
-within the sweep)."""
+    """``cfg`` with every derived robot value filled from the MJCF, re-checked (validity and reach of the box)."""
     resolved = dataclasses.replace(cfg, robot=resolve_robot(cfg.robot))
-    resolved.validate()
     resolved.robot.validate()
-    check_box_within_sweep(resolved.robot)
+    if resolved.robot.limits == "seed":
+        check_box_reachable(resolved.robot)
+    else:  # the reachable set is the finer test: the bent leg reaches past the straight leg's length
+        check_box_in_reachable_sets(resolved.robot)
     return resolved
 
 
-def check_box_within_sweep(robot: RobotConfig) -> None:
-    """Every point of each foot's kinematic box must lie within the foot's sweep (its contact point's bounds over
-    the joint ranges, ``robot.sweep_<foot>`` = (x_lo, y_lo, x_hi, y_hi), body frame)."""
+def check_box_reachable(robot: RobotConfig) -> None:
+    """Every point of each foot's kinematic box must be within the leg's reach of its hip."""
     half = np.asarray(robot.box_size) / 2
+    corners = np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)]) * half
     for foot in ("front", "hind"):
+        hip = np.asarray(getattr(robot, f"hip_{foot}"))
         center = np.asarray(getattr(robot, f"foot_center_{foot}"))
-        sweep = np.asarray(getattr(robot, f"sweep_{foot}"))
-        lower, upper = sweep[:2], sweep[2:]
-        if np.any(center - half < lower - 1e-9) or np.any(center + half > upper + 1e-9):
+        reach = getattr(robot, f"leg_reach_{foot}")
+        farthest = float(np.max(np.linalg.norm(center + corners - hip, axis=1)))
+        if farthest > reach + 1e-9:
             raise ConfigError(
-                f"robot.box_size = {list(robot.box_size)} cannot hold the {foot} foot: the box about its centre "
-                f"{[round(float(v), 3) for v in center]} reaches beyond the foot's sweep over the joint ranges, x in "
-                f"[{lower[0]:.3f}, {upper[0]:.3f}] and y in [{lower[1]:.3f}, {upper[1]:.3f}] m (body frame); "
-                f"shrink robot.box_size or move the box (robot.stance_depth / robot.foot_center_{foot})")
+                f"robot.box_size = {list(robot.box_size)} cannot hold the {foot} foot: a box corner lies "
+                f"{farthest:.3f} m from the hip, beyond the leg reach {reach:.3f} m; shrink robot.box_size "
+                f"or raise the box (robot.stance_depth / robot.foot_center_{foot})")
+
+
+def check_box_in_reachable_sets(robot: RobotConfig) -> None:
+    """``robot.limits = "mjcf"``: each foot's box must lie inside the foot's reachable set over the joint ranges."""
+    reaches = reachable_sets(robot.mjcf or str(model_xml(robot.model)), tuple(robot.com_offset))
+    half = np.asarray(robot.box_size) / 2
+    for foot, reach in reaches.items():
+        center = np.asarray(getattr(robot, f"foot_center_{foot}"))
+        if not reach.holds_box(center, half):
+            raise ConfigError(
+                f"robot.box_size = {list(robot.box_size)} about robot.foot_center_{foot} = "
+                f"{[round(float(v), 3) for v in center]} leaves the {foot} foot's reachable set over the joint ranges "
+                "(robot.limits = 'mjcf'): shrink robot.box_size or move the box")

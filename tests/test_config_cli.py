@@ -111,57 +111,69 @@ def test_the_robot_numbers_come_from_the_chosen_environments_model():
         assert getattr(v5, name) == pytest.approx(getattr(stock, name)), name
 
 
+MJCF_ROBOT = ["robot.limits='mjcf'", "robot.model='halfcheetah_v5'"]  # the Brax-facing robot (configs/gaits.toml)
+
+
 def _legs_and_gears():
-    """The leg chains of `kinematics` (an FK of their own) with the MJCF's gears in action order."""
+    """The leg chains of `kinematics` (an FK and IK of their own) with the MJCF's gears in action order."""
     import mujoco
 
     from cheetah_jax.brax_bridge import kinematics as kin
-    from cheetah_jax.robot import brax_half_cheetah_xml
+    from cheetah_jax.robot import model_xml
 
-    model = kin.load_model()
-    gear = mujoco.MjModel.from_xml_path(str(brax_half_cheetah_xml())).actuator_gear[:, 0]
-    return model, {"hind": (model.leg("back"), gear[:3], model.damping[:3]),
-                   "front": (model.leg("front"), gear[3:], model.damping[3:])}
+    model = kin.load_model(str(model_xml("halfcheetah_v5")))
+    gear = mujoco.MjModel.from_xml_path(str(model_xml("halfcheetah_v5"))).actuator_gear[:, 0]
+    return model, {"hind": (model.leg("back"), gear[:3]), "front": (model.leg("front"), gear[3:])}
 
 
-def test_the_kinematic_box_lies_in_each_foot_sweep_and_the_sweep_holds_every_reachable_foot_position():
+def test_the_planning_tasks_keep_the_seed_robot_limits():
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    assert robot.limits == "seed"
+    assert (robot.max_force_body_weights, robot.max_foot_speed, robot.max_body_speed) == (2.0, 5.0, 4.0)
+    assert robot.box_size == pytest.approx(min(robot.leg_reach_front, robot.leg_reach_hind) * np.array([0.45, 0.2]))
+
+
+def test_every_point_of_the_mjcf_box_is_reached_by_the_leg_within_its_joint_ranges():
+    """The IK of the tracker (its own solver) places each foot at every point of its box, corners and edges
+    included, with the joints inside their ranges: the box is inscribed in the reachable set, not its bounding box."""
     from cheetah_jax.brax_bridge import kinematics as kin
 
-    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
     model, legs = _legs_and_gears()
-    rng = np.random.default_rng(0)
     half = np.asarray(robot.box_size) / 2
-    for foot, (leg, _, _) in legs.items():
-        corners = np.stack(np.meshgrid(*[(lo, hi) for lo, hi in zip(leg.lower, leg.upper)]), -1).reshape(-1, 3)
-        q = np.concatenate([rng.uniform(leg.lower, leg.upper, (4000, 3)), corners])  # extremes lie near corners
-        contact = kin.foot_tip(leg, q) - np.array([0.0, model.foot_radius]) - np.asarray(robot.com_offset)
-        sweep = np.asarray(getattr(robot, f"sweep_{foot}"))
-        assert np.all(contact >= sweep[:2] - 1e-6) and np.all(contact <= sweep[2:] + 1e-6), foot
-        assert np.all(contact.min(axis=0) < sweep[:2] + 0.02) and np.all(contact.max(axis=0) > sweep[2:] - 0.02)
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9)), -1).reshape(-1, 2) * half
+    for foot, (leg, _) in legs.items():
         center = np.asarray(getattr(robot, f"foot_center_{foot}"))
-        assert np.all(center - half >= sweep[:2] - 1e-9) and np.all(center + half <= sweep[2:] + 1e-9), foot
-    gaps = [np.minimum(np.asarray(getattr(robot, f"foot_center_{f}")) - half - np.asarray(getattr(robot, f"sweep_{f}"))[:2],
-                       np.asarray(getattr(robot, f"sweep_{f}"))[2:] - np.asarray(getattr(robot, f"foot_center_{f}")) - half)
-            for f in legs]
-    assert np.min(gaps, axis=0) == pytest.approx([0.0, 0.0], abs=1e-9)  # the largest box: it touches a sweep per axis
-    assert robot.box_size[0] > 0.8 and robot.box_size[1] > 0.3  # the old default, 0.45 x 0.2 leg reaches, was 0.28 x 0.12
+        tips = center + grid + np.asarray(robot.com_offset) + np.array([0.0, model.foot_radius])
+        ik = kin.inverse_kinematics(leg, tips, n_foot_angles=241)
+        assert ik.reachable.all() and ik.error.max() < 1e-6, foot
+    seed = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    assert np.prod(robot.box_size) > 2.5 * np.prod(seed.box_size)  # and much larger than the seed's box
+    assert robot.box_size[0] > 0.3 and robot.box_size[1] > 0.2
 
 
-def test_force_and_speed_bounds_follow_from_the_gears_through_the_leg_jacobian():
+def test_a_box_beyond_the_reachable_set_is_refused_under_mjcf_limits():
+    with pytest.raises(ConfigError, match="leaves the front foot's reachable set"):  # the reverted branch's box
+        resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_size=[0.876, 0.379]"]))
+
+
+def test_mjcf_force_and_speed_bounds():
+    """Force: the stronger leg's actuators through its Jacobian at q = 0 (at the bound one joint's torque is its
+    gear); speeds: the body bound RL's 6-8 m/s fit under, the foot's twice it."""
     from cheetah_jax.brax_bridge import kinematics as kin
 
-    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
     _, legs = _legs_and_gears()
-    capacity, sweep = [], []
-    for leg, gear, damping in legs.values():
+    capacity = []
+    for leg, gear in legs.values():
         jac = kin.tip_jacobian(leg, np.zeros(3))  # the contact point sits a fixed radius below the tip
         capacity.append(np.min(gear / np.abs(jac[1])))
-        sweep.append(np.abs(jac[0]) @ (gear / damping))
-        binding = np.argmin(gear / np.abs(jac[1]))  # at the bound that joint's torque is its actuator's limit
+        binding = np.argmin(gear / np.abs(jac[1]))
         assert abs(jac[1, binding]) * capacity[-1] == pytest.approx(gear[binding])
-    assert robot.max_force_body_weights * robot.mass * robot.gravity == pytest.approx(max(capacity), rel=1e-4)
-    assert robot.max_body_speed == pytest.approx(max(sweep), rel=1e-4)
-    assert robot.max_foot_speed == pytest.approx(2 * max(sweep), rel=1e-4)
-    assert 2.0 < robot.max_force_body_weights < 4.0 and 8.0 < robot.max_body_speed < 30.0
-    user = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", ["robot.max_body_speed=4.0"])).robot
-    assert user.max_body_speed == 4.0  # a value set in the config is kept
+    assert robot.max_force_body_weights * robot.mass * robot.gravity == pytest.approx(max(capacity), rel=1e-6)
+    assert 2.0 < robot.max_force_body_weights < 4.0
+    assert (robot.max_body_speed, robot.max_foot_speed) == (10.0, 20.0)
+    user = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.max_body_speed=8.0"])).robot
+    assert (user.max_body_speed, user.max_foot_speed) == (8.0, 16.0)  # a value set in the config is kept
+    with pytest.raises(ConfigError, match="beyond robot.max_body_speed = 10"):
+        load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "task.distance=7.0"])

@@ -139,11 +139,13 @@ def test_the_gait_table_is_an_experiment_kind_with_one_periodic_plan_per_speed()
     assert [c.key for c in cells] == [gaits.speed_key(v) for v in full.gaits.speeds]
     assert all(c.payload["config"]["task"]["kind"] == "periodic" for c in cells)
     period = {c.payload["config"]["task"]["speed"]: c.payload["config"]["task"]["duration"] for c in cells}
-    assert (period[4.0], period[4.5], period[6.0], period[16.0]) == (0.6, 0.4, 0.3, 0.3)  # each speed its band's
+    assert (period[4.0], period[4.5], period[6.0], period[10.0]) == (0.6, 0.4, 0.3, 0.3)  # each speed its band's
+    base = cells[0].payload["config"]  # the Brax-facing robot, with feet that lift
+    assert base["robot"]["limits"] == "mjcf" and base["program"]["swing_clearance"] > 0
     quick = gaits.build_cells(gaits.load(raw, quick=True))
     assert len(quick) == 2 and quick[0].payload["config"]["grid"]["knots_per_phase"] == 3
-    raw["gaits"]["speeds"] = [1.0, 30.0]
-    with pytest.raises(ConfigError, match="gaits.speeds: 30 m/s: .*max_body_speed"):
+    raw["gaits"]["speeds"] = [1.0, 11.0]
+    with pytest.raises(ConfigError, match="gaits.speeds: 11 m/s: .*max_body_speed = 10"):
         gaits.load(raw, quick=False)
     raw["gaits"]["speeds"] = [1.0, 1.0]
     with pytest.raises(ConfigError, match="gaits.speeds must be distinct"):

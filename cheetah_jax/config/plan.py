@@ -37,6 +37,14 @@ ROBOT_LIMITS: dict[str, tuple[float, str]] = {
 }
 
 
+#: robot.limits = "mjcf": the body speed bound (m/s). Not the joints' no-load bound (gear / damping through the leg
+#: Jacobian: 23.3 m/s, which ignores armature, springs and link inertia and made the foot-height big-M, the body's
+#: ballistic apex at that speed, 28 m) but a modelling choice above the 6-8 m/s RL policies run in halfcheetah_v5.
+MJCF_BODY_SPEED = 10.0
+#: robot.limits = "seed": the planning tasks' bounds (body weights, m/s, m/s), the seed's values.
+SEED_BOUNDS = {"max_force_body_weights": 2.0, "max_foot_speed": 5.0, "max_body_speed": 4.0}
+
+
 @dataclasses.dataclass(frozen=True)
 class RobotConfig:
     """Single-rigid-body robot; every ``None`` is derived from the MJCF (see :mod:`cheetah_jax.robot`)."""
@@ -54,15 +62,26 @@ class RobotConfig:
     leg_reach_hind: float | None = None
     foot_center_front: tuple[float, float] | None = None  # centre of the kinematic box, body frame (m)
     foot_center_hind: tuple[float, float] | None = None
-    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m): the largest inside both sweeps
-    sweep_front: tuple[float, float, float, float] | None = None  # contact point's bounds over the joint ranges,
-    sweep_hind: tuple[float, float, float, float] | None = None  # (x_lo, y_lo, x_hi, y_hi), body frame (m)
-    stance_depth: float = 0.85  # box centre below the hip, as a fraction of the leg reach
-    max_force_body_weights: float | None = None  # bound on each component of a foot's force: the actuators' limit
-    max_foot_speed: float | None = None  # m/s, bound on each foot velocity component: body plus leg sweep speed
-    max_body_speed: float | None = None  # m/s, bound on |vx| and |vy|: the leg's sweep at the joints' no-load speed
+    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m)
+    stance_depth: float = 0.85  # stance point below the hip, as a fraction of the leg reach
+    # Where the derived box and bounds come from (cheetah_jax.robot): "seed", the planning tasks' robot (a box of
+    # box_fraction x the shorter leg reach centred on the stance points, 2 body weights, the seed's 5 m/s foot
+    # speed, 4 m/s body speed); "mjcf", the Brax-facing robot of the gaits and demonstrations (the largest box inside
+    # each foot's reachable set over the joint ranges, the actuators' force bound, 10 m/s body speed).
+    limits: Literal["seed", "mjcf"] = "seed"
+    box_fraction: tuple[float, float] = (0.45, 0.2)  # limits = "seed": box (width, height) in shorter leg reaches
+    max_force_body_weights: float | None = None  # bound on each component of a foot's force, in body weights
+    max_foot_speed: float | None = None  # m/s, bound on each foot velocity component
+    max_body_speed: float | None = None  # m/s, bound on |vx| and |vy| of the body
     max_pitch: float = 0.8  # rad, bound on |theta - terrain angle|
     max_pitch_rate: float = 8.0  # rad/s
+
+    @property
+    def body_speed_bound(self) -> float:
+        """``max_body_speed``, or its default for ``limits`` when it is not set."""
+        if self.max_body_speed is not None:
+            return self.max_body_speed
+        return SEED_BOUNDS["max_body_speed"] if self.limits == "seed" else MJCF_BODY_SPEED
 
     def validate(self) -> None:
         for name in ("mass", "pitch_inertia", "gravity", "leg_reach_front", "leg_reach_hind"):
@@ -73,6 +92,8 @@ class RobotConfig:
             raise ConfigError(f"robot.box_size = {list(self.box_size)} must have both sides > 0")
         if not 0 < self.stance_depth < 1:
             raise ConfigError(f"robot.stance_depth = {self.stance_depth} must lie in (0, 1) (a fraction of the leg reach)")
+        if min(self.box_fraction) <= 0:
+            raise ConfigError(f"robot.box_fraction = {list(self.box_fraction)} must have both fractions > 0")
         for name in ("max_force_body_weights", "max_foot_speed", "max_body_speed"):
             require_positive(getattr(self, name), f"robot.{name}", allow_none=True)
         for name in ("max_pitch", "max_pitch_rate"):
@@ -247,10 +268,10 @@ class PlanConfig:
                     f"solver.enumerate.max_sequences = {self.solver.enumerate.max_sequences}: lower grid.phases or "
                     "raise the limit")
         speed = {"stand": 0.0, "translate": task.distance / task.duration, "periodic": abs(task.speed)}[task.kind]
-        if self.robot.max_body_speed is not None and speed > self.robot.max_body_speed:  # derived: checked resolved
+        if speed > self.robot.body_speed_bound:
             raise ConfigError(
                 f"task asks for an average speed of {speed:g} m/s, beyond robot.max_body_speed = "
-                f"{self.robot.max_body_speed:g} m/s: shorten task.distance/task.speed or lengthen task.duration")
+                f"{self.robot.body_speed_bound:g} m/s: shorten task.distance/task.speed or lengthen task.duration")
 
 
 def load_plan_config(path: str | Path, overrides: typing.Iterable[str] = ()) -> PlanConfig:
