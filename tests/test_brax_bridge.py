@@ -314,6 +314,18 @@ def test_default_demos_config_keeps_the_stock_env_and_pd(tmp_path):
     assert [o.w_speed for o in v5.plan_mpc] == [4.0, 4.0, 4.0, 0.0] and v5.mpc_for(3) == v5.mpc
 
 
+def test_the_fast_demonstrations_come_from_plans_of_the_brax_facing_robot_with_feet_that_lift():
+    from cheetah_jax.plan import load_plan
+
+    root = Path(__file__).parents[1]
+    fast = demos.load_demos_config(root / "configs" / "demos_v5_fast.toml")
+    assert fast.demos.env == "halfcheetah_v5" and len(fast.plans) >= 3 and fast.dagger.demo in {p.name for p in fast.plans}
+    for source in fast.plans:
+        plan = load_plan(root / source.file)
+        assert plan.config["robot"]["limits"] == "mjcf" and plan.config["task"]["speed"] >= 5.0
+        assert plan.config["program"]["swing_clearance"] >= 0.05
+
+
 def test_plan_mpc_keys_override_the_mpc_section(tmp_path):
     path = tmp_path / "demos.toml"
     path.write_text('[mpc]\nsamples = 8\nw_speed = 1.0\n[[plan]]\nname = "a"\nfile = "p.json"\nmpc = { w_speed = 3.0 }\n'
