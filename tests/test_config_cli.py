@@ -177,3 +177,22 @@ def test_mjcf_force_and_speed_bounds():
     assert (user.max_body_speed, user.max_foot_speed) == (8.0, 16.0)  # a value set in the config is kept
     with pytest.raises(ConfigError, match="beyond robot.max_body_speed = 10"):
         load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "task.distance=7.0"])
+
+
+def test_the_inscribed_box_is_the_largest_of_one_size_that_fits_each_foot_and_holds_its_stance_point():
+    from cheetah_jax.leg_limits import ReachableSet, inscribed_box
+
+    cell = 0.01
+    hind = np.zeros((60, 40), bool)
+    hind[:, :12] = True  # an L: a 0.6 x 0.12 m band under a 0.1 x 0.4 m column, the stance point in both
+    hind[:10, :] = True
+    front = np.zeros((40, 40), bool)
+    front[5:35, 5:35] = True  # a 0.3 x 0.3 m square: no box wider than 0.3 m
+    reaches = {"front": ReachableSet(front, np.zeros(2), cell), "hind": ReachableSet(hind, np.zeros(2), cell)}
+    (width, height), centers = inscribed_box(reaches, {"front": np.array([0.2, 0.2]), "hind": np.array([0.05, 0.05])})
+    # 0.3 x 0.12 (the band cut to the square's width, 0.036 m^2) beats 0.1 x 0.3 (the column, 0.03 m^2); the box
+    # keeps one cell off the edges of the cells on each side
+    assert (width, height) == pytest.approx((0.3 - 2 * cell, 0.12 - 2 * cell))
+    for foot, reach in reaches.items():
+        assert reach.holds_box(centers[foot], np.array([width, height]) / 2), foot
+        assert not reach.holds_box(centers[foot], np.array([width, height]) / 2 + 2 * cell), foot
