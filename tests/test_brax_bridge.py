@@ -157,6 +157,28 @@ def test_demo_files_hold_concatenated_episodes(tmp_path, episode, reference):
     np.testing.assert_array_equal(loaded["next_qpos"][STEPS - 1], out.qpos[-1])
 
 
+@pytest.mark.slow  # compiles the MPC labeller (tiny sizes)
+def test_the_mpc_labeller_labels_the_states_the_learner_drives_to(recorder, reference):
+    """DAgger's expert: the learner's actions drive the env (an open-loop replay of them gives the recorded states),
+    the labels are the MPC's own actions at those states, and with beta = 1 the labels are what is executed."""
+    import jax.numpy as jnp
+
+    options = mpc.MPCOptions(horizon=2, samples=3, replan=1)
+    label = mpc.make_mpc_labeller(recorder.env, options, 5, MODEL.torso_height,
+                                  lambda gain, obs: jnp.tanh(gain * obs[3:9]))
+    tgt, gains = tracking.targets(reference), demos.ControllerOptions().gains()
+    state0 = jax.tree.map(lambda a: a[0], recorder.initial_states(reference))
+    out = jax.tree.map(np.asarray, label(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 0.0))
+    np.testing.assert_allclose(out.actions, np.tanh(2.0 * out.obs[:, 3:9]), atol=1e-6)
+    replay = tracking.make_open_loop(recorder.env)(jnp.asarray(out.actions), state0)
+    np.testing.assert_allclose(np.asarray(replay.obs), out.obs, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(replay.rewards), out.rewards, atol=1e-5)
+    assert np.all(np.abs(out.labels) <= 1.0) and np.abs(out.labels - out.actions).max() > 0.1
+    assert np.all((out.phase >= 1) & (out.phase <= len(tgt.qpos) - options.horizon))
+    expert = jax.tree.map(np.asarray, label(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 1.0))
+    np.testing.assert_allclose(expert.actions, expert.labels)
+
+
 def test_demos_config_errors_name_the_key(tmp_path):
     bad = tmp_path / "demos.toml"
     bad.write_text('[demos]\nstart = "sideways"\n[[plan]]\nname = "a"\nfile = "p.json"\n')
@@ -290,6 +312,18 @@ def test_default_demos_config_keeps_the_stock_env_and_pd(tmp_path):
     v5 = demos.load_demos_config(Path(__file__).parents[1] / "configs" / "demos_v5.toml")
     assert v5.demos.env == "halfcheetah_v5" and v5.demos.tracker == "mpc" and len(v5.plans) >= 3
     assert [o.w_speed for o in v5.plan_mpc] == [4.0, 4.0, 4.0, 0.0] and v5.mpc_for(3) == v5.mpc
+
+
+def test_the_fast_demonstrations_come_from_plans_of_the_brax_facing_robot_with_feet_that_lift():
+    from cheetah_jax.plan import load_plan
+
+    root = Path(__file__).parents[1]
+    fast = demos.load_demos_config(root / "configs" / "demos_v5_fast.toml")
+    assert fast.demos.env == "halfcheetah_v5" and len(fast.plans) >= 3 and fast.dagger.demo in {p.name for p in fast.plans}
+    for source in fast.plans:
+        plan = load_plan(root / source.file)
+        assert plan.config["robot"]["limits"] == "mjcf" and plan.config["task"]["speed"] >= 5.0
+        assert plan.config["program"]["swing_clearance"] >= 0.05
 
 
 def test_plan_mpc_keys_override_the_mpc_section(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cheetah_jax.cli import main as cli_main
@@ -108,3 +109,90 @@ def test_the_robot_numbers_come_from_the_chosen_environments_model():
     assert v5.model == "halfcheetah_v5"
     for name in ("mass", "pitch_inertia", "hip_front", "leg_reach_hind", "box_size"):  # same bodies, same numbers
         assert getattr(v5, name) == pytest.approx(getattr(stock, name)), name
+
+
+MJCF_ROBOT = ["robot.limits='mjcf'", "robot.model='halfcheetah_v5'"]  # the Brax-facing robot (configs/gaits.toml)
+
+
+def _legs_and_gears():
+    """The leg chains of `kinematics` (an FK and IK of their own) with the MJCF's gears in action order."""
+    import mujoco
+
+    from cheetah_jax.brax_bridge import kinematics as kin
+    from cheetah_jax.robot import model_xml
+
+    model = kin.load_model(str(model_xml("halfcheetah_v5")))
+    gear = mujoco.MjModel.from_xml_path(str(model_xml("halfcheetah_v5"))).actuator_gear[:, 0]
+    return model, {"hind": (model.leg("back"), gear[:3]), "front": (model.leg("front"), gear[3:])}
+
+
+def test_the_planning_tasks_keep_the_seed_robot_limits():
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    assert robot.limits == "seed"
+    assert (robot.max_force_body_weights, robot.max_foot_speed, robot.max_body_speed) == (2.0, 5.0, 4.0)
+    assert robot.box_size == pytest.approx(min(robot.leg_reach_front, robot.leg_reach_hind) * np.array([0.45, 0.2]))
+
+
+def test_every_point_of_the_mjcf_box_is_reached_by_the_leg_within_its_joint_ranges():
+    """The IK of the tracker (its own solver) places each foot at every point of its box, corners and edges
+    included, with the joints inside their ranges: the box is inscribed in the reachable set, not its bounding box."""
+    from cheetah_jax.brax_bridge import kinematics as kin
+
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
+    model, legs = _legs_and_gears()
+    half = np.asarray(robot.box_size) / 2
+    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9)), -1).reshape(-1, 2) * half
+    for foot, (leg, _) in legs.items():
+        center = np.asarray(getattr(robot, f"foot_center_{foot}"))
+        tips = center + grid + np.asarray(robot.com_offset) + np.array([0.0, model.foot_radius])
+        ik = kin.inverse_kinematics(leg, tips, n_foot_angles=241)
+        assert ik.reachable.all() and ik.error.max() < 1e-6, foot
+    seed = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    assert np.prod(robot.box_size) > 2.5 * np.prod(seed.box_size)  # and much larger than the seed's box
+    assert robot.box_size[0] > 0.3 and robot.box_size[1] > 0.2
+
+
+def test_a_box_beyond_the_reachable_set_is_refused_under_mjcf_limits():
+    with pytest.raises(ConfigError, match="leaves the front foot's reachable set"):  # the reverted branch's box
+        resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_size=[0.876, 0.379]"]))
+
+
+def test_mjcf_force_and_speed_bounds():
+    """Force: the stronger leg's actuators through its Jacobian at q = 0 (at the bound one joint's torque is its
+    gear); speeds: the body bound RL's 6-8 m/s fit under, the foot's twice it."""
+    from cheetah_jax.brax_bridge import kinematics as kin
+
+    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
+    _, legs = _legs_and_gears()
+    capacity = []
+    for leg, gear in legs.values():
+        jac = kin.tip_jacobian(leg, np.zeros(3))  # the contact point sits a fixed radius below the tip
+        capacity.append(np.min(gear / np.abs(jac[1])))
+        binding = np.argmin(gear / np.abs(jac[1]))
+        assert abs(jac[1, binding]) * capacity[-1] == pytest.approx(gear[binding])
+    assert robot.max_force_body_weights * robot.mass * robot.gravity == pytest.approx(max(capacity), rel=1e-6)
+    assert 2.0 < robot.max_force_body_weights < 4.0
+    assert (robot.max_body_speed, robot.max_foot_speed) == (10.0, 20.0)
+    user = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.max_body_speed=8.0"])).robot
+    assert (user.max_body_speed, user.max_foot_speed) == (8.0, 16.0)  # a value set in the config is kept
+    with pytest.raises(ConfigError, match="beyond robot.max_body_speed = 10"):
+        load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "task.distance=7.0"])
+
+
+def test_the_inscribed_box_is_the_largest_of_one_size_that_fits_each_foot_and_holds_its_stance_point():
+    from cheetah_jax.leg_limits import ReachableSet, inscribed_box
+
+    cell = 0.01
+    hind = np.zeros((60, 40), bool)
+    hind[:, :12] = True  # an L: a 0.6 x 0.12 m band under a 0.1 x 0.4 m column, the stance point in both
+    hind[:10, :] = True
+    front = np.zeros((40, 40), bool)
+    front[5:35, 5:35] = True  # a 0.3 x 0.3 m square: no box wider than 0.3 m
+    reaches = {"front": ReachableSet(front, np.zeros(2), cell), "hind": ReachableSet(hind, np.zeros(2), cell)}
+    (width, height), centers = inscribed_box(reaches, {"front": np.array([0.2, 0.2]), "hind": np.array([0.05, 0.05])})
+    # 0.3 x 0.12 (the band cut to the square's width, 0.036 m^2) beats 0.1 x 0.3 (the column, 0.03 m^2); the box
+    # keeps one cell off the edges of the cells on each side
+    assert (width, height) == pytest.approx((0.3 - 2 * cell, 0.12 - 2 * cell))
+    for foot, reach in reaches.items():
+        assert reach.holds_box(centers[foot], np.array([width, height]) / 2), foot
+        assert not reach.holds_box(centers[foot], np.array([width, height]) / 2 + 2 * cell), foot
