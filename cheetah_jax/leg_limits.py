@@ -44,7 +44,7 @@ class ReachableSet:
 
 
 def _kinematics(xml: str):
-    from cheetah_jax.brax_bridge import kinematics as kin  # it imports cheetah_jax.robot, which imports this
+    from cheetah_jax import kinematics as kin
 
     return kin, kin.load_model(xml)
 

@@ -8,9 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from cheetah_jax.brax_bridge import demos, kinematics as kin, mpc, quality, retarget, tracking
+from cheetah_jax import kinematics as kin
+from cheetah_jax.brax_bridge import demos, mpc, quality, retarget, tracking
 from cheetah_jax.config import ConfigError
-from cheetah_jax.robot import brax_half_cheetah_xml
+from cheetah_jax.mjcf import brax_half_cheetah_xml
 
 MODEL = kin.load_model()
 STEPS = 60  # a short rollout: compile cost dominates

@@ -101,7 +101,7 @@ def test_the_config_names_exactly_the_registered_solvers():
 
 
 def test_the_robot_numbers_come_from_the_chosen_environments_model():
-    from cheetah_jax.robot import model_xml
+    from cheetah_jax.mjcf import model_xml
 
     assert "gymnasium" in str(model_xml("halfcheetah_v5")) and "brax" in str(model_xml("halfcheetah"))
     stock = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
@@ -118,8 +118,8 @@ def _legs_and_gears():
     """The leg chains of `kinematics` (an FK and IK of their own) with the MJCF's gears in action order."""
     import mujoco
 
-    from cheetah_jax.brax_bridge import kinematics as kin
-    from cheetah_jax.robot import model_xml
+    from cheetah_jax import kinematics as kin
+    from cheetah_jax.mjcf import model_xml
 
     model = kin.load_model(str(model_xml("halfcheetah_v5")))
     gear = mujoco.MjModel.from_xml_path(str(model_xml("halfcheetah_v5"))).actuator_gear[:, 0]
@@ -136,7 +136,7 @@ def test_the_planning_tasks_keep_the_seed_robot_limits():
 def test_every_point_of_the_mjcf_box_is_reached_by_the_leg_within_its_joint_ranges():
     """The IK of the tracker (its own solver) places each foot at every point of its box, corners and edges
     included, with the joints inside their ranges: the box is inscribed in the reachable set, not its bounding box."""
-    from cheetah_jax.brax_bridge import kinematics as kin
+    from cheetah_jax import kinematics as kin
 
     robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
     model, legs = _legs_and_gears()
@@ -160,7 +160,7 @@ def test_a_box_beyond_the_reachable_set_is_refused_under_mjcf_limits():
 def test_mjcf_force_and_speed_bounds():
     """Force: the stronger leg's actuators through its Jacobian at q = 0 (at the bound one joint's torque is its
     gear); speeds: the body bound RL's 6-8 m/s fit under, the foot's twice it."""
-    from cheetah_jax.brax_bridge import kinematics as kin
+    from cheetah_jax import kinematics as kin
 
     robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
     _, legs = _legs_and_gears()

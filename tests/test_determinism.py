@@ -23,24 +23,26 @@ from cheetah_jax.verify import verify
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SOLVERS = {  # test id -> (solver, overrides)
-    "relaxed": ("relaxed", []),
-    "ipopt": ("ipopt", ["solver.relaxed.starts=2", "task.distance=0.1"]),  # a task its two starts solve
-    "fixed_schedule": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'"]),
+SOLVERS = {  # test id -> (solver, overrides, config); the tiny task unless one is named
+    "relaxed": ("relaxed", [], "tiny.toml"),
+    # since the per-knot pose bounds (issue #25) Ipopt's homotopy verifies no plan of the tiny task (seeds 0-4, up
+    # to 8 starts tried); one start certifies translate
+    "ipopt": ("ipopt", ["solver.relaxed.starts=1"], "translate.toml"),
+    "fixed_schedule": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'"], "tiny.toml"),
     "fixed_schedule-jax": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'",
-                                              "solver.fixed_schedule.backend='jax'"]),
+                                              "solver.fixed_schedule.backend='jax'"], "tiny.toml"),
     # sequences finish in any order; the answer must not depend on it
-    "enumerate": ("enumerate", ["solver.enumerate.workers=2"]),
-    "enumerate-jax": ("enumerate", ["solver.enumerate.backend='jax'", "solver.enumerate.batch=8"]),
+    "enumerate": ("enumerate", ["solver.enumerate.workers=2"], "tiny.toml"),
+    "enumerate-jax": ("enumerate", ["solver.enumerate.backend='jax'", "solver.enumerate.batch=8"], "tiny.toml"),
 }
 
 
 def plan_variables(out: Path, case: str):
     """The status and variables (a ``Variables`` of arrays, or None) of one ``cheetah-jax plan`` process."""
-    solver, extra = SOLVERS[case]
-    settings = ["solver.seed=3", *extra]  # tiny.toml's generous time limit: only a hang reaches it
+    solver, extra, config = SOLVERS[case]
+    settings = ["solver.seed=3", "solver.time_limit=600.0", *extra]  # only a hang reaches the time limit
     overrides = [arg for item in settings for arg in ("--set", item)]
-    done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / "tiny.toml"),
+    done = subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "plan", str(ROOT / "configs" / config),
                            "--solver", solver, "--out", str(out), *overrides], capture_output=True, text=True,
                           env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]

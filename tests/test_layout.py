@@ -16,7 +16,10 @@ EXPERIMENTS = ROOT / "experiments"
 LAYERS = [
     {"config"},
     {"io", "compilation", "lifetime", "phases"},
-    {"terrain", "robot"},
+    {"terrain", "mjcf"},
+    {"kinematics"},  # the legs of the MJCF: forward and inverse kinematics
+    {"leg_limits"},  # what the legs reach and push: the "mjcf" robot limits
+    {"robot"},
     {"program"},
     {"optim"},
     {"solvers.status", "solvers.output"},  # result types, read by the plan file format

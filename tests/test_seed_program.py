@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config
-from cheetah_jax.program import Layout, footholds, row_count, stance
+from cheetah_jax.program import Layout, footholds, nearest_stones, row_count, stance
 from cheetah_jax.solvers.run import run_solver
 from cheetah_jax.verify import verify, verify_variables
 
@@ -202,7 +202,7 @@ def test_a_stance_run_takes_the_nearest_stone_it_may_stand_on(problem_factory):
     contact = np.array([[1.0, 1.0], [0.0, 1.0], [1.0, 1.0]])
     guess_x = footholds.nominal_foot_x(problem, contact)[-1, FRONT]
     assert np.argmin(problem.terrain.distance(guess_x)) == 0
-    schedule = footholds.with_nearest_regions(problem, contact)
+    schedule = nearest_stones.with_nearest_regions(problem, contact)
     assert footholds.label(problem, schedule) == "DHD 0-1/000"
 
 

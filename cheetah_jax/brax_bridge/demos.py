@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 from cheetah_jax.brax_bridge import mpc, quality, retarget, tracking, tuning
 from cheetah_jax.config import ConfigError, apply_overrides, load_section, load_toml
 

@@ -48,7 +48,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 from cheetah_jax.brax_bridge import quality
 from cheetah_jax.brax_bridge.tracking import Gains, Rollout, Targets, control
 

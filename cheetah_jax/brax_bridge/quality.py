@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 from cheetah_jax.brax_bridge.retarget import Reference
 
 FALL_PITCH = 1.0  # rad

@@ -25,7 +25,7 @@ import dataclasses
 
 import numpy as np
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 
 PLAN_FOOT_OF_LEG = (1, 0)  # Brax legs (back, front) are the plan's feet (1 = hind, 0 = front)
 

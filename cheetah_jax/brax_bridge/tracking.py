@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 from cheetah_jax.brax_bridge.retarget import Reference
 
 ENV_NAME = "halfcheetah"  # the default: Brax's stock half-cheetah
@@ -52,7 +52,7 @@ def load_model(env_name: str = ENV_NAME) -> kin.CheetahModel:
     """Kinematics of the env's own MJCF (the stock model's is `kin.load_model()`)."""
     if env_name == ENV_NAME:
         return kin.load_model()
-    from cheetah_jax.robot import model_xml
+    from cheetah_jax.mjcf import model_xml
 
     return kin.load_model(str(model_xml(env_name)))
 

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from cheetah_jax.brax_bridge import kinematics as kin
+from cheetah_jax import kinematics as kin
 from cheetah_jax.brax_bridge import quality
 from cheetah_jax.brax_bridge.retarget import Reference
 from cheetah_jax.brax_bridge.tracking import Gains, targets

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from cheetah_jax.program import footholds
-from cheetah_jax.program.problem import Problem
+from cheetah_jax.program.problem import Problem, rest_state
 from cheetah_jax.program.variables import Variables, contact_per_knot, variable_shapes
 
 
@@ -144,8 +144,6 @@ def tighten_bounds(problem: Problem, lower: Variables, upper: Variables) -> tupl
     tail = backward ** 2 / 2 + h_max * backward  # bound on sum_{j>=k} h_j (T - t_j)
     body_lo, body_hi = lo.body, hi.body
     if problem.task_kind in ("stand", "translate"):
-        from cheetah_jax.program.constraints import rest_state
-
         start = rest_state(problem, 0.0 * problem.travel, np)
         goal = rest_state(problem, problem.travel, np)
         _clip(body_lo, body_hi, 3, -a_x * np.minimum(forward, backward), a_x * np.minimum(forward, backward))

@@ -20,7 +20,7 @@ import numpy as np
 
 from cheetah_jax.program.dynamics import body_rates
 from cheetah_jax.program.initial_guess import initial_guess
-from cheetah_jax.program.problem import Problem
+from cheetah_jax.program.problem import Problem, rest_state
 from cheetah_jax.program.variables import Variables, contact_per_knot, interval_steps
 
 
@@ -240,13 +240,6 @@ def boundary(problem: Problem, v: Variables, xp):
 def no_rows(locations: int, xp):
     """An empty group (locations, 2, 0): a formulation choice that is switched off."""
     return xp.asarray(np.zeros((locations, 2, 0)))
-
-
-def rest_state(problem: Problem, x, xp):
-    """Body at rest at horizontal position x: nominal height above the terrain, level with it."""
-    zero = 0.0 * x
-    return xp.stack([x, problem.terrain.height(x, xp) + problem.nominal_height, zero + problem.terrain.angle,
-                     zero, zero, zero])
 
 
 def timing(problem: Problem, v: Variables, xp):

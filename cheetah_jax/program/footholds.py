@@ -20,7 +20,7 @@ product over runs. Both prunings are exact: no feasible plan is left out.
 
 A contact-only schedule (from letters, or a rounding of relaxed contacts) gets, run by run, the region nearest to
 where :func:`~cheetah_jax.program.initial_guess` puts the foot among those the run may take
-(:func:`with_nearest_regions`): a deterministic choice, not a search.
+(:func:`cheetah_jax.program.nearest_stones.with_nearest_regions`): a deterministic choice, not a search.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def stance_runs(contact) -> list[tuple[int, int, int]]:
     return runs
 
 
-def _run_knots(problem: Problem, first: int, last: int) -> np.ndarray:
+def run_knots(problem: Problem, first: int, last: int) -> np.ndarray:
     """Knots of locations first..last and the knot after them: where a stance foot of that run stands still."""
     size = 1 if problem.contact_per == "knot" else problem.knots_per_phase
     return np.arange(first * size, min((last + 1) * size, problem.n_knots - 1) + 1)
@@ -105,7 +105,7 @@ def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.
 def allowed_regions(problem: Problem, foot: int, first: int, last: int, lower, upper) -> list[int]:
     """The regions a stance run (foot, locations first..last) may stand on: its interval meets the foot's x bounds
     and its height lies within the foot's y bounds at every knot of the run (see the module docstring)."""
-    knots = _run_knots(problem, first, last)
+    knots = run_knots(problem, first, last)
     x_lo, y_lo = lower.foot_pos[knots, foot].max(axis=0)
     x_hi, y_hi = upper.foot_pos[knots, foot].min(axis=0)
     terrain = problem.terrain
@@ -128,22 +128,3 @@ def nominal_foot_x(problem: Problem, contact) -> np.ndarray:
     mid_x = float(problem.travel) / problem.duration * (np.arange(phases) + 0.5) * problem.duration / phases
     hold = mid_x[problem.phase_of_knot][:, None] + center_x
     return np.where(stance, hold, x[:, None] + center_x)
-
-
-def with_nearest_regions(problem: Problem, contact_schedule) -> np.ndarray:
-    """A contact schedule with, per stance run, the region nearest to the initial guess's foot there among those
-    the run may stand on (:func:`allowed_regions`; all regions if it may stand on none): so a run the bounds keep
-    off the near stone (a landing beyond a gap, a step up) takes the far one."""
-    from cheetah_jax.program.bounds import variable_bounds
-
-    contact = np.asarray(contact_schedule, float)
-    if problem.n_regions == 0:
-        return contact.copy()
-    bounds = variable_bounds(problem)
-    foot_x = nominal_foot_x(problem, contact)
-    schedule = np.zeros(contact.shape)
-    for foot, first, last in stance_runs(contact):
-        candidates = allowed_regions(problem, foot, first, last, *bounds) or list(range(problem.n_regions))
-        distance = problem.terrain.distance(foot_x[_run_knots(problem, first, last), foot].mean())
-        schedule[first:last + 1, foot] = 1 + min(candidates, key=lambda r: distance[r])
-    return schedule

@@ -14,6 +14,7 @@ import numpy as np
 
 from cheetah_jax.program import footholds
 from cheetah_jax.program.footholds import body_x, nominal_foot_x
+from cheetah_jax.program.nearest_stones import with_nearest_regions
 from cheetah_jax.program.problem import Problem
 from cheetah_jax.program.variables import Variables, contact_per_knot, variable_shapes
 
@@ -35,7 +36,7 @@ def initial_guess(problem: Problem, schedule=None) -> Variables:
     body[:, 4] = speed * np.tan(angle)
 
     if schedule is None:
-        schedule = footholds.with_nearest_regions(problem, np.ones(problem.contact_shape))
+        schedule = with_nearest_regions(problem, np.ones(problem.contact_shape))
     contact_vars, region_vars = footholds.split(schedule, problem.n_regions)
     stance = contact_per_knot(problem, contact_vars) > 0.5
     foot_x = nominal_foot_x(problem, contact_vars)

@@ -179,3 +179,10 @@ jax.tree_util.register_dataclass(
     data_fields=[f.name for f in dataclasses.fields(Problem) if f.name not in _META],
     meta_fields=_META,
 )
+
+
+def rest_state(problem: Problem, x, xp):
+    """Body at rest at horizontal position x: nominal height above the terrain, level with it."""
+    zero = 0.0 * x
+    return xp.stack([x, problem.terrain.height(x, xp) + problem.nominal_height, zero + problem.terrain.angle,
+                     zero, zero, zero])

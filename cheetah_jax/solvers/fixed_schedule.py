@@ -7,7 +7,7 @@ the solver solves the continuous program
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 
 from ``initial_guess(problem, s)``: one row of the enumeration's table (on foothold terrain each stance takes the
-region nearest to it, :func:`~cheetah_jax.program.footholds.with_nearest_regions`). It answers what a given gait
+region nearest to it, :func:`~cheetah_jax.program.nearest_stones.with_nearest_regions`). It answers what a given gait
 costs, and makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
 of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
@@ -31,7 +31,7 @@ GUARANTEE = {"ipopt": "local (Ipopt) for the fixed contact schedule; no claim ab
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
     """One NLP solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
     label = options.fixed_schedule.schedule
-    schedule = program.footholds.with_nearest_regions(problem, program.parse_sequence(label))
+    schedule = program.nearest_stones.with_nearest_regions(problem, program.parse_sequence(label))
     start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
     if options.fixed_schedule.backend == "jax":
         return _solve_with_jax(problem, options, label, schedule, start_use)

@@ -156,7 +156,7 @@ class FixedContactSolves:
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
                                                           stall_window=self.options.search_stall_window)
-        footholds = [program.footholds.with_nearest_regions(self.problem, schedule) for schedule in batch]
+        footholds = [program.nearest_stones.with_nearest_regions(self.problem, schedule) for schedule in batch]
         x0 = None if starts is None else np.stack([
             fixed.to_x(program.initial_guess(self.problem, schedule)) if start is None else np.asarray(start, float)
             for schedule, start in zip(footholds, starts)])

@@ -31,7 +31,7 @@ import functools
 import mujoco
 import numpy as np
 
-from cheetah_jax.robot import brax_half_cheetah_xml, mjcf_geometry
+from cheetah_jax.mjcf import brax_half_cheetah_xml, mjcf_geometry
 
 LEG_NAMES = ("back", "front")  # Brax/MJCF order of the legs (actions and qpos[3:9])
 LEG_BODIES = {"back": ("bthigh", "bshin", "bfoot"), "front": ("fthigh", "fshin", "ffoot")}
