@@ -1,7 +1,7 @@
 """Robot limits the MJCF's legs justify (``robot.limits = "mjcf"``, :func:`cheetah_jax.robot.resolve_robot`).
 
 * **Reachable set** of a foot: the contact points p(q) = tip(q) - (0, radius) - CoM, body frame, over the joint
-  ranges (the forward kinematics the tracker's IK inverts, :mod:`cheetah_jax.brax_bridge.kinematics`), rasterised
+  ranges (the forward kinematics the tracker's IK inverts, :mod:`cheetah_jax.kinematics`), rasterised
   on a ``cell`` grid from a ``samples``^3 lattice of the range box; a cell is reachable when a lattice point lands
   in it. The leg is a crescent about its hip, so its bounding box is mostly unreachable.
 * **Kinematic box**: the program holds one box size for both feet, each about its own centre. The box is the
