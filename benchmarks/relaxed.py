@@ -61,7 +61,7 @@ KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": l
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
-        "quality_reference": str, "seed": int, "out": str}
+        "quality_reference": list, "quality_skip": int, "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
             "lbfgs": {"inner": "lbfgs"}}
@@ -212,14 +212,12 @@ def enumeration_costs(exact) -> dict[str, float]:
 TASK_KEYS = ("grid", "kind", "distance", "duration", "speed", "slope_deg")
 
 
-def reference_rows(path: str) -> dict[tuple, dict]:
-    """A finished quality run's enumeration results by task (``quality_reference``): the enumeration's best does not
+def reference_rows(paths: list[str]) -> dict[tuple, dict]:
+    """Finished quality runs' enumeration results by task (``quality_reference``): the enumeration's best does not
     depend on the relaxed planner, so a rerun after a change to the planner may reuse them."""
     import json
 
-    if not path:
-        return {}
-    rows = json.loads(Path(path).read_text())["per_task"]
+    rows = [r for path in paths for r in json.loads(Path(path).read_text())["per_task"]]
     return {tuple(r[k] for k in TASK_KEYS): r for r in rows}
 
 
@@ -251,7 +249,7 @@ def quality(bench: dict, run_dir: Path) -> dict:
                                     bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
                                     bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots),
                                     extra=tuple(bench["quality_sets"]))
-        for cfg, problem in tasks:
+        for cfg, problem in tasks[bench["quality_skip"]:]:
             options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
             load = os.getloadavg()[0]
             started = time.perf_counter()

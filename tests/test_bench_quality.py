@@ -28,9 +28,12 @@ def test_a_finished_runs_enumeration_is_found_by_task(tmp_path):
     task = {"grid": "4x6", "kind": "slope", "distance": 0.3, "duration": 1.0, "speed": 1.0, "slope_deg": -4.0}
     path = tmp_path / "quality.json"
     path.write_text(json.dumps({"per_task": [task | {"enumeration_cost": 0.5}]}))
-    found = bench.reference_rows(str(path))
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"per_task": [task | {"slope_deg": 4.0, "enumeration_cost": 0.7}]}))
+    found = bench.reference_rows([str(path), str(other)])
     assert found[tuple(task[k] for k in bench.TASK_KEYS)]["enumeration_cost"] == 0.5
-    assert bench.reference_rows("") == {}
+    assert found[tuple((task | {"slope_deg": 4.0})[k] for k in bench.TASK_KEYS)]["enumeration_cost"] == 0.7
+    assert bench.reference_rows([]) == {}
 
 
 def test_the_diagnosis_says_whether_the_best_was_solved_and_names_the_cheapest_certified_neighbour():
