@@ -26,6 +26,13 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    within 1 % on at least 90 %, never above 5 %). ``quality_reference`` (a finished run's ``quality.json``, or
    ``""``) reuses that run's enumeration of the same tasks, which the planner does not change.
 
+5. **Early stop of infeasible solves** (issue 23, item 5): for each stall window of ``early_stop_windows``
+   (``solver.relaxed.search_stall_window``; 0 = off) the relaxed planner on ``throughput_task`` (cost, schedules
+   solved, the search's interior-point iterations, how each solve ended) and, on the first ``early_stop_tasks``
+   tasks of the first quality grid, every schedule's fixed-contact NLP with that window against the enumeration
+   of ``quality_reference`` (the certified schedules gained or lost, the best cost, the iterations): a window
+   must not stop a solve that would have certified.
+
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
     python benchmarks/relaxed.py --plot results/relaxed/<run id>   # success.png from a finished run
@@ -61,7 +68,8 @@ KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": l
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
-        "quality_reference": list, "quality_skip": int, "seed": int, "out": str}
+        "quality_reference": list, "quality_skip": int,
+        "early_stop_windows": list, "early_stop_tasks": int, "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
             "lbfgs": {"inner": "lbfgs"}}
@@ -212,6 +220,13 @@ def enumeration_costs(exact) -> dict[str, float]:
 TASK_KEYS = ("grid", "kind", "distance", "duration", "speed", "slope_deg")
 
 
+def task_row(cfg) -> dict:
+    """A random task's :data:`TASK_KEYS`: what names it in a quality run."""
+    return {"grid": f"{cfg.grid.phases}x{cfg.grid.knots_per_phase}", "kind": task_kind(cfg),
+            "distance": cfg.task.distance, "duration": cfg.task.duration, "speed": cfg.task.speed,
+            "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0}
+
+
 def reference_rows(paths: list[str]) -> dict[tuple, dict]:
     """Finished quality runs' enumeration results by task (``quality_reference``): the enumeration's best does not
     depend on the relaxed planner, so a rerun after a change to the planner may reuse them."""
@@ -244,21 +259,15 @@ def quality(bench: dict, run_dir: Path) -> dict:
     result = {"variant": variant, "starts": bench["quality_starts"], "reference": bench["quality_reference"],
               "grids": grids, "per_task": rows}
     for grid in bench["quality_grids"]:
-        phases, knots, count = (*grid, bench["quality_tasks"])[:3]
-        tasks = random_task_configs(bench["throughput_task"], count, bench["random_distance"],
-                                    bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
-                                    bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots),
-                                    extra=tuple(bench["quality_sets"]))
-        for cfg, problem in tasks[bench["quality_skip"]:]:
+        phases = grid[0]
+        for cfg, problem in quality_tasks(bench, grid)[bench["quality_skip"]:]:
             options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
             load = os.getloadavg()[0]
             started = time.perf_counter()
             with jax.enable_x64(True):
                 best, report = search.plan(problem, options, bench["seed"])
             relaxed_time = time.perf_counter() - started
-            row = {"grid": f"{phases}x{knots}", "kind": task_kind(cfg), "distance": cfg.task.distance,
-                   "duration": cfg.task.duration, "speed": cfg.task.speed,
-                   "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0}
+            row = task_row(cfg)
             known = reference.get(tuple(row[k] for k in TASK_KEYS))
             if known is None:
                 exact_options = dataclasses.replace(
@@ -291,6 +300,75 @@ def quality(bench: dict, run_dir: Path) -> dict:
             grids[:] = quality_summary(rows)
             write_json(run_dir / "quality.json", result)
     return result
+
+
+def quality_tasks(bench: dict, grid: list) -> list:
+    """The seeded random tasks of one entry of ``quality_grids`` (translate, periodic and slope in turn)."""
+    phases, knots, count = (*grid, bench["quality_tasks"])[:3]
+    return random_task_configs(bench["throughput_task"], count, bench["random_distance"], bench["random_duration"],
+                               bench["seed"] + 3, ("translate", "periodic", "slope"), bench["random_speed"],
+                               bench["random_slope_deg"], grid=(phases, knots), extra=tuple(bench["quality_sets"]))
+
+
+def search_iterations(report: dict) -> dict:
+    """The schedule search's solves and interior-point iterations, in all and by how each solve ended."""
+    rows = report.get("schedules", [])
+    statuses = sorted({r["status"] for r in rows})
+    return {"solves": len(rows), "iterations": sum(r["iterations"] for r in rows),
+            "by_status": {s: {"solves": sum(r["status"] == s for r in rows),
+                              "iterations": sum(r["iterations"] for r in rows if r["status"] == s)}
+                          for s in statuses}}
+
+
+def enumeration_with_window(problem: Problem, window: int) -> dict:
+    """Every schedule's fixed-contact NLP as the JAX enumeration solves it, with the stall window ``window``:
+    the certified cost by label, the iterations and how each solve ended."""
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
+    from cheetah_jax.verify import verify_variables
+
+    schedules = enumerate_solver.all_schedules(problem.n_phases)
+    fcp = fc.fixed_contact_program(problem)
+    run = fc.solve_until(fcp, problem, schedules, np.inf, chunk=64,
+                         options=fc.FIXED_CONTACT_OPTIONS._replace(stall_window=window))
+    costs, iterations, statuses = {}, 0, {}
+    for index, result, i in run.rows():
+        status = OptimStatus(int(result.status[i]))
+        iterations += int(result.iterations[i])
+        statuses[status.name.lower()] = statuses.get(status.name.lower(), 0) + 1
+        if status is OptimStatus.CONVERGED and verify_variables(problem, result.variables[i], DEFAULT_TOL).ok:
+            costs[program.footholds.label(problem, schedules[index])] = float(result.cost[i])
+    return {"costs": costs, "iterations": iterations, "statuses": statuses}
+
+
+def early_stop(bench: dict) -> dict:
+    """Part 5: the stall windows on the planner's search and on the enumeration's solves (module docstring)."""
+    cfg = resolve_plan_config(load_plan_config(bench["throughput_task"], [f"solver.seed={bench['seed']}"]))
+    problem = Problem.from_config(cfg)
+    planner_rows = []
+    for window in bench["early_stop_windows"]:
+        options = variant_options(cfg.solver.relaxed, bench["variants"][0], search_stall_window=window)
+        with jax.enable_x64(True):
+            best, report = search.plan(problem, options, bench["seed"])
+        planner_rows.append({"window": window, "cost": None if best is None else best.objective,
+                             "schedule": report.get("best_schedule"), **search_iterations(report)})
+        print(f"early stop, {Path(bench['throughput_task']).stem}: {planner_rows[-1]}", flush=True)
+    reference = reference_rows(bench["quality_reference"])
+    enumeration_rows = []
+    for cfg, problem in quality_tasks(bench, bench["quality_grids"][0])[:bench["early_stop_tasks"]]:
+        known = reference[tuple(task_row(cfg)[k] for k in TASK_KEYS)]["enumeration_costs"]
+        for window in bench["early_stop_windows"]:
+            with jax.enable_x64(True):
+                found = enumeration_with_window(problem, window)
+            costs = found.pop("costs")
+            enumeration_rows.append({
+                **task_row(cfg), "window": window, **found, "certified": len(costs),
+                "reference_certified": len(known), "lost": sorted(set(known) - set(costs)),
+                "gained": sorted(set(costs) - set(known)),
+                "best_cost": min(costs.values(), default=None), "reference_best_cost": min(known.values()),
+                "largest_cost_change": max((abs(costs[k] - known[k]) for k in set(costs) & set(known)), default=0.0)})
+            print(f"early stop, enumeration: {enumeration_rows[-1]}", flush=True)
+    return {"planner": planner_rows, "enumeration": enumeration_rows}
 
 
 def quality_summary(rows: list[dict]) -> list[dict]:
@@ -387,7 +465,8 @@ def plot_success(run_dir: Path) -> Path:
 
 
 PARTS = {"standard": (standard_tasks, "standard.json"), "throughput": (throughput, "throughput.json"),
-         "success": (success_rate, "success.json"), "quality": (quality, "quality.json")}
+         "success": (success_rate, "success.json"), "quality": (quality, "quality.json"),
+         "early_stop": (early_stop, "early_stop.json")}
 
 
 def main(argv=None) -> int:

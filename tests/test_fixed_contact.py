@@ -68,6 +68,25 @@ def test_one_compiled_solver_serves_every_iteration_limit_and_keeps_each(tiny):
     assert int(full.iterations[0]) > 3 and OptimStatus(int(full.status[0])) is OptimStatus.CONVERGED
 
 
+def test_a_stall_window_stops_an_infeasible_schedule_early_and_leaves_a_feasible_one_alone(tiny):
+    """HF cannot meet the tiny task (its violation stalls near 0.1-1); DD converges in under two windows' worth."""
+    _, problem, fcp = tiny
+    compiled, _ = fc.compiled_batch_solver(fcp, 1, fc.FIXED_CONTACT_OPTIONS)
+    watched = fc.FIXED_CONTACT_OPTIONS._replace(stall_window=10)
+    again, seconds = fc.compiled_batch_solver(fcp, 1, watched)
+    assert again is compiled and seconds == 0.0  # the window is an argument, not part of the program
+    for label, expected in (("HF", OptimStatus.LOCALLY_INFEASIBLE), ("DD", OptimStatus.CONVERGED)):
+        schedule = [program.parse_sequence(label)]
+        off = fc.solve_schedules(fcp, problem, schedule, compiled)
+        on = fc.solve_schedules(fcp, problem, schedule, compiled, watched)
+        assert OptimStatus(int(on.status[0])) is expected, label
+        if expected is OptimStatus.CONVERGED:
+            assert int(on.iterations[0]) == int(off.iterations[0]) and on.cost[0] == off.cost[0]
+        else:
+            assert OptimStatus(int(off.status[0])) is not OptimStatus.CONVERGED
+            assert int(on.iterations[0]) < int(off.iterations[0]) and on.violation[0] > 1e-3
+
+
 def test_round_trip_of_the_stage_order(tiny):
     _, problem, fcp = tiny
     schedule = program.parse_sequence("DH")

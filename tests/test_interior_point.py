@@ -256,8 +256,9 @@ def test_a_stalled_constraint_violation_stops_the_solve_when_asked():
     nlp = ip.staged_nlp(lambda x, p: jnp.sum((x - 1.0) ** 2), lambda x, p: jnp.stack([x[0] + x[1] - 1.0,
                                                                                       x[0] + x[1] + 1.0]),
                         lambda x, p: jnp.zeros(0), [-INF] * 2, [INF] * 2, np.array([1.0, 2.0]), None)
-    solved = {window: jax.jit(lambda x0, o=ip.IpOptions(max_iter=60, stall_window=window): ip.solve(nlp, x0, None, o))(
-        jnp.array([1.0, 2.0])) for window in (0, 5)}
-    assert status(solved[0]) is not OptimStatus.STALLED and int(solved[0].stats.iterations) == 60
-    assert status(solved[5]) is OptimStatus.STALLED and int(solved[5].stats.iterations) < 2 * 5
+    solver = jax.jit(lambda x0, window: ip.solve(nlp, x0, None, ip.IpOptions(max_iter=60, stall_window=window)))
+    solved = {window: solver(jnp.array([1.0, 2.0]), window) for window in (0, 5)}  # the window traced: one program
+    assert solver._cache_size() == 1
+    assert status(solved[0]) is not OptimStatus.LOCALLY_INFEASIBLE and int(solved[0].stats.iterations) == 60
+    assert status(solved[5]) is OptimStatus.LOCALLY_INFEASIBLE and int(solved[5].stats.iterations) < 2 * 5
     assert "infeasible" in status(solved[5]).message and float(solved[5].stats.violation) > 0.5

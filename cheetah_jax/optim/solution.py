@@ -21,7 +21,7 @@ class OptimStatus(enum.IntEnum):
     CONSTRAINTS_VIOLATED = 4
     INFEASIBLE = 5
     REGULARISATION_FAILED = 6
-    STALLED = 7
+    LOCALLY_INFEASIBLE = 7
 
     @property
     def message(self) -> str:
@@ -54,9 +54,12 @@ _MESSAGES = {
         "likely cannot meet the task; otherwise try another initial guess, or check that the bounds and "
         "constraints admit a point"
     ),
-    OptimStatus.STALLED: (
-        "locally infeasible, most likely: the constraint violation stopped falling far from zero (the interior "
-        "point's stall_window); for a fixed contact schedule the schedule most likely cannot meet the task"
+    OptimStatus.LOCALLY_INFEASIBLE: (
+        "locally infeasible: the constraint violation stopped falling far from zero (it fell by less than "
+        "stall_decrease over the last stall_window iterations while above stall_violation); for a fixed contact "
+        "schedule the schedule most likely cannot meet the task: try another schedule; if this one should be "
+        "feasible, start from another initial guess or turn the test off (stall_window = 0; for the schedule "
+        "search solver.relaxed.search_stall_window = 0)"
     ),
     OptimStatus.REGULARISATION_FAILED: (
         "the Newton matrix stayed indefinite under the largest Hessian regularisation (or holds NaN): check "

@@ -27,10 +27,19 @@ value, then x100 / x8) until the block Cholesky succeeds.
 barrier objective) with its switching condition and Armijo rule, and a small fixed-size filter. When every
 trial is rejected, Ipopt's soft restoration step: the full primal-dual step is taken if it reduces the
 barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
-cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``. With ``stall_window > 0``
-a solve whose constraint violation has not fallen below ``stall_decrease`` times its value of a window earlier,
-while above ``stall_violation``, ends there with ``OptimStatus.STALLED`` (early detection of local
-infeasibility; off by default).
+cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``.
+
+**Local infeasibility, detected early.** With a window ``w = stall_window > 0`` the constraint violation
+``theta_k`` (infinity norm of the slack form) is sampled every ``w`` iterations; at a sample ``k`` the solve ends
+with ``OptimStatus.LOCALLY_INFEASIBLE`` when
+
+    theta_k > stall_violation   and   theta_k > stall_decrease * theta_{k-w},
+
+i.e. the violation is far from zero and fell by less than the factor ``stall_decrease`` over the last window
+(the first sample only records, so no solve stops before ``2 w`` iterations). A solve that is becoming feasible
+decreases ``theta`` by orders of magnitude per window (Newton steps on the constraints); one whose violation
+stalls at a positive value has, locally, no feasible point to approach. ``w = 0`` turns the test off. The
+window is traced (as ``max_iter`` may be), so one compiled solver serves it on and off.
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -121,10 +130,11 @@ class IpOptions(NamedTuple):
     max_backtracks: int = 40
     filter_size: int = 32  # static
     refinement_steps: int = 1  # static: refinement steps towards the unregularised Newton system
-    stall_window: int = 0  # static; > 0: stop as STALLED when, at the end of a window of this many iterations,
-    # the constraint violation is above stall_violation and above stall_decrease x its value a window earlier
-    stall_decrease: float = 0.5
-    stall_violation: float = 1e-3
+    stall_window: Any = 0  # may be traced; > 0: stop as LOCALLY_INFEASIBLE when, at the end of a window of this
+    # many iterations, the constraint violation is above stall_violation and above stall_decrease x its value a
+    # window earlier (see the module docstring); 0: off
+    stall_decrease: Any = 0.5
+    stall_violation: Any = 1e-3
 
 
 class IpState(NamedTuple):
@@ -465,12 +475,13 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                          jnp.where(viol > options.constr_viol_tol,
                                                                    OptimStatus.INFEASIBLE, OptimStatus.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
-        window_violation = loop.window_violation
-        if options.stall_window > 0:  # local infeasibility: the violation stopped falling, far from zero
-            edge = (loop.iteration + 1) % options.stall_window == 0
-            stalled = edge & (viol > options.stall_violation) & (viol > options.stall_decrease * window_violation)
-            status = jnp.where((status == _RUNNING) & stalled, OptimStatus.STALLED, status).astype(jnp.int32)
-            window_violation = jnp.where(edge, viol, window_violation)
+        # local infeasibility: at the end of each window, the violation far from zero and hardly lower than before
+        window = jnp.asarray(options.stall_window)
+        edge = (window > 0) & ((loop.iteration + 1) % jnp.maximum(window, 1) == 0)
+        stalled = (edge & (viol > options.stall_violation)
+                   & (viol > options.stall_decrease * loop.window_violation))
+        status = jnp.where((status == _RUNNING) & stalled, OptimStatus.LOCALLY_INFEASIBLE, status).astype(jnp.int32)
+        window_violation = jnp.where(edge, viol, loop.window_violation)
         go = status == _RUNNING
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(

@@ -42,6 +42,15 @@ from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 #: (within 1e-7) in fewer iterations; with 0.1 two of them end in another local optimum 2-3 % dearer.
 FIXED_CONTACT_OPTIONS = IpOptions(mu_init=1.0)
 
+#: The interior-point options a compiled fixed-contact solver takes as its last argument (traced) rather than as
+#: part of its program: one compiled solver serves every iteration limit and stall window (on or off).
+TRACED_OPTIONS = ("max_iter", "stall_window")
+
+
+def traced_options(options: IpOptions) -> np.ndarray:
+    """The values of :data:`TRACED_OPTIONS` in ``options``: the last argument of :func:`batch_solver`."""
+    return np.array([getattr(options, name) for name in TRACED_OPTIONS])
+
 
 def fixed_contact_program(problem: Problem) -> StagedProgram:
     """The stage-ordered fixed-contact NLP of ``problem``'s structure (cached per structure)."""
@@ -65,20 +74,21 @@ def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
 
 
 def batch_solver(fcp: StagedProgram, options: IpOptions = FIXED_CONTACT_OPTIONS, lanes: int | None = 1):
-    """A jitted ``(problems, x0, contacts, lower, upper, max_iter) -> Solution``, every argument but the last
+    """A jitted ``(problems, x0, contacts, lower, upper, traced) -> Solution``, every argument but the last
     batched (B, ...) (the problems too: :func:`~cheetah_jax.relaxed.second_order.staged.stack_problems`); one
-    compile per B and structure. ``max_iter`` is traced, replacing ``options.max_iter``: one compiled program
-    serves every iteration limit (the search's, the enumeration's, a fixed schedule's).
+    compile per B and structure. ``traced`` (:func:`traced_options`) replaces ``options``' iteration limit and
+    stall window: one compiled program serves every limit (the search's, the enumeration's, a fixed schedule's)
+    with the early infeasibility test on or off.
 
     ``lanes`` schedules are solved side by side by ``vmap`` and the groups one after another (``lax.map``);
     ``lanes=None`` vmaps the whole batch. A vmapped while loop runs until its slowest member stops, and on
     CPU the lanes do not share work, so one lane (a loop over schedules inside the compiled call) is fastest
     there; wider lanes are for accelerators.
     """
-    def one(args, max_iter):
+    def one(args, traced):
         problem, x0, contact, lower, upper = args
-        return interior_point.solve(fcp.nlp, x0, FixedParams(problem, contact), options._replace(max_iter=max_iter),
-                                    bounds=(lower, upper))
+        chosen = options._replace(**{name: traced[i] for i, name in enumerate(TRACED_OPTIONS)})
+        return interior_point.solve(fcp.nlp, x0, FixedParams(problem, contact), chosen, bounds=(lower, upper))
 
     if lanes is None:
         return jax.jit(lambda *args: jax.vmap(lambda *batched: one(batched, args[-1]))(*args[:-1]))
@@ -95,16 +105,16 @@ def _per_schedule(problems: Problem | Sequence[Problem], count: int) -> list[Pro
 
 
 def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, x0=None,
-                 max_iter: int = FIXED_CONTACT_OPTIONS.max_iter) -> tuple[object, ...]:
+                 options: IpOptions = FIXED_CONTACT_OPTIONS) -> tuple[object, ...]:
     """The arguments of :func:`batch_solver` for ``schedules`` (B, *contact_shape) of one task, or of one task
-    each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``; the iteration limit."""
+    each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``; ``options``' traced values."""
     tasks = _per_schedule(problems, len(schedules))
     bounds = [schedule_bounds(fcp, p, s) for p, s in zip(tasks, schedules)]
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     contacts, _ = program.footholds.split(schedules, fcp.example.n_regions)
     return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(contacts),
             jnp.asarray(np.stack([lo for lo, _ in bounds])), jnp.asarray(np.stack([hi for _, hi in bounds])),
-            np.asarray(max_iter))
+            traced_options(options))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,7 +139,7 @@ def solve_schedules(fcp: StagedProgram, problems: Problem | Sequence[Problem], s
     """Solve every schedule (B, *contact_shape) in one batched call, from ``x0`` or its initial guess."""
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     solver = batch_solver(fcp, options) if solver is None else solver
-    inputs = batch_inputs(fcp, problems, schedules, x0, options.max_iter)
+    inputs = batch_inputs(fcp, problems, schedules, x0, options)
     sol = jax.block_until_ready(solver(*inputs))
     contacts = np.asarray(inputs[2])
     x = np.asarray(sol.value)
@@ -169,10 +179,10 @@ class ChunkedSolve:
 
 def compiled_batch_solver(fcp: StagedProgram, chunk: int, options: IpOptions) -> tuple[object, float]:
     """:func:`batch_solver` compiled for batches of ``chunk``, cached per structure, chunk and options but the
-    iteration limit (traced); returns it and the compile seconds (0 when cached)."""
+    traced ones (:data:`TRACED_OPTIONS`); returns it and the compile seconds (0 when cached)."""
     example = fcp.example
     inputs = batch_inputs(fcp, example, [np.ones(example.contact_shape)] * chunk)
-    options = options._replace(max_iter=0)  # a placeholder: each call passes its limit
+    options = options._replace(**dict.fromkeys(TRACED_OPTIONS, 0))  # placeholders: each call passes its values
     return compile_once(("fixed_contact", fcp.structure, chunk, options), batch_solver(fcp, options), inputs,
                         f"the fixed-contact interior point for {example.n_phases} x {example.knots_per_phase} "
                         f"knots, batch {chunk}")
