@@ -108,8 +108,9 @@ class Landscape:
     have a foot down, and costs its Hamming distance to ``target``; its prices point away from the target (the
     multipliers mislead), so the search must solve every neighbour, not only those its prices favour."""
 
-    def __init__(self, target: str):
+    def __init__(self, target: str, decoy: str | None = None):
         self.target = program.parse_sequence(target)
+        self.decoy = None if decoy is None else program.parse_sequence(decoy)  # a second basin, its floor at 0.5
         self.batches: list[list[str]] = []
         self.starts: list = []
 
@@ -120,6 +121,8 @@ class Landscape:
         for s in batch:
             ok = bool(s[0].any() and s[-1].any())
             cost = float(np.abs(s - self.target).sum())
+            if self.decoy is not None:
+                cost = min(cost, float(np.abs(s - self.decoy).sum()) + 0.5)
             row = {"schedule": program.sequence_label(s), "status": "converged", "iterations": 1,
                    "objective": cost, "verified": ok, "max_violation": 0.0 if ok else 1.0,
                    "failed_groups": [] if ok else ["contact"]}
@@ -151,6 +154,26 @@ def test_the_search_ends_at_a_schedule_whose_every_one_flip_neighbour_is_solved_
     assert sum(row["move"] == "two-flip" for row in found.rows) <= 2 * 3  # search_rounds batches of width 3
 
 
+def test_restarts_from_structured_gaits_leave_a_local_optimum_for_a_better_basin():
+    """DHFD (the rounding) is a one-flip local optimum at 0.5; the best, DF.D at 0, lies three flips away and
+    one flip from the jump D..D, a structured gait."""
+    problem = make_problem(phases=4)
+    base = replace(make_config(phases=4).solver.relaxed, search_width=16, search_flips=1)
+    relaxed = program.parse_sequence("DHFD")[None] * 0.9
+    stuck = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_restarts=0), tol=1e-5,
+                      solve=Landscape("DF.D", decoy="DHFD"))
+    assert stuck.rows[stuck.best]["schedule"] == "DHFD" and stuck.one_flip_optimal
+    assert [program.sequence_label(g) for g in ss.structured_gaits(problem)][:4] == ["DDDD", "D.DD", "DD.D", "D..D"]
+    landscape = Landscape("DF.D", decoy="DHFD")
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_restarts=4), tol=1e-5,
+                      solve=landscape)
+    labels = [row["schedule"] for row in found.rows]
+    assert found.rows[found.best]["schedule"] == "DF.D" and found.one_flip_optimal
+    assert len(labels) == len(set(labels))  # a restart never solves a schedule again
+    seeds = [row["schedule"] for row in found.rows if row["move"] == "restart"]
+    assert 1 <= len(seeds) <= 4 and {row["restart"] for row in found.rows} == set(range(len(seeds) + 1))
+
+
 def test_the_search_stops_at_the_deadline_and_says_the_best_is_not_shown_locally_optimal():
     problem = make_problem(phases=4)
     options = make_config(phases=4).solver.relaxed
@@ -172,6 +195,9 @@ def test_with_warm_starts_every_move_starts_from_its_centres_plan_and_the_search
     assert warm.starts[0] is None  # the relaxation's candidates have no centre
     labels = [row["schedule"] for row in found.rows]
     for batch, starts in zip(warm.batches[1:], warm.starts[1:]):
+        if starts is None:  # a restart's seed, from its initial guess
+            assert len(batch) == 1 and found.rows[labels.index(batch[0])]["move"] == "restart"
+            continue
         assert len(starts) == len(batch) and len({tuple(s) for s in starts}) == 1  # one centre per batch
         centre = program.sequence_label(np.reshape(starts[0], (4, 2)))  # the stand-in solution: the centre's bits
         assert centre in labels[:labels.index(batch[0])]  # solved before the batch, as its centre
@@ -188,6 +214,8 @@ def test_warm_started_cyclic_shifts_keep_their_initial_guess():
     ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=landscape)
     cold = 0
     for batch, starts in zip(landscape.batches[1:], landscape.starts[1:]):
+        if starts is None:  # a restart's seed
+            continue
         warm = [np.reshape(start, (4, 2)) for start in starts if start is not None]  # the stand-in's bits
         centre = warm[0] if warm else None
         for label, start in zip(batch, starts):

@@ -102,6 +102,8 @@ class RelaxedOptions:
     # halved over this many iterations (above 1e-3): early detection of an infeasible schedule; 0 = off
     search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
     # schedule are always all solved before the search stops)
+    search_restarts: int = 4  # schedule search: descents from other basins once the local search stops (structured
+    # gaits, then the homotopy's roundings; 0 = none; see cheetah_jax.relaxed.second_order.schedule_search)
     search_warm_start: bool = False  # schedule search: start each move's fixed-contact NLP from its centre's plan
     # (pushed inside the move's bounds) instead of the schedule's initial guess
 
@@ -120,7 +122,7 @@ class RelaxedOptions:
         if self.tau_end > self.tau_start:
             raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
         for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips",
-                     "search_stall_window"):
+                     "search_stall_window", "search_restarts"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

@@ -51,11 +51,16 @@ def initial_guesses(problem: Problem, scale: tr.Scaling, box: tr.Box, starts: in
     return np.stack(out)
 
 
+def rests_at_both_ends(problem: Problem) -> bool:
+    """Whether the good schedules stand on both feet first and last: a task from rest to rest (stand,
+    translate) with at least 3 rows of contacts."""
+    return problem.task_kind in ("stand", "translate") and problem.contact_shape[0] >= 3
+
+
 def distinct_schedules(problem: Problem, count: int, seed: int) -> list[np.ndarray]:
     """Up to ``count`` distinct 0/1 schedules of the contact shape (fewer if fewer exist), seeded."""
     shape = problem.contact_shape
-    rest_to_rest = problem.task_kind in ("stand", "translate") and shape[0] >= 3
-    free_rows = slice(1, shape[0] - 1) if rest_to_rest else slice(0, shape[0])
+    free_rows = slice(1, shape[0] - 1) if rests_at_both_ends(problem) else slice(0, shape[0])
     free_bits = len(range(*free_rows.indices(shape[0]))) * shape[1]
     rng = np.random.default_rng(seed)
     if free_bits <= 20:

@@ -30,6 +30,15 @@ schedule, so the search stops only at the deadline (checked between solves) or a
 one-flip neighbour is solved and none certified cheaper: a local optimum over single flips (``one_flip_optimal``
 says which), and over two flips where their batches covered every neighbour.
 
+**Restarts from other basins.** A local optimum over single flips can be far from the best schedule (measured on
+the quality benchmark's seeded 4 x 6 tasks: in every miss the best was 3-5 flips away, never solved). So once the
+search above stops, up to ``search_restarts`` more descents run, each from a *seed* whose basin no descent has
+searched yet (no descent centred on it), in the order of :func:`restart_seeds`: a few structured gaits (standing,
+pronking, one jump, alternating, bounding), then the homotopy starts' roundings. A restart solves its seed, then
+moves as above around its own centre: the cheapest certified schedule it has met (a move solved by an earlier
+descent counts too, and is not solved again); with nothing certified once its seed's moves are solved it ends.
+The incumbent is the cheapest certified schedule of every descent.
+
 **Cyclic shifts.** A periodic gait can start at any phase, so for a periodic task with one contact pair per
 phase every cyclic shift of a rounding is a candidate too, right after the roundings. The shifts are not
 equivalent programs (the last phase holds the periodic knot, and the quick 2-phase task is feasible in one
@@ -49,6 +58,7 @@ from cheetah_jax import phases, program
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
+from cheetah_jax.relaxed import multistart
 from cheetah_jax.relaxed.second_order import fixed_contact, staged
 from cheetah_jax.verify import Verification, verify_variables
 
@@ -117,6 +127,36 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
                     scored[key] = (change, schedule)
     ranked_ = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
     return np.array([schedule for _, (_, schedule) in ranked_[:width]]).reshape((-1,) + problem.contact_shape)
+
+
+def structured_gaits(problem: Problem) -> list[np.ndarray]:
+    """A few textbook gaits over the task's phases, in this order (shown for 4 phases): standing ``DDDD``,
+    pronking (both feet, with flights) ``D.D.`` and ``.D.D``, one jump ``D..D``, alternating feet ``FHFH`` and
+    ``HFHF``, bounding ``F.H.`` and ``H.F.``. For a task from rest to rest every one stands on both feet in its
+    first and last phase (:func:`~cheetah_jax.relaxed.multistart.rests_at_both_ends`); duplicates are dropped.
+    None for contacts per knot."""
+    if problem.contact_per != "phase":
+        return []
+    n = problem.n_phases
+
+    def repeated(unit: str) -> str:
+        return "".join(unit[k % len(unit)] for k in range(n))
+
+    labels = [repeated("D"), repeated("D."), repeated(".D"), ("D" + "." * (n - 2) + "D")[:n], repeated("FH"),
+              repeated("HF"), repeated("F.H."), repeated("H.F.")]
+    if multistart.rests_at_both_ends(problem):
+        labels = ["D" + label[1:-1] + "D" for label in labels]
+    return [program.parse_sequence(label) for label in dict.fromkeys(labels)]
+
+
+def restart_seeds(problem: Problem, relaxed_contacts: np.ndarray) -> list[np.ndarray]:
+    """Where the restarts of the local search begin, in order: :func:`structured_gaits`, then every homotopy
+    start's rounding ``[c_b >= 1/2]`` (distinct, in start order)."""
+    relaxed = np.asarray(relaxed_contacts, float).reshape((-1,) + problem.contact_shape)
+    seeds: dict[bytes, np.ndarray] = {}
+    for seed in structured_gaits(problem) + [(c >= 0.5).astype(float) for c in relaxed]:
+        seeds.setdefault(canonical(seed), seed)
+    return list(seeds.values())
 
 
 @dataclasses.dataclass
@@ -204,60 +244,94 @@ class SearchResult:
 
 def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray, options: RelaxedOptions,
            tol: float, deadline: float = np.inf, solve: BatchSolver | None = None) -> SearchResult:
-    """The relaxation's candidates from its contacts (B, *shape) and their contact gradient, then the local
-    search around the best certified schedule (see the module docstring); ``solve`` (default
-    :class:`FixedContactSolves`) solves each batch."""
+    """The relaxation's candidates from its contacts (B, *shape) and their contact gradient, the local search
+    around the best certified schedule, then up to ``search_restarts`` descents from other basins (see the
+    module docstring); ``solve`` (default :class:`FixedContactSolves`) solves each batch."""
     solve = FixedContactSolves(problem, options, tol) if solve is None else solve
     rows, schedules, plans, checks, prices, points = [], [], [], [], [], []
     solved: dict[bytes, int] = {}
-    best = closest = None
     cut = False
+    centre_prices: dict[int, np.ndarray] = {}
+    two_flip_rounds, round_ = 0, 1
 
-    def run(batch: np.ndarray, move: str, round_: int, starts: list | None = None) -> None:
-        nonlocal best, closest, cut
+    def run(batch, move: str, restart: int, starts: list | None = None) -> list[int]:
+        """Solve ``batch`` (unless the deadline has passed); the indices of its rows."""
+        nonlocal cut
         if time.time() > deadline:
             cut = True
-            return
-        results = solve(batch, deadline, starts)
+            return []
+        results = solve(np.asarray(batch), deadline, starts)
         cut = cut or len(results) < len(batch)
         for schedule, result in zip(batch, results):
-            index = len(rows)
-            solved[canonical(schedule)] = index
-            rows.append({"round": round_, "move": move, **result.row})
+            solved[canonical(schedule)] = len(rows)
+            rows.append({"round": round_, "move": move, "restart": restart, **result.row})
             schedules.append(np.asarray(schedule, float))
             plans.append(result.plan)
             checks.append(result.check)
             prices.append(result.prices)
             points.append(result.x)
-            if result.check.ok and (best is None or result.row["objective"] < rows[best]["objective"]):
-                best = index
-            if not result.check.ok and (closest is None or result.check.max_violation
-                                        < checks[closest].max_violation):
-                closest = index
+        return list(range(len(rows) - len(results), len(rows)))
 
-    run(candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width),
-        "relaxation", 0)
-    centre_prices: dict[int, np.ndarray] = {}
-    two_flip_rounds, round_ = 0, 1
-    while not cut:
-        centre = best if best is not None else closest
-        if centre is None:
+    def cheapest(pool) -> int | None:
+        """The cheapest certified row of ``pool`` (the first of equals), or None."""
+        return min((i for i in pool if checks[i].ok), key=lambda i: (rows[i]["objective"], i), default=None)
+
+    def descend(pool: set[int], restart: int) -> None:
+        """One-flip (then two-flip) moves around the centre until none is left or the deadline; the centre is the
+        cheapest certified schedule met so far (solved in this descent, or found solved among the centre's moves:
+        they join ``pool``). With none certified, the main search (restart 0) centres on the least violated
+        schedule and a restart on its seed until the seed's first batch of moves is solved, then ends."""
+        nonlocal two_flip_rounds, round_
+        seed = min(pool)
+
+        def centre_of() -> int | None:
+            found = cheapest(pool)
+            if found is not None or restart > 0:
+                return seed if found is None and seed_open else found
+            return min(pool, key=lambda i: (checks[i].max_violation, i))
+
+        seed_open = True
+        centre = centre_of()
+        while not cut and centre is not None:
+            schedule = schedules[centre]
+            near = flipped(schedule, 1) + (cyclic_shifts(schedule) if shifts_are_gaits(problem) else [])
+            pool |= {solved[canonical(s)] for s in near if canonical(s) in solved}
+            if centre_of() != centre:  # a schedule another descent solved is cheaper: move there first
+                centre = centre_of()
+                continue
+            if centre not in centre_prices:
+                centre_prices[centre] = np.asarray(prices[centre](), float).reshape(schedule.shape)
+            g = centre_prices[centre]
+            batch, move = ranked(near, schedule, g, solved), "one-flip"
+            if not batch and options.search_flips >= 2 and two_flip_rounds < options.search_rounds:
+                batch, move = ranked(flipped(schedule, 2), schedule, g, solved), "two-flip"
+                two_flip_rounds += bool(batch)
+            if not batch:
+                break
+            batch = batch[:options.search_width]
+            starts = [points[centre] if np.abs(s - schedule).sum() <= 2 else None for s in batch]  # not shifts
+            pool |= set(run(batch, move, restart, starts if options.search_warm_start else None))
+            round_ += 1
+            seed_open = seed_open and centre != seed
+            centre = centre_of()
+
+    first = run(candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width),
+                "relaxation", 0)
+    if first:
+        descend(set(first), 0)
+    restarts = 0
+    for seed in restart_seeds(problem, relaxed_contacts):
+        key = canonical(seed)
+        if cut or restarts == options.search_restarts:
             break
-        schedule = schedules[centre]
-        if centre not in centre_prices:
-            centre_prices[centre] = np.asarray(prices[centre](), float).reshape(schedule.shape)
-        g = centre_prices[centre]
-        near = flipped(schedule, 1) + (cyclic_shifts(schedule) if shifts_are_gaits(problem) else [])
-        batch, move = ranked(near, schedule, g, solved), "one-flip"
-        if not batch and options.search_flips >= 2 and two_flip_rounds < options.search_rounds:
-            batch, move = ranked(flipped(schedule, 2), schedule, g, solved), "two-flip"
-            two_flip_rounds += bool(batch)
-        if not batch:
-            break
-        batch = np.array(batch[:options.search_width])
-        starts = [points[centre] if np.abs(s - schedule).sum() <= 2 else None for s in batch]  # flips, not shifts
-        run(batch, move, round_, starts if options.search_warm_start else None)
-        round_ += 1
+        if key in solved and solved[key] in centre_prices:  # its basin was searched already
+            continue
+        restarts += 1
+        if key not in solved:
+            run([seed], "restart", restarts)
+        if key in solved:
+            descend({solved[key]}, restarts)
+    best = cheapest(range(len(rows)))
     optimal = best is not None and all(
         canonical(s) in solved and not (checks[solved[canonical(s)]].ok
                                         and rows[solved[canonical(s)]]["objective"] < rows[best]["objective"])
