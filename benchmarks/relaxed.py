@@ -329,7 +329,7 @@ def enumeration_with_window(problem: Problem, window: int) -> dict:
 
     schedules = enumerate_solver.all_schedules(problem.n_phases)
     fcp = fc.fixed_contact_program(problem)
-    run = fc.solve_until(fcp, problem, schedules, np.inf, chunk=64,
+    run = fc.solve_until(fcp, problem, schedules, np.inf, chunk=1,  # the search's compiled program
                          options=fc.FIXED_CONTACT_OPTIONS._replace(stall_window=window))
     costs, iterations, statuses = {}, 0, {}
     for index, result, i in run.rows():

@@ -55,9 +55,10 @@ _MESSAGES = {
         "constraints admit a point"
     ),
     OptimStatus.LOCALLY_INFEASIBLE: (
-        "locally infeasible: the constraint violation stopped falling far from zero (it fell by less than "
-        "stall_decrease over the last stall_window iterations while above stall_violation); for a fixed contact "
-        "schedule the schedule most likely cannot meet the task: try another schedule; if this one should be "
+        "locally infeasible: the constraint violation stopped falling far from zero (its least value so far "
+        "fell by less than stall_decrease over the last stall_window iterations while above stall_violation); "
+        "for a fixed contact schedule the schedule most likely cannot meet the task: try another schedule; if "
+        "this one should be "
         "feasible, start from another initial guess or turn the test off (stall_window = 0; for the schedule "
         "search solver.relaxed.search_stall_window = 0)"
     ),

@@ -29,17 +29,20 @@ trial is rejected, Ipopt's soft restoration step: the full primal-dual step is t
 barrier problem's primal-dual error. There is no feasibility restoration phase beyond that: a line search that
 cannot go on while the constraints are violated ends with ``OptimStatus.INFEASIBLE``.
 
-**Local infeasibility, detected early.** With a window ``w = stall_window > 0`` the constraint violation
-``theta_k`` (infinity norm of the slack form) is sampled every ``w`` iterations; at a sample ``k`` the solve ends
-with ``OptimStatus.LOCALLY_INFEASIBLE`` when
+**Local infeasibility, detected early.** With a window ``w = stall_window > 0`` the least constraint violation
+met so far, ``theta*_k = min_{j <= k} theta_j`` (``theta``: infinity norm of the slack form), is sampled every
+``w`` iterations; at a sample ``k`` the solve ends with ``OptimStatus.LOCALLY_INFEASIBLE`` when
 
-    theta_k > stall_violation   and   theta_k > stall_decrease * theta_{k-w},
+    theta*_k > stall_violation   and   theta*_k > stall_decrease * theta*_{k-w},
 
-i.e. the violation is far from zero and fell by less than the factor ``stall_decrease`` over the last window
-(the first sample only records, so no solve stops before ``2 w`` iterations). A solve that is becoming feasible
-decreases ``theta`` by orders of magnitude per window (Newton steps on the constraints); one whose violation
-stalls at a positive value has, locally, no feasible point to approach. ``w = 0`` turns the test off. The
-window is traced (as ``max_iter`` may be), so one compiled solver serves it on and off.
+i.e. no iterate has come near feasibility and the best violation fell by less than the factor
+``stall_decrease`` over the last window (the first sample only records, so no solve stops before ``2 w``
+iterations). The running minimum, not the current value, is tested: a feasible solve typically reaches a small
+violation within a few Newton steps and may then leave it for a few iterations when the barrier parameter falls
+(measured on the fixed-contact programs of configs/translate.toml: 1e-4 within 8 iterations, later spikes to
+0.03-0.09 before converging), while an infeasible one creeps down slowly or stalls well above ``stall_violation``
+(there: never below 4e-3). ``w = 0`` turns the test off. The window is traced (as ``max_iter`` may be), so one
+compiled solver serves it on and off.
 
 **Barrier update.** Monotone (Fiacco-McCormick): when the barrier problem's error is below
 ``kappa_eps mu``, ``mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu))`` and the filter is reset.
@@ -131,8 +134,8 @@ class IpOptions(NamedTuple):
     filter_size: int = 32  # static
     refinement_steps: int = 1  # static: refinement steps towards the unregularised Newton system
     stall_window: Any = 0  # may be traced; > 0: stop as LOCALLY_INFEASIBLE when, at the end of a window of this
-    # many iterations, the constraint violation is above stall_violation and above stall_decrease x its value a
-    # window earlier (see the module docstring); 0: off
+    # many iterations, the least constraint violation so far is above stall_violation and above stall_decrease x
+    # its value a window earlier (see the module docstring); 0: off
     stall_decrease: Any = 0.5
     stall_violation: Any = 1e-3
 
@@ -162,7 +165,8 @@ class _Loop(NamedTuple):
     status: Any
     dual_inf: Any
     violation: Any
-    window_violation: Any  # the constraint violation at the start of the current stall window
+    least_violation: Any  # the least constraint violation of the iterates so far
+    window_violation: Any  # least_violation at the start of the current stall window
 
 
 class _Bounds(NamedTuple):
@@ -475,13 +479,13 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
                                                          jnp.where(viol > options.constr_viol_tol,
                                                                    OptimStatus.INFEASIBLE, OptimStatus.LINE_SEARCH_FAILED),
                                                          _RUNNING)))).astype(jnp.int32)
-        # local infeasibility: at the end of each window, the violation far from zero and hardly lower than before
+        # local infeasibility: at the end of each window, the least violation far from zero and hardly lower
+        least = jnp.minimum(loop.least_violation, viol)
         window = jnp.asarray(options.stall_window)
         edge = (window > 0) & ((loop.iteration + 1) % jnp.maximum(window, 1) == 0)
-        stalled = (edge & (viol > options.stall_violation)
-                   & (viol > options.stall_decrease * loop.window_violation))
+        stalled = edge & (least > options.stall_violation) & (least > options.stall_decrease * loop.window_violation)
         status = jnp.where((status == _RUNNING) & stalled, OptimStatus.LOCALLY_INFEASIBLE, status).astype(jnp.int32)
-        window_violation = jnp.where(edge, viol, loop.window_violation)
+        window_violation = jnp.where(edge, least, loop.window_violation)
         go = status == _RUNNING
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, o: jnp.where(go, a, o), new, old)  # noqa: E731
         return _Loop(
@@ -489,7 +493,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             filter_next=filter_next, theta_max=loop.theta_max, theta_min=loop.theta_min,
             delta_last=jnp.where(delta_w > 0, delta_w, loop.delta_last), iteration=loop.iteration + go,
             evaluations=loop.evaluations + 1 + trials, status=status, dual_inf=dual_inf, violation=viol,
-            window_violation=window_violation)
+            least_violation=least, window_violation=window_violation)
 
     theta0, _ = _merit(nlp, b, params, x0, start.slack, start.mu, relax)
     size = options.filter_size
@@ -498,7 +502,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         filter_next=jnp.asarray(0), theta_max=1e4 * jnp.maximum(1.0, theta0),
         theta_min=1e-4 * jnp.maximum(1.0, theta0), delta_last=jnp.asarray(0.0, dtype), iteration=jnp.asarray(0),
         evaluations=jnp.asarray(0), status=jnp.asarray(_RUNNING, jnp.int32), dual_inf=jnp.asarray(jnp.inf, dtype),
-        violation=jnp.asarray(jnp.inf, dtype), window_violation=jnp.asarray(jnp.inf, dtype))
+        violation=jnp.asarray(jnp.inf, dtype), least_violation=jnp.asarray(jnp.inf, dtype),
+        window_violation=jnp.asarray(jnp.inf, dtype))
     out = jax.lax.while_loop(lambda lp: (lp.status == _RUNNING) & (lp.iteration < options.max_iter), iterate, init)
     status = jnp.where(out.status == _RUNNING, OptimStatus.MAX_ITERATIONS, out.status).astype(jnp.int32)
     c = nlp.constraints(out.x, params)

@@ -252,7 +252,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     solved: dict[bytes, int] = {}
     cut = False
     centre_prices: dict[int, np.ndarray] = {}
-    two_flip_rounds, round_ = 0, 1
+    two_flip_rounds, round_ = 0, 0
 
     def run(batch, move: str, restart: int, starts: list | None = None) -> list[int]:
         """Solve ``batch`` (unless the deadline has passed); the indices of its rows."""
@@ -317,6 +317,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
 
     first = run(candidates(problem, relaxed_contacts, gradient, options.search_flips, options.search_width),
                 "relaxation", 0)
+    round_ += 1
     if first:
         descend(set(first), 0)
     restarts = 0
