@@ -251,6 +251,21 @@ def search_diagnosis(row: dict, report: dict) -> dict:
             else neighbours[cheapest] / row["relaxed_cost"]}
 
 
+def restart_account(report: dict, exact_cost: float | None) -> dict:
+    """What the search's restarts added: the cheapest certified cost of the search before them (restart 0, the
+    same solves as with ``search_restarts = 0``) and its ratio to the enumeration's best, the solves of the
+    restarts, the descent that certified the returned schedule, and the search's interior-point iterations."""
+    rows = report.get("schedules", [])
+    main = [r["objective"] for r in rows if r.get("restart", 0) == 0 and r["verified"]]
+    returned = [r.get("restart", 0) for r in rows if r["schedule"] == report.get("best_schedule")]
+    main_cost = min(main, default=None)
+    return {"main_search_cost": main_cost,
+            "ratio_without_restarts": None if main_cost is None or exact_cost is None else main_cost / exact_cost,
+            "restart_solves": sum(r.get("restart", 0) > 0 for r in rows),
+            "returned_by_restart": returned[0] if returned else None,
+            "search_iterations": search_iterations(report)["iterations"]}
+
+
 def quality(bench: dict, run_dir: Path) -> dict:
     """The relaxed planner against the JAX enumeration's best schedule on seeded random tasks (part 4); the result
     so far is written to ``quality.json`` after every task."""
@@ -293,7 +308,7 @@ def quality(bench: dict, run_dir: Path) -> dict:
                                              "enumeration_status", "sequences", "enumeration_costs",
                                              "enumeration_load_average")}}
             row["flips_apart"] = hamming(row["relaxed_schedule"], row["enumeration_schedule"])
-            row |= search_diagnosis(row, report)
+            row |= search_diagnosis(row, report) | restart_account(report, exact_cost)
             rows.append(row)
             print(f"quality {len(rows)}: " + str({k: v for k, v in row.items() if k != "enumeration_costs"}),
                   flush=True)
@@ -380,6 +395,9 @@ def quality_summary(rows: list[dict]) -> list[dict]:
         out.append({"grid": grid, "tasks": len(mine), "certified": sum(r["relaxed_cost"] is not None for r in mine),
                     "compared": len(ratios), "within_1pct": sum(q <= 1.01 for q in ratios),
                     "above_5pct": sum(q > 1.05 for q in ratios), "worst_ratio": max(ratios, default=None),
+                    "within_1pct_without_restarts": sum(r.get("ratio_without_restarts") is not None
+                                                        and r["ratio_without_restarts"] <= 1.01 for r in mine),
+                    "mean_solves": sum(r["solves"] for r in mine) / len(mine),
                     "one_flip_optimal": sum(bool(r["one_flip_optimal"]) for r in mine)})
     return out
 

@@ -13,13 +13,15 @@ spec.loader.exec_module(bench)
 
 def row(ratio, grid="4x6", **extra):
     return {"grid": grid, "ratio": ratio, "relaxed_cost": None if ratio is None else ratio,
-            "one_flip_optimal": ratio is not None} | extra
+            "one_flip_optimal": ratio is not None, "solves": 10, "ratio_without_restarts": ratio} | extra
 
 
 def test_the_summary_counts_within_1_percent_above_5_percent_and_certified_per_grid():
-    rows = [row(1.0), row(1.009), row(1.02), row(1.06), row(None), row(1.0, grid="4x10")]
+    rows = [row(1.0, ratio_without_restarts=1.2, solves=20), row(1.009), row(1.02), row(1.06), row(None),
+            row(1.0, grid="4x10")]
     small, large = bench.quality_summary(rows)
     assert (small["grid"], small["tasks"], small["certified"], small["compared"]) == ("4x6", 5, 4, 4)
+    assert (small["within_1pct_without_restarts"], small["mean_solves"]) == (1, 12.0)
     assert (small["within_1pct"], small["above_5pct"], small["worst_ratio"]) == (2, 1, 1.06)
     assert (large["grid"], large["tasks"], large["within_1pct"], large["above_5pct"]) == ("4x10", 1, 1, 0)
 
@@ -45,3 +47,13 @@ def test_the_diagnosis_says_whether_the_best_was_solved_and_names_the_cheapest_c
     assert found["best_tried"] and found["best_as_solved"]["status"] == "max_iterations"
     assert found["cheapest_neighbour"] == "D.FD" and found["cheapest_neighbour_ratio"] == 0.9
     assert not bench.search_diagnosis(result, {"schedules": []})["best_tried"]
+
+
+def test_the_restart_account_separates_the_search_before_its_restarts():
+    rows = [{"schedule": "D..D", "restart": 0, "verified": True, "objective": 1.2, "iterations": 30},
+            {"schedule": "D.D.", "restart": 0, "verified": False, "objective": 0.5, "iterations": 20},
+            {"schedule": "DD.D", "restart": 2, "verified": True, "objective": 1.0, "iterations": 25}]
+    found = bench.restart_account({"schedules": [r | {"status": "converged"} for r in rows],
+                                   "best_schedule": "DD.D"}, 1.0)
+    assert (found["main_search_cost"], found["ratio_without_restarts"]) == (1.2, 1.2)
+    assert (found["restart_solves"], found["returned_by_restart"], found["search_iterations"]) == (1, 2, 75)
