@@ -5,7 +5,8 @@ Two pipelines, by ``[solver.relaxed] inner``:
 * ``"newton"`` (:func:`plan_newton`): the homotopy on the interior point (:mod:`~cheetah_jax.relaxed.second_order.newton_homotopy`),
   stage by stage, then the schedule search (:mod:`~cheetah_jax.relaxed.second_order.schedule_search`): fixed-contact NLPs
   (:mod:`~cheetah_jax.relaxed.second_order.fixed_contact`) on the relaxation's roundings and their cheapest flips, then a
-  local search until the best certified schedule's every one-flip neighbour is solved. The deadline is checked
+  local search until the best certified schedule's every one-flip neighbour is solved, then restarts of it from
+  other basins (structured gaits, the other roundings), keeping the cheapest. The deadline is checked
   between stages and between solves, so a cut run returns the best plan certified by then.
 * ``"lbfgs"``, ``"adam"`` (:func:`plan_first_order`): the first-order homotopy and polish of every start in one
   compiled call (:mod:`~cheetah_jax.relaxed.first_order.planner`).
