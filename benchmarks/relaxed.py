@@ -29,9 +29,9 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
 5. **Early stop of infeasible solves** (issue 23, item 5): for each stall window of ``early_stop_windows``
    (``solver.relaxed.search_stall_window``; 0 = off) the relaxed planner on ``throughput_task`` (cost, schedules
    solved, the search's interior-point iterations, how each solve ended) and, on the first ``early_stop_tasks``
-   tasks of the first quality grid, every schedule's fixed-contact NLP with that window against the enumeration
-   of ``quality_reference`` (the certified schedules gained or lost, the best cost, the iterations): a window
-   must not stop a solve that would have certified.
+   tasks of the first quality grid, every schedule's fixed-contact NLP as the enumeration solves it, with that
+   window, against the first window of the list (the certified schedules lost or gained, the largest change of
+   a certified cost, the best cost, the iterations): a window must not stop a solve that would have certified.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
@@ -368,21 +368,21 @@ def early_stop(bench: dict) -> dict:
         planner_rows.append({"window": window, "cost": None if best is None else best.objective,
                              "schedule": report.get("best_schedule"), **search_iterations(report)})
         print(f"early stop, {Path(bench['throughput_task']).stem}: {planner_rows[-1]}", flush=True)
-    reference = reference_rows(bench["quality_reference"])
     enumeration_rows = []
     for cfg, problem in quality_tasks(bench, bench["quality_grids"][0])[:bench["early_stop_tasks"]]:
-        known = reference[tuple(task_row(cfg)[k] for k in TASK_KEYS)]["enumeration_costs"]
+        known = None
         for window in bench["early_stop_windows"]:
             with jax.enable_x64(True):
                 found = enumeration_with_window(problem, window)
-            costs = found.pop("costs")
+            costs = found["costs"]
+            known = costs if known is None else known  # the first window's: the baseline
             enumeration_rows.append({
                 **task_row(cfg), "window": window, **found, "certified": len(costs),
-                "reference_certified": len(known), "lost": sorted(set(known) - set(costs)),
-                "gained": sorted(set(costs) - set(known)),
-                "best_cost": min(costs.values(), default=None), "reference_best_cost": min(known.values()),
-                "largest_cost_change": max((abs(costs[k] - known[k]) for k in set(costs) & set(known)), default=0.0)})
-            print(f"early stop, enumeration: {enumeration_rows[-1]}", flush=True)
+                "lost": sorted(set(known) - set(costs)), "gained": sorted(set(costs) - set(known)),
+                "largest_cost_change": max((abs(costs[k] - known[k]) for k in set(costs) & set(known)), default=0.0),
+                "best_cost": min(costs.values(), default=None)})
+            print(f"early stop, enumeration: { {k: v for k, v in enumeration_rows[-1].items() if k != 'costs'} }",
+                  flush=True)
     return {"planner": planner_rows, "enumeration": enumeration_rows}
 
 
