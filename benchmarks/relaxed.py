@@ -23,8 +23,11 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    fixed-contact solves and both times, every schedule's certified cost by enumeration, and how the search met
    the best schedule (never solved, or solved with which verdict; the cheapest certified one-flip neighbour of
    the returned schedule). Per grid: the share within 1 %, above 5 %, and the worst ratio (issue 23's targets:
-   within 1 % on at least 90 %, never above 5 %). ``quality_reference`` (a finished run's ``quality.json``, or
-   ``""``) reuses that run's enumeration of the same tasks, which the planner does not change.
+   within 1 % on at least 90 %, never above 5 %), the share within 1 % before the search's restarts, the mean
+   solves. ``quality_reference`` (finished runs' ``quality.json`` files, or ``[]``) reuses their enumeration of
+   the same tasks (valid while the program is unchanged: the planner does not change it); ``quality_skip``
+   leaves out each grid's first tasks (to extend a finished run with the next seeded tasks); ``quality_first``
+   (task indices in a grid) runs those tasks before the others, e.g. the ones an earlier run missed.
 
 5. **Early stop of infeasible solves** (issue 23, item 5): for each stall window of ``early_stop_windows``
    (``solver.relaxed.search_stall_window``; 0 = off) the relaxed planner on ``throughput_task`` (cost, schedules
@@ -68,7 +71,7 @@ KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": l
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
-        "quality_reference": list, "quality_skip": int,
+        "quality_reference": list, "quality_skip": int, "quality_first": list,
         "early_stop_windows": list, "early_stop_tasks": int, "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
@@ -275,14 +278,15 @@ def quality(bench: dict, run_dir: Path) -> dict:
               "grids": grids, "per_task": rows}
     for grid in bench["quality_grids"]:
         phases = grid[0]
-        for cfg, problem in quality_tasks(bench, grid)[bench["quality_skip"]:]:
+        tasks = list(enumerate(quality_tasks(bench, grid)))[bench["quality_skip"]:]
+        for index, (cfg, problem) in sorted(tasks, key=lambda task: task[0] not in bench["quality_first"]):
             options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
             load = os.getloadavg()[0]
             started = time.perf_counter()
             with jax.enable_x64(True):
                 best, report = search.plan(problem, options, bench["seed"])
             relaxed_time = time.perf_counter() - started
-            row = task_row(cfg)
+            row = task_row(cfg) | {"task": index}
             known = reference.get(tuple(row[k] for k in TASK_KEYS))
             if known is None:
                 exact_options = dataclasses.replace(
