@@ -23,8 +23,18 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    fixed-contact solves and both times, every schedule's certified cost by enumeration, and how the search met
    the best schedule (never solved, or solved with which verdict; the cheapest certified one-flip neighbour of
    the returned schedule). Per grid: the share within 1 %, above 5 %, and the worst ratio (issue 23's targets:
-   within 1 % on at least 90 %, never above 5 %). ``quality_reference`` (a finished run's ``quality.json``, or
-   ``""``) reuses that run's enumeration of the same tasks, which the planner does not change.
+   within 1 % on at least 90 %, never above 5 %), the share within 1 % before the search's restarts, the mean
+   solves. ``quality_reference`` (finished runs' ``quality.json`` files, or ``[]``) reuses their enumeration of
+   the same tasks (valid while the program is unchanged: the planner does not change it); ``quality_skip``
+   leaves out each grid's first tasks (to extend a finished run with the next seeded tasks); ``quality_first``
+   (task indices in a grid) runs those tasks before the others, e.g. the ones an earlier run missed.
+
+5. **Early stop of infeasible solves** (issue 23, item 5): for each stall window of ``early_stop_windows``
+   (``solver.relaxed.search_stall_window``; 0 = off) the relaxed planner on ``throughput_task`` (cost, schedules
+   solved, the search's interior-point iterations, how each solve ended) and, on the first ``early_stop_tasks``
+   tasks of the first quality grid, every schedule's fixed-contact NLP as the enumeration solves it, with that
+   window, against the first window of the list (the certified schedules lost or gained, the largest change of
+   a certified cost, the best cost, the iterations): a window must not stop a solve that would have certified.
 
     python benchmarks/relaxed.py configs/bench_relaxed.toml
     python benchmarks/relaxed.py configs/bench_relaxed.toml --parts success   # some parts only
@@ -61,7 +71,8 @@ KEYS = {"tasks": list, "variants": list, "throughput_variants": list, "peers": l
         "throughput_batches": list, "throughput_starts": int, "random_tasks": int, "random_starts": int,
         "random_distance": list, "random_duration": list, "random_speed": list, "random_slope_deg": list,
         "quality_grids": list, "quality_tasks": int, "quality_sets": list, "quality_starts": int, "quality_time_limit": float,
-        "quality_reference": str, "seed": int, "out": str}
+        "quality_reference": list, "quality_skip": int, "quality_first": list,
+        "early_stop_windows": list, "early_stop_tasks": int, "seed": int, "out": str}
 EXACT = ("scip", "enumerate")
 VARIANTS = {"newton": {"inner": "newton"}, "newton_scholtes": {"inner": "newton", "continuation": "scholtes"},
             "lbfgs": {"inner": "lbfgs"}}
@@ -212,14 +223,19 @@ def enumeration_costs(exact) -> dict[str, float]:
 TASK_KEYS = ("grid", "kind", "distance", "duration", "speed", "slope_deg")
 
 
-def reference_rows(path: str) -> dict[tuple, dict]:
-    """A finished quality run's enumeration results by task (``quality_reference``): the enumeration's best does not
+def task_row(cfg) -> dict:
+    """A random task's :data:`TASK_KEYS`: what names it in a quality run."""
+    return {"grid": f"{cfg.grid.phases}x{cfg.grid.knots_per_phase}", "kind": task_kind(cfg),
+            "distance": cfg.task.distance, "duration": cfg.task.duration, "speed": cfg.task.speed,
+            "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0}
+
+
+def reference_rows(paths: list[str]) -> dict[tuple, dict]:
+    """Finished quality runs' enumeration results by task (``quality_reference``): the enumeration's best does not
     depend on the relaxed planner, so a rerun after a change to the planner may reuse them."""
     import json
 
-    if not path:
-        return {}
-    rows = json.loads(Path(path).read_text())["per_task"]
+    rows = [r for path in paths for r in json.loads(Path(path).read_text())["per_task"]]
     return {tuple(r[k] for k in TASK_KEYS): r for r in rows}
 
 
@@ -238,6 +254,21 @@ def search_diagnosis(row: dict, report: dict) -> dict:
             else neighbours[cheapest] / row["relaxed_cost"]}
 
 
+def restart_account(report: dict, exact_cost: float | None) -> dict:
+    """What the search's restarts added: the cheapest certified cost of the search before them (restart 0, the
+    same solves as with ``search_restarts = 0``) and its ratio to the enumeration's best, the solves of the
+    restarts, the descent that certified the returned schedule, and the search's interior-point iterations."""
+    rows = report.get("schedules", [])
+    main = [r["objective"] for r in rows if r.get("restart", 0) == 0 and r["verified"]]
+    returned = [r.get("restart", 0) for r in rows if r["schedule"] == report.get("best_schedule")]
+    main_cost = min(main, default=None)
+    return {"main_search_cost": main_cost,
+            "ratio_without_restarts": None if main_cost is None or exact_cost is None else main_cost / exact_cost,
+            "restart_solves": sum(r.get("restart", 0) > 0 for r in rows),
+            "returned_by_restart": returned[0] if returned else None,
+            "search_iterations": search_iterations(report)["iterations"]}
+
+
 def quality(bench: dict, run_dir: Path) -> dict:
     """The relaxed planner against the JAX enumeration's best schedule on seeded random tasks (part 4); the result
     so far is written to ``quality.json`` after every task."""
@@ -246,21 +277,16 @@ def quality(bench: dict, run_dir: Path) -> dict:
     result = {"variant": variant, "starts": bench["quality_starts"], "reference": bench["quality_reference"],
               "grids": grids, "per_task": rows}
     for grid in bench["quality_grids"]:
-        phases, knots, count = (*grid, bench["quality_tasks"])[:3]
-        tasks = random_task_configs(bench["throughput_task"], count, bench["random_distance"],
-                                    bench["random_duration"], bench["seed"] + 3, ("translate", "periodic", "slope"),
-                                    bench["random_speed"], bench["random_slope_deg"], grid=(phases, knots),
-                                    extra=tuple(bench["quality_sets"]))
-        for cfg, problem in tasks:
+        phases = grid[0]
+        tasks = list(enumerate(quality_tasks(bench, grid)))[bench["quality_skip"]:]
+        for index, (cfg, problem) in sorted(tasks, key=lambda task: task[0] not in bench["quality_first"]):
             options = variant_options(cfg.solver.relaxed, variant, starts=bench["quality_starts"])
             load = os.getloadavg()[0]
             started = time.perf_counter()
             with jax.enable_x64(True):
                 best, report = search.plan(problem, options, bench["seed"])
             relaxed_time = time.perf_counter() - started
-            row = {"grid": f"{phases}x{knots}", "kind": task_kind(cfg), "distance": cfg.task.distance,
-                   "duration": cfg.task.duration, "speed": cfg.task.speed,
-                   "slope_deg": cfg.terrain.angle_deg if cfg.terrain.kind == "slope" else 0.0}
+            row = task_row(cfg) | {"task": index}
             known = reference.get(tuple(row[k] for k in TASK_KEYS))
             if known is None:
                 exact_options = dataclasses.replace(
@@ -286,13 +312,82 @@ def quality(bench: dict, run_dir: Path) -> dict:
                                              "enumeration_status", "sequences", "enumeration_costs",
                                              "enumeration_load_average")}}
             row["flips_apart"] = hamming(row["relaxed_schedule"], row["enumeration_schedule"])
-            row |= search_diagnosis(row, report)
+            row |= search_diagnosis(row, report) | restart_account(report, exact_cost)
             rows.append(row)
             print(f"quality {len(rows)}: " + str({k: v for k, v in row.items() if k != "enumeration_costs"}),
                   flush=True)
             grids[:] = quality_summary(rows)
             write_json(run_dir / "quality.json", result)
     return result
+
+
+def quality_tasks(bench: dict, grid: list) -> list:
+    """The seeded random tasks of one entry of ``quality_grids`` (translate, periodic and slope in turn)."""
+    phases, knots, count = (*grid, bench["quality_tasks"])[:3]
+    return random_task_configs(bench["throughput_task"], count, bench["random_distance"], bench["random_duration"],
+                               bench["seed"] + 3, ("translate", "periodic", "slope"), bench["random_speed"],
+                               bench["random_slope_deg"], grid=(phases, knots), extra=tuple(bench["quality_sets"]))
+
+
+def search_iterations(report: dict) -> dict:
+    """The schedule search's solves and interior-point iterations, in all and by how each solve ended."""
+    rows = report.get("schedules", [])
+    statuses = sorted({r["status"] for r in rows})
+    return {"solves": len(rows), "iterations": sum(r["iterations"] for r in rows),
+            "by_status": {s: {"solves": sum(r["status"] == s for r in rows),
+                              "iterations": sum(r["iterations"] for r in rows if r["status"] == s)}
+                          for s in statuses}}
+
+
+def enumeration_with_window(problem: Problem, window: int) -> dict:
+    """Every schedule's fixed-contact NLP as the JAX enumeration solves it, with the stall window ``window``:
+    the certified cost by label, the iterations and how each solve ended."""
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.relaxed.second_order import fixed_contact as fc
+    from cheetah_jax.verify import verify_variables
+
+    schedules = enumerate_solver.all_schedules(problem.n_phases)
+    fcp = fc.fixed_contact_program(problem)
+    run = fc.solve_until(fcp, problem, schedules, np.inf, chunk=1,  # the search's compiled program
+                         options=fc.FIXED_CONTACT_OPTIONS._replace(stall_window=window))
+    costs, iterations, statuses = {}, 0, {}
+    for index, result, i in run.rows():
+        status = OptimStatus(int(result.status[i]))
+        iterations += int(result.iterations[i])
+        statuses[status.name.lower()] = statuses.get(status.name.lower(), 0) + 1
+        if status is OptimStatus.CONVERGED and verify_variables(problem, result.variables[i], DEFAULT_TOL).ok:
+            costs[program.footholds.label(problem, schedules[index])] = float(result.cost[i])
+    return {"costs": costs, "iterations": iterations, "statuses": statuses}
+
+
+def early_stop(bench: dict) -> dict:
+    """Part 5: the stall windows on the planner's search and on the enumeration's solves (module docstring)."""
+    cfg = resolve_plan_config(load_plan_config(bench["throughput_task"], [f"solver.seed={bench['seed']}"]))
+    problem = Problem.from_config(cfg)
+    planner_rows = []
+    for window in bench["early_stop_windows"]:
+        options = variant_options(cfg.solver.relaxed, bench["variants"][0], search_stall_window=window)
+        with jax.enable_x64(True):
+            best, report = search.plan(problem, options, bench["seed"])
+        planner_rows.append({"window": window, "cost": None if best is None else best.objective,
+                             "schedule": report.get("best_schedule"), **search_iterations(report)})
+        print(f"early stop, {Path(bench['throughput_task']).stem}: {planner_rows[-1]}", flush=True)
+    enumeration_rows = []
+    for cfg, problem in quality_tasks(bench, bench["quality_grids"][0])[:bench["early_stop_tasks"]]:
+        known = None
+        for window in bench["early_stop_windows"]:
+            with jax.enable_x64(True):
+                found = enumeration_with_window(problem, window)
+            costs = found["costs"]
+            known = costs if known is None else known  # the first window's: the baseline
+            enumeration_rows.append({
+                **task_row(cfg), "window": window, **found, "certified": len(costs),
+                "lost": sorted(set(known) - set(costs)), "gained": sorted(set(costs) - set(known)),
+                "largest_cost_change": max((abs(costs[k] - known[k]) for k in set(costs) & set(known)), default=0.0),
+                "best_cost": min(costs.values(), default=None)})
+            print(f"early stop, enumeration: { {k: v for k, v in enumeration_rows[-1].items() if k != 'costs'} }",
+                  flush=True)
+    return {"planner": planner_rows, "enumeration": enumeration_rows}
 
 
 def quality_summary(rows: list[dict]) -> list[dict]:
@@ -304,6 +399,9 @@ def quality_summary(rows: list[dict]) -> list[dict]:
         out.append({"grid": grid, "tasks": len(mine), "certified": sum(r["relaxed_cost"] is not None for r in mine),
                     "compared": len(ratios), "within_1pct": sum(q <= 1.01 for q in ratios),
                     "above_5pct": sum(q > 1.05 for q in ratios), "worst_ratio": max(ratios, default=None),
+                    "within_1pct_without_restarts": sum(r.get("ratio_without_restarts") is not None
+                                                        and r["ratio_without_restarts"] <= 1.01 for r in mine),
+                    "mean_solves": sum(r["solves"] for r in mine) / len(mine),
                     "one_flip_optimal": sum(bool(r["one_flip_optimal"]) for r in mine)})
     return out
 
@@ -389,7 +487,8 @@ def plot_success(run_dir: Path) -> Path:
 
 
 PARTS = {"standard": (standard_tasks, "standard.json"), "throughput": (throughput, "throughput.json"),
-         "success": (success_rate, "success.json"), "quality": (quality, "quality.json")}
+         "success": (success_rate, "success.json"), "quality": (quality, "quality.json"),
+         "early_stop": (early_stop, "early_stop.json")}
 
 
 def main(argv=None) -> int:

@@ -98,10 +98,15 @@ class RelaxedOptions:
     # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
     search_width: int = 16  # schedule search: fixed-contact NLPs per batch (cheapest predicted first)
     search_iterations: int = 150  # schedule search: interior-point iterations per fixed-contact NLP
-    search_stall_window: int = 0  # schedule search: > 0 stops a fixed-contact NLP whose constraint violation has not
-    # halved over this many iterations (above 1e-3): early detection of an infeasible schedule; 0 = off
+    search_stall_window: int = 10  # schedule search: > 0 stops a fixed-contact NLP whose least constraint violation
+    # so far has not halved over this many iterations (above 1e-3), as locally infeasible; 0 = off. Measured
+    # (results/relaxed/20261217T195434Z): configs/translate.toml's 256 schedules, the same 23 certified at the same
+    # costs in 41 % of the iterations; a 4 x 6 task's 256, 97 of 98 (HDFD, which plateaus at 9e-3 for 40
+    # iterations, then converges) in 70 %, the best unchanged
     search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
     # schedule are always all solved before the search stops)
+    search_restarts: int = 4  # schedule search: descents from other basins once the local search stops (structured
+    # gaits, then the homotopy's roundings; 0 = none; see cheetah_jax.relaxed.second_order.schedule_search)
     search_warm_start: bool = False  # schedule search: start each move's fixed-contact NLP from its centre's plan
     # (pushed inside the move's bounds) instead of the schedule's initial guess
 
@@ -120,7 +125,7 @@ class RelaxedOptions:
         if self.tau_end > self.tau_start:
             raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
         for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips",
-                     "search_stall_window"):
+                     "search_stall_window", "search_restarts"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 
