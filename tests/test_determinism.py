@@ -25,9 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SOLVERS = {  # test id -> (solver, overrides, config); the tiny task unless one is named
     "relaxed": ("relaxed", [], "tiny.toml"),
-    # since the per-knot pose bounds (issue #25) Ipopt's homotopy verifies no plan of the tiny task (seeds 0-4, up
-    # to 8 starts tried); one start certifies translate
-    "ipopt": ("ipopt", ["solver.relaxed.starts=1"], "translate.toml"),
+    "ipopt": ("ipopt", ["solver.relaxed.starts=2"], "tiny.toml"),
     "fixed_schedule": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'"], "tiny.toml"),
     "fixed_schedule-jax": ("fixed_schedule", ["solver.fixed_schedule.schedule='DD'",
                                               "solver.fixed_schedule.backend='jax'"], "tiny.toml"),
@@ -52,7 +50,7 @@ def plan_variables(out: Path, case: str):
     return plan.status, plan.variables
 
 
-MUST_SOLVE = {"relaxed", "enumerate", "enumerate-jax"}  # the tiny task is feasible: these find a certified plan
+MUST_SOLVE = {"relaxed", "ipopt", "enumerate", "enumerate-jax"}  # the tiny task is feasible: these find a certified plan
 SLOW = {"fixed_schedule-jax"}  # the same compiled fixed-contact solver as enumerate-jax, which stays in the fast suite
 
 

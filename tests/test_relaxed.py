@@ -185,24 +185,17 @@ def test_sensitivity_matches_finite_differences(tiny, planned):
     assert abs(float(gradient.distance)) > 1e-2  # a real dependence, not two zeros agreeing
 
 
-def test_ipopt_peer_on_tiny_reports_failure_honestly(tiny):
-    # Ipopt's homotopy lands every start of the tiny task on one relaxed point whose rounding is infeasible.
+def test_ipopt_peer_certifies_the_tiny_task_at_the_enumerations_best(tiny):
+    """Its homotopy ends with the front foot's first contact held at 0.07 by its force row, whose rounding ("HD")
+    is infeasible; the schedule search goes on to the enumeration's best, "DH" (0.267745, test_fixed_contact)."""
     cfg, _ = tiny
     cfg = dataclasses.replace(cfg, solver=dataclasses.replace(
         cfg.solver, name="ipopt", relaxed=dataclasses.replace(cfg.solver.relaxed, starts=2)))
     plan = run_solver(cfg)
-    assert plan.solver.details["starts_run"] == 2
-    if plan.status == PlanStatus.FEASIBLE.value:
-        assert plan.solver.verification.ok
-    else:
-        assert plan.status == PlanStatus.NO_SOLUTION.value and "none of 2 starts verified" in plan.solver.message
-
-
-def test_ipopt_peer_certifies_translate():
-    cfg = load_plan_config("configs/translate.toml", ["solver.name='ipopt'", "solver.relaxed.starts=1",
-                                                       "solver.time_limit=600.0"])  # only a hang reaches it
-    plan = run_solver(cfg)
+    details = plan.solver.details
+    assert details["starts_run"] == 2 and details["schedules"][0]["move"] == "relaxation"
     assert plan.status == PlanStatus.FEASIBLE.value and plan.solver.verification.ok
+    assert details["best_schedule"] == "DH" and plan.objective == pytest.approx(0.267745, rel=1e-4)
 
 
 def test_bad_relaxed_option_is_a_config_error():

@@ -67,10 +67,12 @@ class CasadiNlp:
 
 @dataclasses.dataclass(frozen=True)
 class NlpResult:
-    """One ``nlpsol`` call: the variables found, the cost (without penalty), the solver's own verdict."""
+    """One ``nlpsol`` call: the variables found, the cost (without penalty), the solver's own verdict, and the
+    constraint multipliers ``lam_g`` (CasADi's sign: >= 0 where an upper bound of g is active)."""
 
     variables: program.Variables
     z: np.ndarray
+    lam_g: np.ndarray
     objective: float
     return_status: str
     success: bool
@@ -194,7 +196,7 @@ def solve(solver: casadi.Function, nlp: CasadiNlp, start: program.Variables, *, 
     z = np.asarray(out["x"], float).ravel()
     c = z[np.asarray(nlp.discrete)]
     return NlpResult(
-        variables=nlp.layout.unflatten(z), z=z,
+        variables=nlp.layout.unflatten(z), z=z, lam_g=np.asarray(out["lam_g"], float).ravel(),
         objective=float(out["f"]) - penalty * float(np.sum(c * (1 - c))),
         return_status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
         iterations=int(stats.get("iter_count", -1)), solve_time_s=elapsed)
