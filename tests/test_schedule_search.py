@@ -80,17 +80,17 @@ def test_scholtes_rows_vanish_on_binary_plans_and_cut_fractional_contacts():
 
 def test_candidates_start_with_the_roundings_then_the_flips_the_multipliers_price_cheapest():
     problem = make_problem()  # 2 phases: 4 contact bits
-    relaxed = np.array([[[0.9, 0.2], [0.6, 0.0]]])  # rounds to [[1, 0], [1, 0]] = "FF"
+    relaxed = np.array([[[0.9, 0.2], [0.6, 0.0]]])  # rounds to [[1, 0], [1, 0]] = "FF"; leans on the hind foot: "DF"
     gradient = np.zeros_like(relaxed)
     gradient[0, 1, 1] = -1.0  # raising the hind contact of phase 2 would lower the Lagrangian
     gradient[0, 0, 1] = +1.0  # raising the hind contact of phase 1 would raise it
     batch = ss.candidates(problem, relaxed, gradient, flips=1, width=5)
     labels = [program.sequence_label(s) for s in batch]
-    assert labels[0] == "FF" and labels[1] == "FD" and labels[-1] == "DF" and len(labels) == 5
-    assert ss.candidates(problem, relaxed, gradient, flips=0, width=5).shape == (1, 2, 2)
+    assert labels[:3] == ["FF", "DF", "FD"] and len(labels) == 5
+    assert ss.candidates(problem, relaxed, gradient, flips=0, width=5).shape == (2, 2, 2)
     solved = {ss.canonical(s) for s in batch[:2]}
     rest = ss.candidates(problem, relaxed, gradient, flips=1, width=5, exclude=solved)
-    assert [program.sequence_label(s) for s in rest] == labels[2:]
+    assert [program.sequence_label(s) for s in rest][:3] == labels[2:]
 
 
 def test_a_periodic_roundings_cyclic_shifts_come_right_after_it():

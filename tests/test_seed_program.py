@@ -206,6 +206,24 @@ def test_a_stance_run_takes_the_nearest_stone_it_may_stand_on(problem_factory):
     assert footholds.label(problem, schedule) == "DHD 0-1/000"
 
 
+def test_stone_choices_put_the_relaxations_stones_first_then_the_nearest(problem_factory):
+    """The front foot's first run may stand on either stone and its guess (x = 0.58) is on stone 1; the hind
+    foot's run on stone 0 only. Without a relaxation the nearest stone comes first; a relaxation leaning on stone 0
+    for the front foot puts that choice first."""
+    problem = problem_factory(phases=2, terrain="regions", regions=((-1.5, 0.5, 0.0), (0.55, 2.0, 0.0)))
+    contact = np.array([[1.0, 0.0], [0.0, 1.0]])
+    labels = [footholds.label(problem, s) for s in nearest_stones.stone_choices(problem, contact)]
+    assert labels == ["FH 1-/-0", "FH 0-/-0"]
+    assert footholds.label(problem, nearest_stones.with_nearest_regions(problem, contact)) == labels[0]
+    relaxed = np.zeros((2, 2, 2))
+    relaxed[0, FRONT, 0] = 0.3
+    assert [footholds.label(problem, s) for s in nearest_stones.stone_choices(problem, contact, relaxed)] == \
+        labels[::-1]
+    assert footholds.label(problem, nearest_stones.with_nearest_regions(problem, contact, relaxed)) == labels[1]
+    with pytest.raises(ValueError, match="relaxed_region has shape"):
+        nearest_stones.stone_choices(problem, contact, np.zeros((2, 2)))
+
+
 def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
     """Region bits relaxed with the contacts; "DH" needs 281 interior-point iterations (more than the default 150
     of the schedule search), each stance on the stone nearest to it."""

@@ -104,11 +104,13 @@ class RelaxedOptions:
     # schedule are always all solved before the search stops)
     search_warm_start: bool = False  # schedule search: start each move's fixed-contact NLP from its centre's plan
     # (pushed inside the move's bounds) instead of the schedule's initial guess
+    search_stones: int = 1  # schedule search on foothold terrain: stone choices solved per contact schedule until
+    # one certifies, the relaxation's region bits first, then the nearest (program.nearest_stones.stone_choices)
 
     def validate(self) -> None:
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",
                      "polish_inner_iters", "lbfgs_memory", "stage_iterations", "search_width", "search_iterations",
-                     "search_rounds"):
+                     "search_rounds", "search_stones"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 1")
         for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate", "sqp_regularization",

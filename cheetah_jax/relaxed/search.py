@@ -114,7 +114,10 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
         prepared = prepare(problem, options, seed, start)
         x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
     homotopy = newton_homotopy.run(problem, options, x0, deadline)
-    found = schedule_search.search(problem, homotopy.contacts, homotopy.contact_gradient, options, tol, deadline)
+    regions = np.mean([np.asarray(relaxed.to_variables(x).region) for x in homotopy.x], axis=0)
+    solves = schedule_search.FixedContactSolves(problem, options, tol, regions if problem.n_regions else None)
+    found = schedule_search.search(problem, homotopy.contacts, homotopy.contact_gradient, options, tol, deadline,
+                                   solves)
     best = None if found.best is None else Certified(found.best, found.plans[found.best],
                                                         found.rows[found.best]["objective"],
                                                         found.checks[found.best])

@@ -6,10 +6,11 @@ schedule ``[solver.relaxed] penalty_start .. penalty_end`` over ``penalty_stages
 the last. Then the relaxed planner's schedule search (:func:`~cheetah_jax.relaxed.second_order.schedule_search.search`:
 every start's rounding at 1/2 and its cheapest flips, priced by the relaxation's multipliers, then the one-flip
 local search around the best certified schedule), its fixed-contact NLPs solved by Ipopt
-(:class:`~cheetah_jax.solvers.ipopt_schedules.IpoptSchedules`) and every plan checked by the verifier. The best
-verified plan wins. A rounding alone is not enough: a contact bit that a large penalty leaves at 0.07 is held there
-by a row (the foot carries a little force), and its rounding to 0 can be infeasible (the tiny task's
-``.D``-type schedules).
+(:class:`~cheetah_jax.solvers.ipopt_schedules.IpoptSchedules`: at most ``search_iterations`` Ipopt iterations
+each, the JAX search's limit; on foothold terrain a schedule's stones in the order of the relaxation's region bits,
+then the nearest) and every plan checked by the verifier. The best verified plan wins. A rounding alone is not
+enough: a contact bit that a large penalty leaves at 0.07 is held there by a row (the foot carries a little
+force), and its rounding to 0 can be infeasible (the tiny task's rounding ``HD``; its best schedule is ``DH``).
 
 Everything runs under ``solver.time_limit``: each Ipopt call gets the time left as its ``max_wall_time``
 (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus
@@ -21,6 +22,7 @@ like for like only with ``solver.relaxed.complementarity = 0`` (the default).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -43,12 +45,15 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     nlp = casadi_nlp.build_nlp(problem)
     ipopt = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall),
                                      deadline, casadi_nlp.deadline_slack(options.time_limit))
+    search_ipopt = dataclasses.replace(options.ipopt, max_iter=relaxed.search_iterations)  # as the JAX search's
+    fixed = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, search_ipopt, max_wall_time=wall),
+                                     deadline, casadi_nlp.deadline_slack(options.time_limit))
     prices = ipopt_schedules.contact_price_function(nlp)
     prepared = search.prepare(problem, relaxed, options.seed, start)
     weights = homotopy.penalty_schedule(relaxed.penalty_start, relaxed.penalty_end, relaxed.penalty_stages)
-    contact = nlp.layout.slices["contact"]
+    contact, region = nlp.layout.slices["contact"], nlp.layout.slices["region"]
 
-    rows, contacts, gradients = [], [], []
+    rows, contacts, gradients, regions = [], [], [], []
     for i, u in enumerate(prepared.starts):
         tic = time.perf_counter()
         z, iterations, stage = np.asarray(prepared.scale.to_z(u)), 0, None
@@ -62,6 +67,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
         else:
             c = z[contact]
             contacts.append(c.reshape(problem.contact_shape))
+            regions.append(z[region].reshape(problem.contact_shape + (problem.n_regions,)))
             gradients.append(ipopt_schedules.contact_prices(prices, z, stage.lam_g).reshape(problem.contact_shape))
             rows.append({"start": i, "ipopt_status": stage.return_status, "iterations": iterations,
                          "time_s": time.perf_counter() - tic, "final_non_integrality": float(np.sum(c * (1 - c))),
@@ -69,7 +75,8 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
             continue
         break
     cut = len(rows) < len(prepared.starts)
-    solves = ipopt_schedules.IpoptSchedules(problem, nlp, ipopt, prices, tol)
+    solves = ipopt_schedules.IpoptSchedules(problem, nlp, fixed, prices, tol, relaxed.search_stones,
+                                            np.mean(regions, axis=0) if regions and problem.n_regions else None)
     found = (schedule_search.search(problem, np.stack(contacts), np.stack(gradients), relaxed, tol, deadline, solves)
              if rows else None)
     cut = cut or found is None or found.cut

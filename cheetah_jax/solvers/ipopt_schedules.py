@@ -1,8 +1,10 @@
 """Ipopt as the schedule search's fixed-contact solver (:class:`~cheetah_jax.relaxed.second_order.schedule_search.BatchSolver`).
 
-Each schedule of a batch gets its stones (:func:`~cheetah_jax.program.nearest_stones.with_nearest_regions`, as the
-JAX solves do), its contact and region entries pinned, and one Ipopt solve from its initial guess; the plan is
-checked by the verifier. Its contact *prices* are the gradient of the Lagrangian with respect to the contacts at
+Each contact schedule of a batch is solved on its stones: the foothold schedules of
+:func:`~cheetah_jax.program.nearest_stones.stone_choices`, the relaxation's region bits first, then the nearest
+stones, one Ipopt solve each (contact and region entries pinned, from the schedule's initial guess, every plan
+checked by the verifier) until one certifies or ``search_stones`` were tried; the schedule's row is that plan's, or the last one tried. Off
+foothold terrain that is one solve, as in the JAX search. Its contact *prices* are the gradient of the Lagrangian with respect to the contacts at
 the solution,
 
     g = d/dc (J(z) + lam_g^T g(z)),
@@ -49,17 +51,31 @@ class IpoptSchedules:
     ipopt: casadi_nlp.DeadlineIpopt
     prices: casadi.Function
     tol: float
+    stones: int = 1  # stone choices solved per schedule at most (``search_stones``)
+    relaxed_region: np.ndarray | None = None  # region bits of the relaxation (contact shape + (R,)), or None
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
-        bounds = program.variable_bounds(self.problem)
-        out = []
+        out, verified_before = [], self.verify_time_s
         for schedule in batch:
+            solved = self.solve_on_stones(schedule, deadline)
+            if solved is None:
+                break
+            out.append(solved)
+        phases.record("verification", self.verify_time_s - verified_before, f"{len(out)} schedules' plans")
+        return out
+
+    def solve_on_stones(self, schedule: np.ndarray, deadline: float) -> Solved | None:
+        """The first certified plan of ``schedule`` over its stone choices, else the last one tried; None when
+        the deadline cut its first solve."""
+        bounds = program.variable_bounds(self.problem)
+        solved = None
+        stones = program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region)
+        for footholds in stones[:self.stones]:
             solver = self.ipopt.solver() if time.time() < deadline else None
             if solver is None:
                 break
-            footholds = program.nearest_stones.with_nearest_regions(self.problem, schedule)
             result = casadi_nlp.solve_fixed_contacts(solver, self.nlp, self.problem, bounds, footholds)
             self.solve_time_s += result.solve_time_s
             if result.return_status == "Maximum_WallTime_Exceeded":
@@ -67,11 +83,12 @@ class IpoptSchedules:
             tic = time.perf_counter()
             check = verify_variables(self.problem, result.variables, self.tol)
             self.verify_time_s += time.perf_counter() - tic
-            row = {"schedule": program.sequence_label(schedule), "status": result.return_status,
-                   "iterations": result.iterations, "objective": result.objective, "verified": check.ok,
-                   "max_violation": check.max_violation, "failed_groups": check.failed_groups}
+            row = {"schedule": program.sequence_label(schedule), "footholds": program.footholds.label(
+                       self.problem, footholds), "status": result.return_status, "iterations": result.iterations,
+                   "objective": result.objective, "verified": check.ok, "max_violation": check.max_violation,
+                   "failed_groups": check.failed_groups}
             z, lam_g = result.z, result.lam_g
-            out.append(Solved(row, result.variables, check,
-                              lambda z=z, lam_g=lam_g: contact_prices(self.prices, z, lam_g)))
-        phases.record("verification", self.verify_time_s, f"{len(out)} schedules' plans")
-        return out
+            solved = Solved(row, result.variables, check, lambda z=z, lam_g=lam_g: contact_prices(self.prices, z, lam_g))
+            if check.ok:
+                break
+        return solved

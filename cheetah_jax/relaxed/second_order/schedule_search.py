@@ -1,8 +1,10 @@
 """Which contact schedules to re-solve with fixed contacts: the relaxation's candidates, then a local search.
 
 **The relaxation's candidates.** The homotopy ends with contacts ``c_b`` per start ``b``, mostly near 0 or 1, and
-the multipliers of its rows. The first batch is every start's rounding ``r_b = [c_b >= 1/2]``, then every schedule
-``s`` within ``search_flips`` bit flips of a rounding, ranked by the first-order change of the program's
+the multipliers of its rows. The first batch is every start's two roundings, ``r_b = [c_b >= 1/2]`` and the stances
+it leans on, ``[c_b > 0.01]`` (a contact a large penalty leaves at 0.07-0.2 is held there by its force row: the
+foot carries a little force, and rounding it to swing can be infeasible), then every schedule ``s`` within
+``search_flips`` bit flips of a rounding, ranked by the first-order change of the program's
 Lagrangian (cost plus rows priced by their multipliers; the homotopy penalty left out) when the contacts move
 from ``c_b`` to ``s``,
 
@@ -79,6 +81,10 @@ def cyclic_shifts(schedule: np.ndarray) -> list[np.ndarray]:
     return [np.roll(schedule, shift, axis=0) for shift in range(1, len(schedule))]
 
 
+#: A relaxed contact above this is a foot the relaxation leans on: its force row holds it off 0 against the penalty.
+LEANING = 0.01
+
+
 def ranked(schedules: list[np.ndarray], centre: np.ndarray, gradient: np.ndarray,
            exclude: frozenset | set | dict = frozenset()) -> list[np.ndarray]:
     """The distinct ``schedules`` not in ``exclude`` (by :func:`canonical` key), cheapest predicted change
@@ -102,19 +108,19 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
     shifts = shifts_are_gaits(problem)
     scored: dict[bytes, tuple[float, np.ndarray]] = {}
     for c, g in zip(relaxed, gradient):
-        rounded = (c >= 0.5).astype(float)
-        for shifted in cyclic_shifts(rounded) if shifts else ():
-            key = canonical(shifted)
-            if key not in exclude and key not in scored:
-                scored[key] = (-1e300, shifted)
-        for k in range(min(flips, n_bits) + 1):
-            for schedule in flipped(rounded, k):
-                change = -np.inf if k == 0 else float(np.sum(g * (schedule - c)))
-                key = canonical(schedule)
-                if key in exclude:
-                    continue
-                if key not in scored or change < scored[key][0]:
-                    scored[key] = (change, schedule)
+        for rounded in ((c >= 0.5).astype(float), (c > LEANING).astype(float)):
+            for shifted in cyclic_shifts(rounded) if shifts else ():
+                key = canonical(shifted)
+                if key not in exclude and key not in scored:
+                    scored[key] = (-1e300, shifted)
+            for k in range(min(flips, n_bits) + 1):
+                for schedule in flipped(rounded, k):
+                    change = -np.inf if k == 0 else float(np.sum(g * (schedule - c)))
+                    key = canonical(schedule)
+                    if key in exclude:
+                        continue
+                    if key not in scored or change < scored[key][0]:
+                        scored[key] = (change, schedule)
     ranked_ = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
     return np.array([schedule for _, (_, schedule) in ranked_[:width]]).reshape((-1,) + problem.contact_shape)
 
@@ -148,34 +154,51 @@ class FixedContactSolves:
     problem: Problem
     options: RelaxedOptions
     tol: float
+    relaxed_region: np.ndarray | None = None  # the relaxation's region bits (contact shape + (R,)), or None
     compile_time_s: float = 0.0
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
+        """Each schedule on its first ``search_stones`` stone choices (:func:`~cheetah_jax.program.nearest_stones.stone_choices`),
+        the next one solved only while none certified."""
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
                                                           stall_window=self.options.search_stall_window)
-        footholds = [program.nearest_stones.with_nearest_regions(self.problem, schedule) for schedule in batch]
-        x0 = None if starts is None else np.stack([
-            fixed.to_x(program.initial_guess(self.problem, schedule)) if start is None else np.asarray(start, float)
-            for schedule, start in zip(footholds, starts)])
+        stones = [program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region)
+                  [:self.options.search_stones] for schedule in batch]
+        out: list[Solved | None] = [None] * len(batch)
+        verified_before = self.verify_time_s
+        for attempt in range(max(map(len, stones))):
+            pending = [i for i, solved in enumerate(out) if attempt < len(stones[i])
+                       and (attempt == 0 or (solved is not None and not solved.check.ok))]
+            footholds = [stones[i][attempt] for i in pending]
+            x0 = None if starts is None or attempt else np.stack([
+                fixed.to_x(program.initial_guess(self.problem, schedule)) if start is None else np.asarray(start, float)
+                for schedule, start in zip(footholds, starts)])
+            if footholds:
+                self._solve(fixed, ip, batch, pending, footholds, x0, deadline, out)
+        solved = list(itertools.takewhile(lambda result: result is not None, out))
+        phases.record("verification", self.verify_time_s - verified_before, f"{len(solved)} schedules' plans")
+        return solved
+
+    def _solve(self, fixed, ip, batch, pending, footholds, x0, deadline, out) -> None:
         run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
                                         phase="search")
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
-        started, out = time.perf_counter(), []
+        started = time.perf_counter()
         for index, result, i in run.rows():
             check = verify_variables(self.problem, result.variables[i], self.tol)
-            row = {"schedule": program.sequence_label(batch[index]),
+            row = {"schedule": program.sequence_label(batch[pending[index]]),
+                   "footholds": program.footholds.label(self.problem, footholds[index]),
                    "status": OptimStatus(int(result.status[i])).name.lower(),
                    "iterations": int(result.iterations[i]), "objective": float(result.cost[i]),
                    "verified": check.ok, "max_violation": check.max_violation, "failed_groups": check.failed_groups}
-            out.append(Solved(row, result.variables[i], check, self._prices(fixed, result, i, batch[index]),
-                              np.asarray(result.solution.value[i])))
+            out[pending[index]] = Solved(row, result.variables[i], check,
+                                         self._prices(fixed, result, i, batch[pending[index]]),
+                                         np.asarray(result.solution.value[i]))
         self.verify_time_s += time.perf_counter() - started
-        phases.record("verification", time.perf_counter() - started, f"{len(out)} schedules' plans")
-        return out
 
     def _prices(self, fixed, result, i, schedule) -> Callable[[], np.ndarray]:
         def prices():
