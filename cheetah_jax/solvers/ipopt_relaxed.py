@@ -43,43 +43,22 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     deadline = time.time() + options.time_limit
     relaxed = options.relaxed
     nlp = casadi_nlp.build_nlp(problem)
+    slack = casadi_nlp.deadline_slack(options.time_limit)
     ipopt = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall),
-                                     deadline, casadi_nlp.deadline_slack(options.time_limit))
+                                     deadline, slack)
     search_ipopt = dataclasses.replace(options.ipopt, max_iter=relaxed.search_iterations)  # as the JAX search's
     fixed = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, search_ipopt, max_wall_time=wall),
-                                     deadline, casadi_nlp.deadline_slack(options.time_limit))
+                                     deadline, slack)
     prices = ipopt_schedules.contact_price_function(nlp)
     prepared = search.prepare(problem, relaxed, options.seed, start)
     weights = homotopy.penalty_schedule(relaxed.penalty_start, relaxed.penalty_end, relaxed.penalty_stages)
-    contact, region = nlp.layout.slices["contact"], nlp.layout.slices["region"]
-
-    rows, contacts, gradients, regions = [], [], [], []
-    for i, u in enumerate(prepared.starts):
-        tic = time.perf_counter()
-        z, iterations, stage = np.asarray(prepared.scale.to_z(u)), 0, None
-        for weight in weights:
-            solver = ipopt.solver()
-            stage = None if solver is None else casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z),
-                                                                 penalty=float(weight))
-            if stage is None or stage.return_status == "Maximum_WallTime_Exceeded":
-                break
-            z, iterations = stage.z, iterations + stage.iterations
-        else:
-            c = z[contact]
-            contacts.append(c.reshape(problem.contact_shape))
-            regions.append(z[region].reshape(problem.contact_shape + (problem.n_regions,)))
-            gradients.append(ipopt_schedules.contact_prices(prices, z, stage.lam_g).reshape(problem.contact_shape))
-            rows.append({"start": i, "ipopt_status": stage.return_status, "iterations": iterations,
-                         "time_s": time.perf_counter() - tic, "final_non_integrality": float(np.sum(c * (1 - c))),
-                         "rounding": program.sequence_label(c.reshape(problem.contact_shape) >= 0.5)})
-            continue
-        break
-    cut = len(rows) < len(prepared.starts)
+    rows, ends = homotopies(problem, nlp, ipopt, prices, [np.asarray(prepared.scale.to_z(u)) for u in prepared.starts],
+                            weights)
+    contacts, gradients, regions = (np.stack(part) for part in zip(*ends)) if ends else (None, None, None)
     solves = ipopt_schedules.IpoptSchedules(problem, nlp, fixed, prices, tol, relaxed.search_stones,
-                                            np.mean(regions, axis=0) if regions and problem.n_regions else None)
-    found = (schedule_search.search(problem, np.stack(contacts), np.stack(gradients), relaxed, tol, deadline, solves)
-             if rows else None)
-    cut = cut or found is None or found.cut
+                                            regions.mean(axis=0) if ends and problem.n_regions else None)
+    found = schedule_search.search(problem, contacts, gradients, relaxed, tol, deadline, solves) if ends else None
+    cut = len(rows) < len(prepared.starts) or found is None or found.cut
     best = None if found is None else found.best
     start_use = StartUse(True, accepted=True, mode=search.START_MODE) if start is not None else StartUse(False)
     schedules = [] if found is None else found.rows
@@ -96,3 +75,29 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                                     "(solver.relaxed.starts), another seed, or a longer solver.time_limit")
     return SolverOutput(found.plans[best], PlanStatus.TIME_LIMIT if cut else PlanStatus.FEASIBLE,
                         schedules[best]["objective"], **common, message=limit)
+
+
+def homotopies(problem: program.Problem, nlp: casadi_nlp.CasadiNlp, ipopt: casadi_nlp.DeadlineIpopt, prices,
+               starts: list[np.ndarray], weights: np.ndarray) -> tuple[list[dict], list[tuple]]:
+    """The penalty homotopy from every start ``z`` in turn, until the deadline cuts one: a row per finished start and
+    its end, ``(contacts, contact prices, region bits)`` in the contact shape (region bits: + (R,))."""
+    contact, region = nlp.layout.slices["contact"], nlp.layout.slices["region"]
+    shape = problem.contact_shape
+    rows, ends = [], []
+    for i, z in enumerate(starts):
+        tic = time.perf_counter()
+        iterations, stage = 0, None
+        for weight in weights:
+            solver = ipopt.solver()
+            stage = None if solver is None else casadi_nlp.solve(solver, nlp, nlp.layout.unflatten(z),
+                                                                 penalty=float(weight))
+            if stage is None or stage.return_status == "Maximum_WallTime_Exceeded":
+                return rows, ends
+            z, iterations = stage.z, iterations + stage.iterations
+        c = z[contact].reshape(shape)
+        ends.append((c, ipopt_schedules.contact_prices(prices, z, stage.lam_g).reshape(shape),
+                     z[region].reshape(shape + (problem.n_regions,))))
+        rows.append({"start": i, "ipopt_status": stage.return_status, "iterations": iterations,
+                     "time_s": time.perf_counter() - tic, "final_non_integrality": float(np.sum(c * (1 - c))),
+                     "rounding": program.sequence_label(c >= 0.5)})
+    return rows, ends

@@ -1,11 +1,12 @@
-"""Ipopt as the schedule search's fixed-contact solver (:class:`~cheetah_jax.relaxed.second_order.schedule_search.BatchSolver`).
+"""Ipopt as the schedule search's fixed-contact solver (a
+:class:`~cheetah_jax.relaxed.second_order.schedule_search.BatchSolver`).
 
 Each contact schedule of a batch is solved on its stones: the foothold schedules of
 :func:`~cheetah_jax.program.nearest_stones.stone_choices`, the relaxation's region bits first, then the nearest
 stones, one Ipopt solve each (contact and region entries pinned, from the schedule's initial guess, every plan
-checked by the verifier) until one certifies or ``search_stones`` were tried; the schedule's row is that plan's, or the last one tried. Off
-foothold terrain that is one solve, as in the JAX search. Its contact *prices* are the gradient of the Lagrangian with respect to the contacts at
-the solution,
+checked by the verifier) until one certifies or ``search_stones`` were tried; the schedule's row is that plan's,
+or the last one tried. Off foothold terrain that is one solve, as in the JAX search. Its contact *prices* are the
+gradient of the Lagrangian with respect to the contacts at the solution,
 
     g = d/dc (J(z) + lam_g^T g(z)),
 
@@ -88,7 +89,8 @@ class IpoptSchedules:
                    "objective": result.objective, "verified": check.ok, "max_violation": check.max_violation,
                    "failed_groups": check.failed_groups}
             z, lam_g = result.z, result.lam_g
-            solved = Solved(row, result.variables, check, lambda z=z, lam_g=lam_g: contact_prices(self.prices, z, lam_g))
+            solved = Solved(row, result.variables, check,
+                            lambda z=z, lam_g=lam_g: contact_prices(self.prices, z, lam_g))
             if check.ok:
                 break
         return solved

@@ -160,8 +160,8 @@ class FixedContactSolves:
     verify_time_s: float = 0.0
 
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
-        """Each schedule on its first ``search_stones`` stone choices (:func:`~cheetah_jax.program.nearest_stones.stone_choices`),
-        the next one solved only while none certified."""
+        """Each schedule on its first ``search_stones`` stone choices
+        (:func:`~cheetah_jax.program.nearest_stones.stone_choices`), the next one solved only while none certified."""
         fixed = staged.fixed_program(self.problem)
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
                                                           stall_window=self.options.search_stall_window)
