@@ -4,7 +4,8 @@ Conditions (:data:`CONDITIONS`, ``warmstart.condition`` of each training config,
 ``scratch``; ``clone`` (behaviour-cloning initialisation only, the first study's "warm"); ``dapg`` (PPO: the clone
 plus a decaying cloning term); ``rlpd`` (SAC: the clone plus critic pre-training and a demonstration share of
 every batch); ``warmup`` (SAC: the clone, then critic-only updates on the clone's own data before joint ones, so
-untrained critics cannot pull the actor off). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
+untrained critics cannot pull the actor off); ``imitate`` (RL from scratch plus a decaying reward for following the
+plan's reference pose: no demonstrations, no tracker). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
 against the plain clone and against scratch. Runs saved before the conditions (condition "warm") read as ``clone``.
 
     cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
@@ -51,8 +52,10 @@ from cheetah_jax.rl.train import (POLICY_FILE, PROGRESS_FILE, STATS_FILE, Condit
 from cheetah_jax.runner import Cell, cell_path, run_cells
 
 REPORT_FILE = "README.md"
+REPORT_SECTIONS = ("report",)  # read by the report alone (final evaluations are keyed by episodes and seed): a
+                               # resumed study may change them
 FINAL_EVAL_FILE = "final_eval.json"  # a run's final evaluation, written when it finishes
-CONDITIONS = ("scratch", "clone", "dapg", "rlpd", "warmup")
+CONDITIONS = ("scratch", "clone", "dapg", "rlpd", "warmup", "imitate")
 LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 HOLD = 2  # a threshold is reached when this many consecutive evaluations hold it
@@ -79,6 +82,7 @@ class ReportSpec:
     episodes: int = 10  # final evaluation episodes per simulator
     seed: int = 2024  # final evaluation seed
     bootstrap_seed: int = 0  # resampling seed of the 95 % intervals
+    scratch_from: str = ""  # a finished study whose scratch runs this report reads (development runs train none)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,6 +104,9 @@ class WarmstartConfig:
             raise ConfigError("a warm-start study needs at least one [[studies]] entry (a training config)")
         if self.report.episodes < 1:
             raise ConfigError(f"report.episodes = {self.report.episodes} is impossible: it must be >= 1")
+        if self.report.scratch_from and not (Path(self.report.scratch_from) / "runs").is_dir():
+            raise ConfigError(f"report.scratch_from = '{self.report.scratch_from}' holds no runs/ folder: name a "
+                              "finished study's directory, e.g. results/warmstart/20261215T120015Z")
 
 
 def load(raw: dict, quick: bool) -> WarmstartConfig:
@@ -322,7 +329,8 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
     curves = {}
     for condition, condition_runs in by_condition.items():
         steps, returns = curve(condition_runs)
-        offset = 0 if condition == "scratch" or demo is None else demo["env_steps"]
+        cloned = all(r["progress"].get("warm_start") for r in condition_runs)  # scratch and imitate record none
+        offset = demo["env_steps"] if cloned and demo is not None else 0
         low, high = bootstrap_mean_interval(returns, spec.bootstrap_seed)
         mean = returns.mean(axis=0)
         curves[condition] = {"x": steps + offset, "mean": mean, "low": low, "high": high, "seeds": len(returns)}
@@ -376,11 +384,40 @@ def summarise(algo: str, runs: list[dict], spec: ReportSpec, results: Path) -> d
     return out
 
 
+def _flat(config: dict, prefix: str = "") -> dict:
+    return {k: v for key, value in config.items()
+            for k, v in (_flat(value, f"{prefix}{key}.").items() if isinstance(value, dict) else [(prefix + key, value)])}
+
+
+def borrowed_scratch(study: str, own: list[dict]) -> tuple[list[dict], dict]:
+    """The finished scratch runs of ``study`` for the algorithms of ``own``, and where their training configs differ
+    from ``own``'s (keys outside ``warmstart`` and ``run.out_dir``): the report names both."""
+    algos = {r["algo"] for r in own}
+    borrowed = [r for r in load_runs(Path(study) / "runs")
+                if r["condition"] == "scratch" and r["finished"] and r["algo"] in algos]
+    differences = {}
+    for r in borrowed:
+        mine = next((o for o in own if o["algo"] == r["algo"] and o["seed"] == r["seed"]), None)
+        if mine is None:
+            continue
+        theirs, ours = _flat(r["progress"]["config"]), _flat(mine["progress"]["config"])
+        differing = sorted(k for k in theirs.keys() | ours.keys() if not k.startswith("warmstart.")
+                           and k != "run.out_dir" and theirs.get(k) != ours.get(k))
+        differences[r["dir"].name] = {k: [theirs.get(k), ours.get(k)] for k in differing}
+    return borrowed, differences
+
+
 def write_report(results: Path, spec: ReportSpec) -> None:
-    """Curves, thresholds, final returns and the best policies of the finished runs in ``results/runs``."""
+    """Curves, thresholds, final returns and the best policies of the finished runs in ``results/runs`` (and the
+    scratch runs of ``spec.scratch_from``)."""
     runs = load_runs(results / "runs")
     summary = {"provenance": provenance(), "eval_episodes": spec.episodes, "eval_seed": spec.seed,
                "unfinished_runs": {r["dir"].name: r["progress"].get("timesteps", 0) for r in runs if not r["finished"]}}
+    if spec.scratch_from:
+        borrowed, differences = borrowed_scratch(spec.scratch_from, runs)
+        runs += borrowed
+        summary["scratch_from"] = {"study": spec.scratch_from, "runs": [r["dir"].name for r in borrowed],
+                                   "config_differences": differences}
     rows = []
     for algo in sorted({r["algo"] for r in runs}):
         algo_summary = summarise(algo, [r for r in runs if r["algo"] == algo and r["finished"]], spec, results)
@@ -442,6 +479,13 @@ def readme(summary: dict, notes: str) -> str:
              f"4 parallel episodes of 1000 steps, fixed seed; intervals: 95 % bootstrap over seeds. A threshold is "
              f"reached when {HOLD} consecutive evaluations hold it. Final evaluation: {summary['eval_episodes']} "
              f"episodes per simulator, seed {summary['eval_seed']}.", "", notes, ""]
+    if "scratch_from" in summary:
+        borrowed = summary["scratch_from"]
+        differing = sorted({k for d in borrowed["config_differences"].values() for k in d})
+        lines += [f"Scratch runs read from `{borrowed['study']}` (not trained here): "
+                  + ", ".join(f"`{r}`" for r in borrowed["runs"]) + ". Their training configs differ from this "
+                  "study's runs of the same seed in " + (", ".join(f"`{k}`" for k in differing) or "nothing")
+                  + " (beside `warmstart.*` and `run.out_dir`): the details are in `summary.json`.", ""]
     if summary["unfinished_runs"]:
         lines += ["Unfinished runs (not in the tables; env steps so far): " + ", ".join(
             f"`{k}` {v}" for k, v in summary["unfinished_runs"].items()), ""]

@@ -1,5 +1,6 @@
 """Warm-start RL: discounted returns, behaviour cloning, the DAPG term and RLPD's demonstration batches and critic
-pre-training, tiny resumable training runs (bit-exact for the new conditions), deterministic evaluation."""
+pre-training, the imitation reward, tiny resumable training runs (bit-exact for the new conditions), deterministic
+evaluation."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
-from cheetah_jax.config import ConfigError
-from cheetah_jax.rl import bc, demo_rl
+from cheetah_jax.config import ConfigError, apply_overrides, load_section
+from cheetah_jax.rl import bc, demo_rl, imitation
 from cheetah_jax.rl.evaluate import evaluate_policy, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
 from cheetah_jax.rl.vecenv import BraxVecEnv
@@ -163,6 +164,40 @@ def test_critic_pretraining_lowers_the_td_error_on_the_demos_and_leaves_the_acto
     assert all(th.equal(actor[k], v) for k, v in model.actor.state_dict().items())
 
 
+PLAN_FILE = Path(__file__).parent / "data" / "periodic_v1.2_plan.json"  # a periodic plan of the stock Brax cheetah
+
+
+def test_the_pose_term_pays_one_on_the_reference_and_its_weight_vanishes():
+    cfg = imitation.ImitateConfig(plan=str(PLAN_FILE), weight=0.5, decay_steps=8)
+    poses = imitation.reference_poses(cfg.plan, "halfcheetah")
+    assert poses.shape == (11, imitation.POSE_SIZE)  # one cycle of the plan (0.55-0.6 s) at dt = 0.05 s
+    on_reference = np.pad(poses[[3, 7]], ((0, 0), (0, 9)))
+    off_reference = on_reference + np.r_[np.zeros(2), 0.3 * np.ones(6), np.zeros(9)]
+    assert imitation.pose_reward(on_reference, poses, cfg.coordinate_weights) == pytest.approx([1.0, 1.0])
+    assert np.all(imitation.pose_reward(off_reference, poses, cfg.coordinate_weights) < 0.6)
+    assert [cfg.weight_at(t) for t in (0, 4, 8, 100)] == [0.5, 0.25, 0.0, 0.0]
+
+    shaped = imitation.ImitationReward(BraxVecEnv(2, seed=3, max_episode_steps=50), poses, cfg)
+    plain = BraxVecEnv(2, seed=3, max_episode_steps=50)
+    shaped.reset(), plain.reset()
+    actions = np.full((2, 6), 0.3, np.float32)
+    extra = []
+    for _ in range(6):  # 2 envs: the weight is 0.5, 0.375, 0.25, 0.125, 0, 0
+        obs, shaped_reward, _, _ = shaped.step(actions)
+        _, task_reward, _, _ = plain.step(actions)
+        extra.append(shaped_reward - task_reward)
+        expected = shaped.last_weight * imitation.pose_reward(obs, poses, cfg.coordinate_weights)
+        np.testing.assert_allclose(extra[-1], expected, atol=1e-5)
+    assert np.all(np.asarray(extra[:4]) > 0) and np.all(np.asarray(extra[4:]) == 0)
+
+
+def test_imitate_needs_an_existing_periodic_plan(tmp_path):
+    with pytest.raises(ConfigError, match="needs warmstart.imitate.plan"):
+        load_section(TrainConfig, apply_overrides({}, ["warmstart.condition='imitate'"]), "config")
+    with pytest.raises(ConfigError, match="does not exist"):
+        imitation.reference_poses(str(tmp_path / "none.json"), "halfcheetah")
+
+
 def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
     return TrainConfig(
         run=RunConfig(name=f"tiny_{algo}", algo=algo, total_timesteps=total, num_envs=2, max_episode_steps=50,
@@ -171,7 +206,8 @@ def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
         ppo=dataclasses.replace(TrainConfig().ppo, n_steps=64, batch_size=64, n_epochs=2),
         sac=dataclasses.replace(TrainConfig().sac, buffer_size=2000, learning_starts=64, batch_size=32,
                                 gradient_steps=1),
-        warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2)),
+        warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2),
+                                  imitate=imitation.ImitateConfig(plan=str(PLAN_FILE), decay_steps=600)),
     )
 
 
@@ -212,11 +248,11 @@ def _evaluations(progress: dict) -> list[tuple]:
             for e in progress["evaluations"]]
 
 
-@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd")])
+@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd"), ("ppo", "imitate")])
 def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupted_run(tmp_path, demo_paths, algo,
                                                                                      condition):
-    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer: resuming from it
-    reproduces the uninterrupted run's evaluations exactly."""
+    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer, and imitate's weight
+    follows the step count: resuming reproduces the uninterrupted run's evaluations exactly."""
     cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),

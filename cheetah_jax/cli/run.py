@@ -4,7 +4,8 @@ The config's ``[experiment]`` table names its ``kind``, a module of :mod:`cheeta
 repository's ``experiments/``) with the contract stated there: ``load(raw, quick)`` and ``run(cfg, run_dir)``.
 Every run gets a fresh ``results/<name>/<run-id>/`` (``<name>-quick`` for ``--quick``) holding the resolved
 config and provenance (versions, git revision); an earlier run is never overwritten. ``--resume RUN_DIR``
-continues an interrupted run in place, keeping its finished cells, provided the config is unchanged; with
+continues an interrupted run in place, keeping its finished cells, provided the config is unchanged (keys added
+since keep their defaults; a kind's report-only sections, ``REPORT_SECTIONS``, may change); with
 ``--report-only`` it rewrites the report from what has finished so far and runs nothing (experiment kinds with
 a ``report`` function: the warm-start study).
 """
@@ -30,6 +31,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--results", type=Path, default=Path("results"), help="results root (default results/)")
 
 
+def _run_part(module, config: dict) -> dict:
+    """What a resumed run must share with the one it continues: the config with today's defaults filled in (a key
+    added since keeps its default), less the sections only the report reads (a kind's ``REPORT_SECTIONS``)."""
+    completed = json.loads(json.dumps(config_to_dict(module.load(config, quick=False))))
+    return {k: v for k, v in completed.items() if k not in getattr(module, "REPORT_SECTIONS", ())}
+
+
 def main(args: argparse.Namespace) -> int:
     raw = load_toml(args.config)
     kind = raw.get("experiment", {}).get("kind") if isinstance(raw.get("experiment"), dict) else None
@@ -46,7 +54,7 @@ def main(args: argparse.Namespace) -> int:
         previous = run_dir / "config.json"
         if not previous.is_file():
             raise ConfigError(f"--resume {run_dir}: not a run directory (no config.json)")
-        if json.loads(previous.read_text())["config"] != json.loads(json.dumps(resolved["config"])):
+        if _run_part(module, json.loads(previous.read_text())["config"]) != _run_part(module, resolved["config"]):
             raise ConfigError(f"--resume {run_dir}: the config changed since that run; start a new run instead")
     else:
         run_dir = new_run_dir(args.results, cfg.experiment.name + ("-quick" if args.quick else ""))

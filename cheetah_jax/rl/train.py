@@ -8,8 +8,10 @@ The condition (``warmstart.condition``) is one of
   ``rlpd``     (SAC) the clone, critic pre-training on the demonstrations, then a fixed demonstration share of
                every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``);
   ``warmup``   (SAC) the clone as ``clone``, then ``warmstart.warmup.steps`` env steps in which only the critics
-               learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``).
-Every warm condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
+               learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``);
+  ``imitate``  RL from scratch whose training reward adds a decaying term for following the plan's reference pose
+               (``cheetah_jax.rl.imitation``): no demonstrations, no tracker, no clone.
+Every cloning condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
 (networks, entropy settings, update ratio, normalisation) is the same config for all conditions.
 
 Read top to bottom: the typed config, then :func:`train`, which
@@ -55,7 +57,7 @@ from tqdm import tqdm
 
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, load_toml
 from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-from cheetah_jax.rl import bc, demo_rl
+from cheetah_jax.rl import bc, demo_rl, imitation
 from cheetah_jax.rl.evaluate import evaluate_model
 from cheetah_jax.rl.envs import BRAX_ENVS
 from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
@@ -64,8 +66,8 @@ log = logging.getLogger(__name__)
 
 #: The conditions and the algorithms each applies to.
 CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",),
-              "warmup": ("sac",)}
-Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup"]
+              "warmup": ("sac",), "imitate": ("ppo", "sac")}
+Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup", "imitate"]
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
 CHECKPOINT_FILE = "checkpoint.pkl"
 
@@ -139,16 +141,23 @@ class SACConfig:
 
 @dataclasses.dataclass(frozen=True)
 class WarmStartConfig:
-    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd, warmup (SAC): see the module docstring
+    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd, warmup (SAC) | imitate: module docstring
     demos: tuple[str, ...] = ("results/demos/*/demo.npz",)  # glob patterns of demonstration files
     bc: bc.BCConfig = bc.BCConfig()  # cloning settings (every condition but scratch)
     dapg: demo_rl.DAPGConfig = demo_rl.DAPGConfig()  # the decaying cloning term (condition dapg)
     rlpd: demo_rl.RLPDConfig = demo_rl.RLPDConfig()  # critic pre-training and demo share (condition rlpd)
     warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only steps after the clone (condition warmup)
+    imitate: imitation.ImitateConfig = imitation.ImitateConfig()  # the plan's pose term (condition imitate)
 
     @property
-    def enabled(self) -> bool:
-        return self.condition != "scratch"
+    def clones(self) -> bool:
+        """Whether the condition starts from a behaviour clone of the demonstrations."""
+        return self.condition not in ("scratch", "imitate")
+
+    def validate(self) -> None:
+        if self.condition == "imitate" and not self.imitate.plan:
+            raise ConfigError("warmstart.condition = 'imitate' needs warmstart.imitate.plan: the periodic plan to "
+                              "follow, e.g. 'results/demos/v5/plans/v2.50.json'")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -221,7 +230,7 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
         return algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
     policy_kwargs = dict(net_arch=list(cfg.run.net_arch))
     hyper = dataclasses.asdict(cfg.sac)
-    if cfg.warmstart.enabled:
+    if cfg.warmstart.clones:
         hyper["learning_starts"] = 0
     if cfg.condition == "rlpd":
         hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
@@ -333,9 +342,10 @@ class EvalAndCheckpoint(BaseCallback):
     """Every ``eval_every`` steps: evaluate and log; at the first rollout start after every ``checkpoint_every``
     steps: checkpoint (between rollouts, so that a resume is exact); a tqdm bar."""
 
-    def __init__(self, cfg: TrainConfig, env: VecNormalize, progress: dict):
+    def __init__(self, cfg: TrainConfig, env: VecNormalize, progress: dict,
+                 imitate: imitation.ImitationReward | None = None):
         super().__init__()
-        self.cfg, self.env, self.progress = cfg, env, progress
+        self.cfg, self.env, self.progress, self.imitate = cfg, env, progress, imitate
         self.eval_env = BraxVecEnv(cfg.run.eval_episodes, seed=cfg.run.eval_seed,
                                    max_episode_steps=cfg.run.max_episode_steps, env_name=cfg.run.env)
         self.bar = None
@@ -344,6 +354,10 @@ class EvalAndCheckpoint(BaseCallback):
         result = evaluate_model(self.model, self.eval_env, self.env, self.cfg.run.eval_seed)
         row = {"timesteps": int(self.model.num_timesteps), "wall_s": self.progress["wall_s"] + self.elapsed(),
                **{k: result[k] for k in ("mean_return", "std_return", "mean_forward_speed")}}
+        if self.imitate is not None:  # the pose term's weight and its last mean reward, beside the task return
+            row.update(imitate_weight=self.imitate.last_weight, imitate_pose_reward=self.imitate.last_pose_reward)
+            self.logger.record("imitate/weight", row["imitate_weight"])
+            self.logger.record("imitate/pose_reward", row["imitate_pose_reward"])
         self.progress["evaluations"].append(row)
         self.logger.record("eval/mean_return", row["mean_return"])
         self.logger.record("eval/mean_forward_speed", row["mean_forward_speed"])
@@ -404,7 +418,7 @@ def _without_budget(config: dict) -> dict:
 def train(cfg: TrainConfig) -> dict:
     """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
     run_dir = cfg.run_dir
-    paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.enabled else []
+    paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.clones else []
     if (run_dir / PROGRESS_FILE).is_file() and not has_checkpoint(run_dir):
         raise ConfigError(f"{run_dir} has {PROGRESS_FILE} but no checkpoint ({CHECKPOINT_FILE} and {POLICY_FILE} "
                           f"are not kept in git): delete {run_dir} to rerun it from step 0")
@@ -412,14 +426,21 @@ def train(cfg: TrainConfig) -> dict:
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
     gamma = cfg.ppo.gamma if cfg.run.algo == "ppo" else cfg.sac.gamma
-    venv = VecMonitor(BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps,
-                                 env_name=cfg.run.env))
+    brax_env = BraxVecEnv(cfg.run.num_envs, seed=cfg.run.seed, max_episode_steps=cfg.run.max_episode_steps,
+                          env_name=cfg.run.env)
+    imitate = None
+    if cfg.condition == "imitate":
+        imitate = imitation.ImitationReward(
+            brax_env, imitation.reference_poses(cfg.warmstart.imitate.plan, cfg.run.env), cfg.warmstart.imitate)
+    venv = VecMonitor(brax_env if imitate is None else imitate)
     tensorboard_dir = run_dir / "tensorboard"
 
     if has_checkpoint(run_dir):
         model, env, progress = load_checkpoint(cfg, venv, tensorboard_dir)
         if _without_budget(progress["config"]) != _without_budget(config_to_dict(cfg)):
             raise ConfigError(f"{run_dir} holds a run with another config: use another run.name or delete it")
+        if imitate is not None:
+            imitate.timesteps = model.num_timesteps
         log.info("resuming %s at step %d", run_dir, model.num_timesteps)
     else:
         env = VecNormalize(venv, norm_obs=cfg.normalize.obs, norm_reward=cfg.normalize.reward,
@@ -427,7 +448,7 @@ def train(cfg: TrainConfig) -> dict:
         model = make_model(cfg, env, tensorboard_dir)
         progress = {"config": config_to_dict(cfg), "provenance": provenance(), "condition": cfg.condition,
                     "evaluations": [], "wall_s": 0.0}
-        if cfg.warmstart.enabled:
+        if cfg.warmstart.clones:
             started = time.perf_counter()
             progress["warm_start"] = warm_start(cfg, model, env, paths)
             progress["warm_start"]["wall_s"] = time.perf_counter() - started
@@ -442,7 +463,7 @@ def train(cfg: TrainConfig) -> dict:
 
     remaining = cfg.run.total_timesteps - model.num_timesteps
     if remaining > 0:
-        callback = EvalAndCheckpoint(cfg, env, progress)
+        callback = EvalAndCheckpoint(cfg, env, progress, imitate)
         try:
             model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="run")
         finally:  # closed here, so an interrupted run's bar ends before the line that says how to resume
