@@ -162,3 +162,22 @@ def test_the_gait_table_is_an_experiment_kind_with_one_periodic_plan_per_speed()
     raw["gaits"]["speeds"] = [1.0, 1.0]
     with pytest.raises(ConfigError, match="gaits.speeds must be distinct"):
         gaits.load(raw, quick=False)
+
+
+def test_a_resumed_study_may_change_its_report_and_lacks_keys_added_since_but_not_its_runs(tmp_path, capsys):
+    from cheetah_jax.config import config_to_dict
+
+    study = load_experiment("warmstart")
+    text = (CONFIGS / "warmstart.toml").read_text()
+    saved = config_to_dict(study.load(tomllib.loads(text), quick=False))
+    del saved["report"]["scratch_from"]  # a run directory made before the key existed
+    (tmp_path / "config.json").write_text(json.dumps({"source": "configs/warmstart.toml", "quick": False,
+                                                      "config": saved}))
+    other_report = tmp_path / "report.toml"
+    other_report.write_text(text.replace("[report]\nepisodes = 10", "[report]\nepisodes = 3"))
+    assert cli_main(["run", str(other_report), "--resume", str(tmp_path), "--report-only"]) == 0
+    assert (tmp_path / "README.md").is_file()
+    other_seeds = tmp_path / "seeds.toml"
+    other_seeds.write_text(text.replace("seeds = [0, 1, 2, 3, 4]", "seeds = [0]", 1))
+    assert cli_main(["run", str(other_seeds), "--resume", str(tmp_path), "--report-only"]) == 2
+    assert "the config changed since that run" in capsys.readouterr().err

@@ -407,6 +407,29 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     assert (tmp_path / "curves_ppo.png").stat().st_size > 10_000
 
 
+def test_a_development_study_reads_another_studys_scratch_runs_and_names_their_differences(tmp_path):
+    from cheetah_jax.experiments import load_experiment
+
+    study = load_experiment("warmstart")
+    finished, dev = tmp_path / "finished", tmp_path / "dev"
+    for seed in (0, 1):
+        _finished_run(finished / "runs", "scratch", seed, [10.0 * i for i in range(11)], 100.0)
+        _finished_run(finished / "runs", "clone", seed, [50.0] * 11, 50.0)  # not a scratch run: not read
+        _finished_run(dev / "runs", "imitate", seed, [20.0 * i for i in range(7)], 90.0)  # a shorter budget
+    study.write_report(dev, study.ReportSpec(scratch_from=str(finished)))
+    summary = json.loads((dev / "summary.json").read_text())
+    assert summary["scratch_from"]["runs"] == ["ppo_scratch_s0", "ppo_scratch_s1"]
+    assert summary["scratch_from"]["config_differences"]["ppo_scratch_s0"] == {"run.total_timesteps": [100, 60]}
+    ppo = summary["ppo"]
+    assert set(ppo["conditions"]) == {"scratch", "imitate"} and ppo["scratch_final_return"] == 100.0
+    assert ppo["conditions"]["imitate"]["demo_env_steps_offset"] == 0  # no demonstrations: nothing added to x
+    assert ppo["goal"]["imitate"]["warm_steps_to_scratch_final"] == 50
+    assert "read from `" in (dev / "README.md").read_text() and "`run.total_timesteps`" in (dev / "README.md").read_text()
+    with pytest.raises(ConfigError, match="holds no runs/ folder"):
+        study.load({"studies": [{"config": "configs/train_ppo.toml"}],
+                    "report": {"scratch_from": str(tmp_path / "none")}}, quick=False)
+
+
 def test_the_study_reruns_the_runs_whose_checkpoints_another_checkout_kept(tmp_path):
     from cheetah_jax.experiments import load_experiment
 
