@@ -5,7 +5,8 @@ Conditions (:data:`CONDITIONS`, ``warmstart.condition`` of each training config,
 plus a decaying cloning term); ``rlpd`` (SAC: the clone plus critic pre-training and a demonstration share of
 every batch); ``warmup`` (SAC: the clone, then critic-only updates on the clone's own data before joint ones, so
 untrained critics cannot pull the actor off); ``imitate`` (RL from scratch plus a decaying reward for following the
-plan's reference pose: no demonstrations, no tracker). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
+plan's reference pose: no demonstrations, no tracker); ``rlpd_paper`` (SAC: RLPD as published, no clone, half of
+every batch from the demonstrations, LayerNorm critics, more updates per step). A study entry lists the conditions that apply to its algorithm, so each piece's gain is measured
 against the plain clone and against scratch. Runs saved before the conditions (condition "warm") read as ``clone``.
 
     cheetah-jax run configs/warmstart.toml                        # a new study in results/warmstart/<run-id>/
@@ -55,7 +56,7 @@ REPORT_FILE = "README.md"
 REPORT_SECTIONS = ("report",)  # read by the report alone (final evaluations are keyed by episodes and seed): a
                                # resumed study may change them
 FINAL_EVAL_FILE = "final_eval.json"  # a run's final evaluation, written when it finishes
-CONDITIONS = ("scratch", "clone", "dapg", "rlpd", "warmup", "imitate")
+CONDITIONS = ("scratch", "clone", "dapg", "rlpd", "warmup", "rlpd_paper", "imitate")
 LEGACY_CONDITIONS = {"warm": "clone"}  # progress.json of runs from before the conditions
 FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions of R* at which the mean curves are compared
 HOLD = 2  # a threshold is reached when this many consecutive evaluations hold it
@@ -514,7 +515,7 @@ def readme(summary: dict, notes: str) -> str:
             for r in c["runs"]:
                 ws = r["warm_start"]
                 bc_text = (f"{ws['held_out_action_mse_before']:.4f} -> {ws['held_out_action_mse_after']:.4f}"
-                           if ws else "-")
+                           if "held_out_action_mse_before" in ws else "-")
                 lines.append(
                     f"| {r['run']} | {r['timesteps']} | {r['wall_s']:.0f} | {_fmt(r['start_return'])} | "
                     f"{_fmt(r['lowest_return_in_first_fifth'])} | {r['last_curve_return']:.0f} | "

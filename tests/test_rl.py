@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch as th
 import pytest
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.logger import configure
@@ -80,14 +81,14 @@ def test_sac_replay_buffer_is_prefilled_with_demo_transitions(venv, demo_paths):
 
 def _demo_nll(model, env, demos) -> float:
     """Mean negative log-likelihood of all demonstration actions under the policy (a deterministic measurement)."""
-    import torch as th
+
     with th.no_grad():
         dist = model.policy.get_distribution(th.as_tensor(env.normalize_obs(demos.obs)))
         return float(-dist.log_prob(th.as_tensor(demos.actions)).mean())
 
 
 def test_the_dapg_term_decays_changes_the_update_and_vanishes_at_lambda0_zero(venv, demo_paths):
-    import torch as th
+
     env = VecNormalize(venv)
     model = demo_rl.DAPG("MlpPolicy", env, seed=0, device="cpu", n_steps=32, batch_size=16, n_epochs=2,
                          policy_kwargs=dict(net_arch=[32, 32]))
@@ -155,7 +156,7 @@ def test_every_rlpd_batch_holds_the_configured_demo_share(venv, demo_paths):
 def test_critic_pretraining_lowers_the_td_error_on_the_demos_and_leaves_the_actor(venv, demo_paths):
     """A short horizon (gamma 0.5) and a small entropy weight, so 300 steps reach the TD fixed point and the
     sampled targets' noise stays small: the TD loss then falls from about r^2 to the fitting error."""
-    import torch as th
+
     model = _rlpd_model(venv, demo_paths, demo_ratio=0.5, gamma=0.5, ent_coef=0.01)
     actor = copy.deepcopy(model.actor.state_dict())
     info = demo_rl.pretrain_critic(model, demo_rl.RLPDConfig(critic_steps=300))
@@ -248,7 +249,8 @@ def _evaluations(progress: dict) -> list[tuple]:
             for e in progress["evaluations"]]
 
 
-@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd"), ("ppo", "imitate")])
+@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd"), ("ppo", "imitate"),
+                                             ("sac", "rlpd_paper")])
 def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupted_run(tmp_path, demo_paths, algo,
                                                                                      condition):
     """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer, and imitate's weight
@@ -256,14 +258,20 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
     cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
-        rlpd=demo_rl.RLPDConfig(critic_steps=20)))
-    reference = _evaluations(train(cfg))
+        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2)))
+    reference_progress = train(cfg)
+    reference = _evaluations(reference_progress)
     assert [row[0] for row in reference] == [0, 256, 512, 768]
     stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
     train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=512)))
     assert _evaluations(train(stopped)) == reference
     model, _ = load_policy(stopped.run_dir / POLICY_FILE)  # the published policy loads without the demonstrations
     assert type(model) is (PPO if algo == "ppo" else SAC)
+    if condition == "rlpd_paper":  # no clone, LayerNorm critics, its own update ratio, demonstrations in the buffer
+        norms = [m for m in model.critic.qf0 if isinstance(m, th.nn.LayerNorm)]
+        assert len(norms) == 2 and model.gradient_steps == cfg.warmstart.rlpd_paper.gradient_steps
+        assert "held_out_action_mse_after" not in reference_progress["warm_start"]
+        assert reference_progress["warm_start"]["demo_buffer"] == 600
 
 
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):

@@ -35,6 +35,13 @@ never overwritten by online data, and every sampled batch of ``n`` holds exactly
 demonstration transitions (first) and ``n - round(demo_ratio * n)`` online ones, each part uniform over its
 buffer. Both buffers use NumPy's global generator, as SB3's own does, and travel in ``checkpoint.pkl``.
 
+SAC, RLPD as published (condition ``rlpd_paper``; Ball et al. 2023). No cloning and no pre-training: SAC from
+scratch whose every batch is half demonstrations (``DemoMixReplayBuffer`` with ``demo_ratio = 1/2``, "symmetric
+sampling") from the first step on, LayerNorm after every hidden layer of the critics (:class:`LayerNormSACPolicy`:
+it bounds ``Q`` on actions the data never took, without a conservative penalty), and more critic updates per env
+step (``warmstart.rlpd_paper.gradient_steps`` replaces ``sac.gradient_steps``). The paper's ensemble of 10 critics
+with a random pair in the target is left out: at UTD 20 it is 100x the updates this 2-core machine affords.
+
 SAC, critic warm-up (condition ``warmup``). Critics that have never seen the clone's own data pull its actor off
 the demonstration in the first updates (the study's early dip). So for the first ``steps`` env steps the cloned
 actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
@@ -51,6 +58,9 @@ import torch as th
 import torch.nn.functional as F
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
 
@@ -80,6 +90,17 @@ class RLPDConfig:
         if not 0 <= self.demo_ratio < 1 or self.critic_steps < 0 or not 0 < self.critic_tau <= 1:
             raise ConfigError(f"warmstart.rlpd = {self} is impossible: it needs 0 <= demo_ratio < 1, "
                               "critic_steps >= 0, 0 < critic_tau <= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class RLPDPaperConfig:
+    demo_ratio: float = 0.5  # share of every batch from the demonstrations (the paper's symmetric sampling)
+    gradient_steps: int = 8  # SAC gradient steps per vector step of 8 envs: UTD 1 (the other conditions: 0.5)
+
+    def validate(self) -> None:
+        if not 0 < self.demo_ratio < 1 or self.gradient_steps < 1:
+            raise ConfigError(f"warmstart.rlpd_paper = {self} is impossible: it needs 0 < demo_ratio < 1 and "
+                              "gradient_steps >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,6 +191,31 @@ class DemoMixReplayBuffer(ReplayBuffer):
         n_demo = round(self.demo_ratio * batch_size)
         demo, online = self.demos.sample(n_demo, env), super().sample(batch_size - n_demo, env)
         return ReplayBufferSamples(*(None if d is None else th.cat([d, o]) for d, o in zip(demo, online)))
+
+
+class LayerNormCritic(ContinuousCritic):
+    """SB3's twin Q networks with a LayerNorm after every hidden linear layer (before its activation)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        first = self.q_networks[0]
+        layers = [m for m in first if isinstance(m, th.nn.Linear)]
+        activation = type(next(m for m in first if not isinstance(m, th.nn.Linear)))
+        net_arch = [layer.out_features for layer in layers[:-1]]
+        self.q_networks = []
+        for idx in range(self.n_critics):
+            q_net = th.nn.Sequential(*create_mlp(layers[0].in_features, 1, net_arch, activation,
+                                                 post_linear_modules=[th.nn.LayerNorm]))
+            self.add_module(f"qf{idx}", q_net)  # replaces SB3's network of the same name
+            self.q_networks.append(q_net)
+
+
+class LayerNormSACPolicy(SACPolicy):
+    """SAC's MLP policy whose critics (and their targets) are :class:`LayerNormCritic`."""
+
+    def make_critic(self, features_extractor=None) -> ContinuousCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LayerNormCritic(**critic_kwargs).to(self.device)
 
 
 def _entropy_weight(model: SAC) -> th.Tensor:

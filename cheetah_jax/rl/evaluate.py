@@ -22,7 +22,9 @@ import jax
 import numpy as np
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.save_util import json_to_data
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from stable_baselines3.sac.policies import SACPolicy
 from tqdm import tqdm
 
 from cheetah_jax import render
@@ -87,11 +89,12 @@ def load_policy(path: str | Path) -> tuple[BaseAlgorithm, VecNormalize | None]:
         raise ConfigError(f"policy '{path}' is not an existing SB3 .zip file: pass e.g. results/warmstart/first_study_stock/best_ppo_scratch.zip")
     try:
         with zipfile.ZipFile(path) as archive:
-            module = json.loads(archive.read("data"))["policy_class"]["__module__"]
+            policy_class = json_to_data(archive.read("data").decode())["policy_class"]
+        is_sac = issubclass(policy_class, SACPolicy)
     except (zipfile.BadZipFile, KeyError, TypeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"policy '{path}' is not an SB3 policy file ({type(exc).__name__}: {exc}): pass a .zip "
                           "saved by `cheetah-jax train`") from None
-    algorithm = SAC if ".sac." in module else PPO
+    algorithm = SAC if is_sac else PPO
     model = algorithm.load(path, device="cpu")
     stats_path = path.with_suffix(".pkl")
     stats = None

@@ -9,6 +9,8 @@ The condition (``warmstart.condition``) is one of
                every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``);
   ``warmup``   (SAC) the clone as ``clone``, then ``warmstart.warmup.steps`` env steps in which only the critics
                learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``);
+  ``rlpd_paper`` (SAC) RLPD as published: no clone and no pre-training, half of every batch from the
+               demonstrations from the first step, LayerNorm critics, more updates per env step (``demo_rl``);
   ``imitate``  RL from scratch whose training reward adds a decaying term for following the plan's reference pose
                (``cheetah_jax.rl.imitation``): no demonstrations, no tracker, no clone.
 Every cloning condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
@@ -66,8 +68,8 @@ log = logging.getLogger(__name__)
 
 #: The conditions and the algorithms each applies to.
 CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",),
-              "warmup": ("sac",), "imitate": ("ppo", "sac")}
-Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup", "imitate"]
+              "warmup": ("sac",), "rlpd_paper": ("sac",), "imitate": ("ppo", "sac")}
+Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup", "rlpd_paper", "imitate"]
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
 CHECKPOINT_FILE = "checkpoint.pkl"
 
@@ -147,12 +149,18 @@ class WarmStartConfig:
     dapg: demo_rl.DAPGConfig = demo_rl.DAPGConfig()  # the decaying cloning term (condition dapg)
     rlpd: demo_rl.RLPDConfig = demo_rl.RLPDConfig()  # critic pre-training and demo share (condition rlpd)
     warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only steps after the clone (condition warmup)
+    rlpd_paper: demo_rl.RLPDPaperConfig = demo_rl.RLPDPaperConfig()  # RLPD as published (condition rlpd_paper)
     imitate: imitation.ImitateConfig = imitation.ImitateConfig()  # the plan's pose term (condition imitate)
+
+    @property
+    def uses_demos(self) -> bool:
+        """Whether the condition learns from the demonstration files."""
+        return self.condition not in ("scratch", "imitate")
 
     @property
     def clones(self) -> bool:
         """Whether the condition starts from a behaviour clone of the demonstrations."""
-        return self.condition not in ("scratch", "imitate")
+        return self.uses_demos and self.condition != "rlpd_paper"
 
     def validate(self) -> None:
         if self.condition == "imitate" and not self.imitate.plan:
@@ -230,12 +238,16 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
         return algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
     policy_kwargs = dict(net_arch=list(cfg.run.net_arch))
     hyper = dataclasses.asdict(cfg.sac)
-    if cfg.warmstart.clones:
+    if cfg.warmstart.uses_demos:  # a clone acts well from the start; rlpd_paper has the demonstrations in every batch
         hyper["learning_starts"] = 0
-    if cfg.condition == "rlpd":
-        hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
-                     replay_buffer_kwargs=dict(demo_ratio=cfg.warmstart.rlpd.demo_ratio))
-    model = algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+    if cfg.condition in ("rlpd", "rlpd_paper"):
+        ratio = getattr(cfg.warmstart, cfg.condition).demo_ratio
+        hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer, replay_buffer_kwargs=dict(demo_ratio=ratio))
+    policy = "MlpPolicy"
+    if cfg.condition == "rlpd_paper":
+        hyper["gradient_steps"] = cfg.warmstart.rlpd_paper.gradient_steps
+        policy = demo_rl.LayerNormSACPolicy
+    model = algorithm(cfg)(policy, env, policy_kwargs=policy_kwargs, **hyper, **common)
     if cfg.condition == "warmup":
         model.actor_frozen_until = cfg.warmstart.warmup.steps
     return model
@@ -418,7 +430,7 @@ def _without_budget(config: dict) -> dict:
 def train(cfg: TrainConfig) -> dict:
     """Train (or resume) the run ``cfg.run_dir``; returns its progress (config, evaluations, warm start)."""
     run_dir = cfg.run_dir
-    paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.clones else []
+    paths = demo_paths(cfg.warmstart, cfg.run.env) if cfg.warmstart.uses_demos else []
     if (run_dir / PROGRESS_FILE).is_file() and not has_checkpoint(run_dir):
         raise ConfigError(f"{run_dir} has {PROGRESS_FILE} but no checkpoint ({CHECKPOINT_FILE} and {POLICY_FILE} "
                           f"are not kept in git): delete {run_dir} to rerun it from step 0")
@@ -448,7 +460,10 @@ def train(cfg: TrainConfig) -> dict:
         model = make_model(cfg, env, tensorboard_dir)
         progress = {"config": config_to_dict(cfg), "provenance": provenance(), "condition": cfg.condition,
                     "evaluations": [], "wall_s": 0.0}
-        if cfg.warmstart.clones:
+        if cfg.condition == "rlpd_paper":
+            progress["warm_start"] = {"demos": paths,
+                                      "demo_buffer": model.replay_buffer.set_demonstrations(bc.load_demos(paths))}
+        elif cfg.warmstart.clones:
             started = time.perf_counter()
             progress["warm_start"] = warm_start(cfg, model, env, paths)
             progress["warm_start"]["wall_s"] = time.perf_counter() - started
