@@ -222,6 +222,7 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
         assert (run_dir / name).is_file()
     saved = json.loads((run_dir / PROGRESS_FILE).read_text())
     assert saved["timesteps"] >= 512 and saved["warm_start"]["held_out_steps"] == 120
+    assert progress["timesteps"] == saved["timesteps"]  # the study's final evaluation reads it from the return
     assert [e["timesteps"] for e in progress["evaluations"]][:3] == [0, 256, 512]
 
     resumed = train(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_timesteps=1024)))

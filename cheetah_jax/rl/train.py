@@ -485,4 +485,4 @@ def train(cfg: TrainConfig) -> dict:
             if callback.bar is not None:
                 callback.bar.close()
     env.close()
-    return progress
+    return {**progress, "timesteps": int(model.num_timesteps)}  # as progress.json has it (a fresh run's dict lacks it)
