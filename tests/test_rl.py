@@ -1,5 +1,6 @@
 """Warm-start RL: discounted returns, behaviour cloning, the DAPG term and RLPD's demonstration batches and critic
-pre-training, tiny resumable training runs (bit-exact for the new conditions), deterministic evaluation."""
+pre-training, the imitation reward, tiny resumable training runs (bit-exact for the new conditions), deterministic
+evaluation."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch as th
 import pytest
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
-from cheetah_jax.config import ConfigError
-from cheetah_jax.rl import bc, demo_rl
+from cheetah_jax.config import ConfigError, apply_overrides, load_section
+from cheetah_jax.rl import bc, demo_rl, imitation
 from cheetah_jax.rl.evaluate import evaluate_policy, load_policy, make_env, run_episodes
 from cheetah_jax.rl.train import POLICY_FILE, PROGRESS_FILE, STATS_FILE, RunConfig, TrainConfig, WarmStartConfig, train
 from cheetah_jax.rl.vecenv import BraxVecEnv
@@ -79,14 +81,14 @@ def test_sac_replay_buffer_is_prefilled_with_demo_transitions(venv, demo_paths):
 
 def _demo_nll(model, env, demos) -> float:
     """Mean negative log-likelihood of all demonstration actions under the policy (a deterministic measurement)."""
-    import torch as th
+
     with th.no_grad():
         dist = model.policy.get_distribution(th.as_tensor(env.normalize_obs(demos.obs)))
         return float(-dist.log_prob(th.as_tensor(demos.actions)).mean())
 
 
 def test_the_dapg_term_decays_changes_the_update_and_vanishes_at_lambda0_zero(venv, demo_paths):
-    import torch as th
+
     env = VecNormalize(venv)
     model = demo_rl.DAPG("MlpPolicy", env, seed=0, device="cpu", n_steps=32, batch_size=16, n_epochs=2,
                          policy_kwargs=dict(net_arch=[32, 32]))
@@ -154,13 +156,47 @@ def test_every_rlpd_batch_holds_the_configured_demo_share(venv, demo_paths):
 def test_critic_pretraining_lowers_the_td_error_on_the_demos_and_leaves_the_actor(venv, demo_paths):
     """A short horizon (gamma 0.5) and a small entropy weight, so 300 steps reach the TD fixed point and the
     sampled targets' noise stays small: the TD loss then falls from about r^2 to the fitting error."""
-    import torch as th
+
     model = _rlpd_model(venv, demo_paths, demo_ratio=0.5, gamma=0.5, ent_coef=0.01)
     actor = copy.deepcopy(model.actor.state_dict())
     info = demo_rl.pretrain_critic(model, demo_rl.RLPDConfig(critic_steps=300))
     assert info["after"]["td_loss"] < 0.2 * info["before"]["td_loss"], info
     assert info["after"]["q_mean"] == pytest.approx(1.0 / (1 - 0.5), rel=0.2)  # rewards about 1
     assert all(th.equal(actor[k], v) for k, v in model.actor.state_dict().items())
+
+
+PLAN_FILE = Path(__file__).parent / "data" / "periodic_v1.2_plan.json"  # a periodic plan of the stock Brax cheetah
+
+
+def test_the_pose_term_pays_one_on_the_reference_and_its_weight_vanishes():
+    cfg = imitation.ImitateConfig(plan=str(PLAN_FILE), weight=0.5, decay_steps=8)
+    poses = imitation.reference_poses(cfg.plan, "halfcheetah")
+    assert poses.shape == (11, imitation.POSE_SIZE)  # one cycle of the plan (0.55-0.6 s) at dt = 0.05 s
+    on_reference = np.pad(poses[[3, 7]], ((0, 0), (0, 9)))
+    off_reference = on_reference + np.r_[np.zeros(2), 0.3 * np.ones(6), np.zeros(9)]
+    assert imitation.pose_reward(on_reference, poses, cfg.coordinate_weights) == pytest.approx([1.0, 1.0])
+    assert np.all(imitation.pose_reward(off_reference, poses, cfg.coordinate_weights) < 0.6)
+    assert [cfg.weight_at(t) for t in (0, 4, 8, 100)] == [0.5, 0.25, 0.0, 0.0]
+
+    shaped = imitation.ImitationReward(BraxVecEnv(2, seed=3, max_episode_steps=50), poses, cfg)
+    plain = BraxVecEnv(2, seed=3, max_episode_steps=50)
+    shaped.reset(), plain.reset()
+    actions = np.full((2, 6), 0.3, np.float32)
+    extra = []
+    for _ in range(6):  # 2 envs: the weight is 0.5, 0.375, 0.25, 0.125, 0, 0
+        obs, shaped_reward, _, _ = shaped.step(actions)
+        _, task_reward, _, _ = plain.step(actions)
+        extra.append(shaped_reward - task_reward)
+        expected = shaped.last_weight * imitation.pose_reward(obs, poses, cfg.coordinate_weights)
+        np.testing.assert_allclose(extra[-1], expected, atol=1e-5)
+    assert np.all(np.asarray(extra[:4]) > 0) and np.all(np.asarray(extra[4:]) == 0)
+
+
+def test_imitate_needs_an_existing_periodic_plan(tmp_path):
+    with pytest.raises(ConfigError, match="needs warmstart.imitate.plan"):
+        load_section(TrainConfig, apply_overrides({}, ["warmstart.condition='imitate'"]), "config")
+    with pytest.raises(ConfigError, match="does not exist"):
+        imitation.reference_poses(str(tmp_path / "none.json"), "halfcheetah")
 
 
 def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
@@ -171,7 +207,8 @@ def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
         ppo=dataclasses.replace(TrainConfig().ppo, n_steps=64, batch_size=64, n_epochs=2),
         sac=dataclasses.replace(TrainConfig().sac, buffer_size=2000, learning_starts=64, batch_size=32,
                                 gradient_steps=1),
-        warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2)),
+        warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2),
+                                  imitate=imitation.ImitateConfig(plan=str(PLAN_FILE), decay_steps=600)),
     )
 
 
@@ -185,6 +222,7 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
         assert (run_dir / name).is_file()
     saved = json.loads((run_dir / PROGRESS_FILE).read_text())
     assert saved["timesteps"] >= 512 and saved["warm_start"]["held_out_steps"] == 120
+    assert progress["timesteps"] == saved["timesteps"]  # the study's final evaluation reads it from the return
     assert [e["timesteps"] for e in progress["evaluations"]][:3] == [0, 256, 512]
 
     resumed = train(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_timesteps=1024)))
@@ -212,22 +250,29 @@ def _evaluations(progress: dict) -> list[tuple]:
             for e in progress["evaluations"]]
 
 
-@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd")])
+@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "rlpd"), ("ppo", "imitate"),
+                                             ("sac", "rlpd_paper")])
 def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupted_run(tmp_path, demo_paths, algo,
                                                                                      condition):
-    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer: resuming from it
-    reproduces the uninterrupted run's evaluations exactly."""
+    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer, and imitate's weight
+    follows the step count: resuming reproduces the uninterrupted run's evaluations exactly."""
     cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
-        rlpd=demo_rl.RLPDConfig(critic_steps=20)))
-    reference = _evaluations(train(cfg))
+        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2)))
+    reference_progress = train(cfg)
+    reference = _evaluations(reference_progress)
     assert [row[0] for row in reference] == [0, 256, 512, 768]
     stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
     train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=512)))
     assert _evaluations(train(stopped)) == reference
     model, _ = load_policy(stopped.run_dir / POLICY_FILE)  # the published policy loads without the demonstrations
     assert type(model) is (PPO if algo == "ppo" else SAC)
+    if condition == "rlpd_paper":  # no clone, LayerNorm critics, its own update ratio, demonstrations in the buffer
+        norms = [m for m in model.critic.qf0 if isinstance(m, th.nn.LayerNorm)]
+        assert len(norms) == 2 and model.gradient_steps == cfg.warmstart.rlpd_paper.gradient_steps
+        assert "held_out_action_mse_after" not in reference_progress["warm_start"]
+        assert reference_progress["warm_start"]["demo_buffer"] == 600
 
 
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):
@@ -369,6 +414,29 @@ def test_the_study_report_reads_finished_runs_into_curves_goals_and_tables(tmp_p
     assert "`ppo_scratch_s2` 50" in text and "Goal for `clone`" in text and "**met**" in text and "**missed**" in text
     assert "Transfer: 5 of 6 runs" in text and "outside: `ppo_dapg_s0` 0.50 (-48.1)." in text
     assert (tmp_path / "curves_ppo.png").stat().st_size > 10_000
+
+
+def test_a_development_study_reads_another_studys_scratch_runs_and_names_their_differences(tmp_path):
+    from cheetah_jax.experiments import load_experiment
+
+    study = load_experiment("warmstart")
+    finished, dev = tmp_path / "finished", tmp_path / "dev"
+    for seed in (0, 1):
+        _finished_run(finished / "runs", "scratch", seed, [10.0 * i for i in range(11)], 100.0)
+        _finished_run(finished / "runs", "clone", seed, [50.0] * 11, 50.0)  # not a scratch run: not read
+        _finished_run(dev / "runs", "imitate", seed, [20.0 * i for i in range(7)], 90.0)  # a shorter budget
+    study.write_report(dev, study.ReportSpec(scratch_from=str(finished)))
+    summary = json.loads((dev / "summary.json").read_text())
+    assert summary["scratch_from"]["runs"] == ["ppo_scratch_s0", "ppo_scratch_s1"]
+    assert summary["scratch_from"]["config_differences"]["ppo_scratch_s0"] == {"run.total_timesteps": [100, 60]}
+    ppo = summary["ppo"]
+    assert set(ppo["conditions"]) == {"scratch", "imitate"} and ppo["scratch_final_return"] == 100.0
+    assert ppo["conditions"]["imitate"]["demo_env_steps_offset"] == 0  # no demonstrations: nothing added to x
+    assert ppo["goal"]["imitate"]["warm_steps_to_scratch_final"] == 50
+    assert "read from `" in (dev / "README.md").read_text() and "`run.total_timesteps`" in (dev / "README.md").read_text()
+    with pytest.raises(ConfigError, match="holds no runs/ folder"):
+        study.load({"studies": [{"config": "configs/train_ppo.toml"}],
+                    "report": {"scratch_from": str(tmp_path / "none")}}, quick=False)
 
 
 def test_the_study_reruns_the_runs_whose_checkpoints_another_checkout_kept(tmp_path):
