@@ -108,22 +108,27 @@ class Landscape:
     have a foot down, and costs its Hamming distance to ``target``; its prices point away from the target (the
     multipliers mislead), so the search must solve every neighbour, not only those its prices favour."""
 
-    def __init__(self, target: str, decoy: str | None = None):
+    def __init__(self, target: str, decoy: str | None = None, stalls: tuple[str, ...] = ()):
         self.target = program.parse_sequence(target)
         self.decoy = None if decoy is None else program.parse_sequence(decoy)  # a second basin, its floor at 0.5
+        self.stalls = set(stalls)  # schedules whose solve the early infeasibility stop ends (when it is on)
         self.batches: list[list[str]] = []
         self.starts: list = []
+        self.early_stops: list[bool] = []
 
-    def __call__(self, batch, deadline, starts=None):
+    def __call__(self, batch, deadline, starts=None, early_stop=True):
         self.batches.append([program.sequence_label(s) for s in batch])
         self.starts.append(starts)
+        self.early_stops.append(early_stop)
         out = []
         for s in batch:
-            ok = bool(s[0].any() and s[-1].any())
+            stalled = early_stop and program.sequence_label(s) in self.stalls
+            ok = bool(s[0].any() and s[-1].any()) and not stalled
             cost = float(np.abs(s - self.target).sum())
             if self.decoy is not None:
                 cost = min(cost, float(np.abs(s - self.decoy).sum()) + 0.5)
-            row = {"schedule": program.sequence_label(s), "status": "converged", "iterations": 1,
+            row = {"schedule": program.sequence_label(s), "status": ss.STOPPED_EARLY if stalled else "converged",
+                   "iterations": 1,
                    "objective": cost, "verified": ok, "max_violation": 0.0 if ok else 1.0,
                    "failed_groups": [] if ok else ["contact"]}
             check = SimpleNamespace(ok=ok, max_violation=row["max_violation"])
@@ -172,6 +177,21 @@ def test_restarts_from_structured_gaits_leave_a_local_optimum_for_a_better_basin
     assert len(labels) == len(set(labels))  # a restart never solves a schedule again
     seeds = [row["schedule"] for row in found.rows if row["move"] == "restart"]
     assert 1 <= len(seeds) <= 4 and {row["restart"] for row in found.rows} == set(range(len(seeds) + 1))
+
+
+def test_the_incumbents_neighbours_stopped_early_are_solved_again_without_the_early_stop():
+    """D.DD, the best, stalls under the early stop (it would certify after a plateau): the search certifies
+    its neighbour DDDD (cost 1), solves D.DD again with the stop off, moves there and ends one-flip optimal."""
+    problem = make_problem(phases=4)
+    options = replace(make_config(phases=4).solver.relaxed, search_width=16, search_flips=1, search_restarts=0)
+    relaxed = program.parse_sequence("DDDD")[None] * 0.9
+    landscape = Landscape("D.DD", stalls=("D.DD",))
+    found = ss.search(problem, relaxed, np.zeros_like(relaxed), options, tol=1e-5, solve=landscape)
+    moves = [(row["schedule"], row["move"], row["status"]) for row in found.rows]
+    assert ("D.DD", "re-solve", "converged") in moves and moves.count(("D.DD", "re-solve", "converged")) == 1
+    assert [stop for stop, batch in zip(landscape.early_stops, landscape.batches) if "D.DD" in batch] == [True, False]
+    assert found.rows[found.best]["schedule"] == "D.DD" and found.one_flip_optimal
+    assert landscape.early_stops.count(False) == 1  # one batch solved again, with the stop off
 
 
 def test_the_search_stops_at_the_deadline_and_says_the_best_is_not_shown_locally_optimal():

@@ -102,7 +102,8 @@ class RelaxedOptions:
     # so far has not halved over this many iterations (above 1e-3), as locally infeasible; 0 = off. Measured
     # (results/relaxed/20261217T195434Z): configs/translate.toml's 256 schedules, the same 23 certified at the same
     # costs in 41 % of the iterations; a 4 x 6 task's 256, 97 of 98 (HDFD, which plateaus at 9e-3 for 40
-    # iterations, then converges) in 70 %, the best unchanged
+    # iterations, then converges) in 70 %, the best unchanged. The incumbent's neighbours it stopped are solved
+    # again with it off before the search ends (translate: 79 -> 86 solves, same plan)
     search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
     # schedule are always all solved before the search stops)
     search_restarts: int = 4  # schedule search: descents from other basins once the local search stops (structured

@@ -57,7 +57,9 @@ class IpoptSchedules:
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
-    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
+    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
+                 early_stop: bool = True) -> list[Solved]:
+        """Each schedule on its stone choices (Ipopt has no early infeasibility stop: ``early_stop`` is moot)."""
         out, verified_before = [], self.verify_time_s
         for schedule in batch:
             solved = self.solve_on_stones(schedule, deadline)

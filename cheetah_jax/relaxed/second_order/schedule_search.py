@@ -41,6 +41,13 @@ moves as above around its own centre: the cheapest certified schedule it has met
 descent counts too, and is not solved again); with nothing certified once its seed's moves are solved it ends.
 The incumbent is the cheapest certified schedule of every descent.
 
+**Solves stopped early, solved again.** The search's solves stop early when their constraint violation stalls
+far from zero (``search_stall_window``, :data:`~cheetah_jax.optim.solution.OptimStatus.LOCALLY_INFEASIBLE`); on
+the quality benchmark's enumerations that stops about 1 % of schedules that would have certified after a plateau.
+So before the search ends, every one-flip neighbour of the incumbent that stopped early is solved again with the
+early stop off (move ``re-solve``); if one certifies cheaper, the search descends from it, and so on until the
+incumbent has no early-stopped neighbour. ``one_flip_optimal`` counts an early-stopped neighbour as unsolved.
+
 **Cyclic shifts.** A periodic gait can start at any phase, so for a periodic task with one contact pair per
 phase every cyclic shift of a rounding is a candidate too, right after the roundings. The shifts are not
 equivalent programs (the last phase holds the periodic knot, and the quick 2-phase task is feasible in one
@@ -89,6 +96,16 @@ def flipped(schedule: np.ndarray, flips: int) -> list[np.ndarray]:
 def cyclic_shifts(schedule: np.ndarray) -> list[np.ndarray]:
     """The schedule started at each later phase."""
     return [np.roll(schedule, shift, axis=0) for shift in range(1, len(schedule))]
+
+
+def neighbours(problem: Problem, schedule: np.ndarray) -> list[np.ndarray]:
+    """The local search's moves around ``schedule``: its one-flip neighbours, and for a periodic gait its cyclic
+    shifts."""
+    return flipped(schedule, 1) + (cyclic_shifts(schedule) if shifts_are_gaits(problem) else [])
+
+
+#: The row status of a fixed-contact solve that the early infeasibility test stopped.
+STOPPED_EARLY = OptimStatus.LOCALLY_INFEASIBLE.name.lower()
 
 
 #: A relaxed contact above this is a foot the relaxation leans on: its force row holds it off 0 against the penalty.
@@ -180,10 +197,12 @@ class Solved:
 
 class BatchSolver(Protocol):
     """Solves a batch of schedules (W, *contact_shape) until a deadline, schedule ``i`` from ``starts[i]`` (a
-    stage-ordered point) or, when that or ``starts`` is None, its initial guess; one :class:`Solved` per schedule
-    it started (a prefix of the batch, shorter when the deadline came first)."""
+    stage-ordered point) or, when that or ``starts`` is None, its initial guess, with its early infeasibility stop
+    unless ``early_stop`` is False; one :class:`Solved` per schedule it started (a prefix of the batch, shorter
+    when the deadline came first)."""
 
-    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]: ...
+    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
+                 early_stop: bool = True) -> list[Solved]: ...
 
 
 @dataclasses.dataclass
@@ -199,12 +218,13 @@ class FixedContactSolves:
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
-    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None) -> list[Solved]:
+    def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
+                 early_stop: bool = True) -> list[Solved]:
         """Each schedule on its first ``search_stones`` stone choices
         (:func:`~cheetah_jax.program.nearest_stones.stone_choices`), the next one solved only while none certified."""
         fixed = staged.fixed_program(self.problem)
-        ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations,
-                                                          stall_window=self.options.search_stall_window)
+        window = self.options.search_stall_window if early_stop else 0
+        ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations, stall_window=window)
         stones = [program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region)
                   [:self.options.search_stones] for schedule in batch]
         out: list[Solved | None] = [None] * len(batch)
@@ -277,13 +297,13 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     centre_prices: dict[int, np.ndarray] = {}
     two_flip_rounds, round_ = 0, 0
 
-    def run(batch, move: str, restart: int, starts: list | None = None) -> list[int]:
+    def run(batch, move: str, restart: int, starts: list | None = None, early_stop: bool = True) -> list[int]:
         """Solve ``batch`` (unless the deadline has passed); the indices of its rows."""
         nonlocal cut
         if time.time() > deadline:
             cut = True
             return []
-        results = solve(np.asarray(batch), deadline, starts)
+        results = solve(np.asarray(batch), deadline, starts, early_stop=early_stop)
         cut = cut or len(results) < len(batch)
         for schedule, result in zip(batch, results):
             solved[canonical(schedule)] = len(rows)
@@ -317,7 +337,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
         centre = centre_of()
         while not cut and centre is not None:
             schedule = schedules[centre]
-            near = flipped(schedule, 1) + (cyclic_shifts(schedule) if shifts_are_gaits(problem) else [])
+            near = neighbours(problem, schedule)
             pool |= {solved[canonical(s)] for s in near if canonical(s) in solved}
             if centre_of() != centre:  # a schedule another descent solved is cheaper: move there first
                 centre = centre_of()
@@ -355,10 +375,19 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             run([seed], "restart", restarts)
         if key in solved:
             descend({solved[key]}, restarts)
+    def stopped_early(schedule) -> bool:
+        return canonical(schedule) in solved and rows[solved[canonical(schedule)]]["status"] == STOPPED_EARLY
+
     best = cheapest(range(len(rows)))
+    while best is not None and not cut:
+        stopped = [s for s in neighbours(problem, schedules[best]) if stopped_early(s)]
+        if not stopped:
+            break
+        descend(set(run(stopped, "re-solve", restarts, early_stop=False)) | {best}, restarts)
+        best = cheapest(range(len(rows)))
     optimal = best is not None and all(
-        canonical(s) in solved and not (checks[solved[canonical(s)]].ok
-                                        and rows[solved[canonical(s)]]["objective"] < rows[best]["objective"])
+        canonical(s) in solved and not stopped_early(s)
+        and not (checks[solved[canonical(s)]].ok and rows[solved[canonical(s)]]["objective"] < rows[best]["objective"])
         for s in flipped(schedules[best], 1))
     times = [getattr(solve, name, 0.0) for name in ("compile_time_s", "solve_time_s", "verify_time_s")]
     return SearchResult(rows, plans, checks, best, cut, optimal, *times)
