@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import importlib.metadata
 import importlib.util
 from pathlib import Path
 
@@ -56,9 +58,19 @@ class MjcfGeometry:
 
 @functools.lru_cache(maxsize=4)
 def mjcf_geometry(path: str | None = None) -> MjcfGeometry:
-    import mujoco
+    """The numbers of the MJCF at ``path`` (default Brax's half-cheetah), read once per file content and MuJoCo
+    version across processes (:func:`cheetah_jax.compilation.kept`): a second plan command neither imports MuJoCo
+    nor compiles the model."""
+    from cheetah_jax.compilation import kept
 
     xml = Path(path) if path else brax_half_cheetah_xml()
+    key = ("mjcf geometry", hashlib.sha256(xml.read_bytes()).hexdigest(), importlib.metadata.version("mujoco"))
+    return kept(key, lambda: _read_geometry(xml), "the MJCF's rigid-body numbers")
+
+
+def _read_geometry(xml: Path) -> MjcfGeometry:
+    import mujoco
+
     with silence_fd(2):  # the MJCF's deprecated `settotalmass` makes MuJoCo print a warning at compile time
         model = mujoco.MjModel.from_xml_path(str(xml))
     data = mujoco.MjData(model)
