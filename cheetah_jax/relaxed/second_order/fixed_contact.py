@@ -66,10 +66,8 @@ def schedule_bounds(fcp: StagedProgram, problem: Problem, schedule,
     lower, upper = program.stance_foot_bounds(problem, lower, upper, schedule)
     c = program.contact_per_knot(problem, lower.contact)[..., None]  # (N+1, 2, 1)
     speed, force = float(problem.big_m_velocity) * (1.0 - c), float(problem.big_m_force) * c
-    np.minimum(upper.foot_vel, speed, out=upper.foot_vel)
-    np.maximum(lower.foot_vel, -speed, out=lower.foot_vel)
-    np.minimum(upper.force, force, out=upper.force)
-    np.maximum(lower.force, -force, out=lower.force)
+    lower = lower._replace(foot_vel=np.maximum(lower.foot_vel, -speed), force=np.maximum(lower.force, -force))
+    upper = upper._replace(foot_vel=np.minimum(upper.foot_vel, speed), force=np.minimum(upper.force, force))
     return fcp.to_x(lower), fcp.to_x(upper)
 
 
@@ -104,12 +102,24 @@ def _per_schedule(problems: Problem | Sequence[Problem], count: int) -> list[Pro
     return [problems] * count if isinstance(problems, Problem) else list(problems)
 
 
+def task_bounds(tasks: list[Problem]) -> list[tuple[program.Variables, program.Variables]]:
+    """``variable_bounds`` of each task, computed once per distinct task object (it takes tens of ms: the
+    tightening runs per knot on the host)."""
+    computed: dict[int, tuple[program.Variables, program.Variables]] = {}
+    for task in tasks:
+        if id(task) not in computed:
+            computed[id(task)] = program.variable_bounds(task)
+    return [computed[id(task)] for task in tasks]
+
+
 def batch_inputs(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, x0=None,
-                 options: IpOptions = FIXED_CONTACT_OPTIONS) -> tuple[object, ...]:
+                 options: IpOptions = FIXED_CONTACT_OPTIONS, bounds=None) -> tuple[object, ...]:
     """The arguments of :func:`batch_solver` for ``schedules`` (B, *contact_shape) of one task, or of one task
-    each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``; ``options``' traced values."""
+    each; ``x0`` (B, n) stage-ordered starts, default ``initial_guess(problem, s)``; ``options``' traced values;
+    ``bounds`` each schedule's task's ``variable_bounds`` (default :func:`task_bounds`)."""
     tasks = _per_schedule(problems, len(schedules))
-    bounds = [schedule_bounds(fcp, p, s) for p, s in zip(tasks, schedules)]
+    bounds = task_bounds(tasks) if bounds is None else bounds
+    bounds = [schedule_bounds(fcp, p, s, b) for p, s, b in zip(tasks, schedules, bounds)]
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     contacts, _ = program.footholds.split(schedules, fcp.example.n_regions)
     return (staged.stack_problems(tasks), jnp.asarray(x0), jnp.asarray(contacts),
@@ -135,11 +145,12 @@ class FixedContactResult:
 
 
 def solve_schedules(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, solver=None,
-                    options: IpOptions = FIXED_CONTACT_OPTIONS, x0=None) -> FixedContactResult:
-    """Solve every schedule (B, *contact_shape) in one batched call, from ``x0`` or its initial guess."""
+                    options: IpOptions = FIXED_CONTACT_OPTIONS, x0=None, bounds=None) -> FixedContactResult:
+    """Solve every schedule (B, *contact_shape) in one batched call, from ``x0`` or its initial guess
+    (``bounds``: as :func:`batch_inputs` takes them)."""
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     solver = batch_solver(fcp, options) if solver is None else solver
-    inputs = batch_inputs(fcp, problems, schedules, x0, options)
+    inputs = batch_inputs(fcp, problems, schedules, x0, options, bounds)
     sol = jax.block_until_ready(solver(*inputs))
     contacts = np.asarray(inputs[2])
     x = np.asarray(sol.value)
@@ -190,16 +201,18 @@ def compiled_batch_solver(fcp: StagedProgram, chunk: int, options: IpOptions) ->
 
 def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, deadline: float,
                 chunk: int = 64, options: IpOptions = FIXED_CONTACT_OPTIONS, progress=None, x0=None,
-                phase: str = "iterations") -> ChunkedSolve:
+                phase: str = "iterations", bounds=None) -> ChunkedSolve:
     """Solve ``schedules`` (of one task, or one task each) in compiled batches of ``chunk``, from ``x0`` (B, n)
     or the initial guesses; no batch starts after ``deadline`` (``time.time()``). The solves' seconds are
     recorded as ``phase`` (:mod:`cheetah_jax.phases`).
 
     A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
-    is kept to within one batch's time. ``progress(done, total)`` is called after each batch.
+    is kept to within one batch's time. ``progress(done, total)`` is called after each batch. ``bounds``: as
+    :func:`batch_inputs` takes them, for every schedule (default :func:`task_bounds`, once for all batches).
     """
     schedules = np.asarray(schedules, float).reshape((-1,) + fcp.layout.shapes.contact)
     tasks = _per_schedule(problems, len(schedules))
+    bounds = task_bounds(tasks) if bounds is None else bounds
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     chunk = max(1, min(chunk, len(schedules)))
     compiled, compile_time = compiled_batch_solver(fcp, chunk, options)
@@ -211,7 +224,8 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
             continue
         # The last batch is filled up with copies of the last schedule: one compiled size for every batch.
         rows = np.minimum(np.arange(first, first + chunk), len(schedules) - 1)
-        result = solve_schedules(fcp, [tasks[i] for i in rows], schedules[rows], compiled, options, x0[rows])
+        result = solve_schedules(fcp, [tasks[i] for i in rows], schedules[rows], compiled, options, x0[rows],
+                                 [bounds[i] for i in rows])
         results.append(_first(result, min(chunk, len(schedules) - first)))
         if progress is not None:
             progress(min(first + chunk, len(schedules)), len(schedules))

@@ -217,6 +217,7 @@ class FixedContactSolves:
     compile_time_s: float = 0.0
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
+    bounds: tuple | None = dataclasses.field(default=None, repr=False)  # the task's variable_bounds, once
 
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
                  early_stop: bool = True) -> list[Solved]:
@@ -243,8 +244,9 @@ class FixedContactSolves:
         return solved
 
     def _solve(self, fixed, ip, batch, pending, footholds, x0, deadline, out) -> None:
+        self.bounds = program.variable_bounds(self.problem) if self.bounds is None else self.bounds
         run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
-                                        phase="search")
+                                        phase="search", bounds=[self.bounds] * len(footholds))
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
         started = time.perf_counter()
