@@ -97,8 +97,10 @@ def test_the_best_schedules_every_one_flip_neighbour_is_solved_and_none_certifie
     cfg, problem = tiny
     options = dataclasses.replace(cfg.solver.relaxed, search_width=2, search_flips=1)
     best, report = search.plan(problem, options, seed=0)
-    rows = {row["schedule"]: row for row in report["schedules"]}
-    assert len(rows) == len(report["schedules"])  # no schedule solved twice
+    rows = {row["schedule"]: row for row in report["schedules"]}  # a schedule solved again: its last solve
+    again = [row["schedule"] for row in report["schedules"] if row["move"] == "re-solve"]
+    assert len(rows) == len(report["schedules"]) - len(again)  # solved twice only to lift an early stop
+    assert all(rows[label]["status"] != ss.STOPPED_EARLY for label in again)
     assert any(row["move"] == "one-flip" for row in rows.values())  # the local search ran
     neighbours = [program.sequence_label(s) for s in ss.flipped(program.parse_sequence(report["best_schedule"]), 1)]
     assert set(neighbours) <= set(rows)

@@ -177,16 +177,22 @@ class _Bounds(NamedTuple):
     free: Any  # 0 for fixed variables
 
 
+def _array_module(*arrays):
+    """NumPy for host arrays (a start prepared outside ``jit`` compiles nothing), else ``jax.numpy``."""
+    return np if all(isinstance(a, np.ndarray) for a in arrays) else jnp
+
+
 def _bounds(lower, upper, options: IpOptions) -> _Bounds:
     """Relaxed bounds and masks; equal bounds fix a variable (traceable: bounds may vary over a batch)."""
-    lo, hi = jnp.asarray(lower), jnp.asarray(upper)
-    fixed = jnp.isfinite(lo) & jnp.isfinite(hi) & (hi - lo <= 1e-14 * jnp.maximum(1.0, jnp.abs(lo)))
-    has_lo, has_hi = jnp.isfinite(lo) & ~fixed, jnp.isfinite(hi) & ~fixed
-    lo_val, hi_val = jnp.where(has_lo, lo, 0.0), jnp.where(has_hi, hi, 0.0)
-    relax_lo = lo_val - options.bound_relax * jnp.maximum(1.0, jnp.abs(lo_val))
-    relax_hi = hi_val + options.bound_relax * jnp.maximum(1.0, jnp.abs(hi_val))
-    fixed_val = jnp.where(fixed, lo, 0.0)
-    return _Bounds(jnp.where(has_lo, relax_lo, fixed_val), jnp.where(has_hi, relax_hi, fixed_val),
+    xp = _array_module(lower, upper)
+    lo, hi = xp.asarray(lower), xp.asarray(upper)
+    fixed = xp.isfinite(lo) & xp.isfinite(hi) & (hi - lo <= 1e-14 * xp.maximum(1.0, xp.abs(lo)))
+    has_lo, has_hi = xp.isfinite(lo) & ~fixed, xp.isfinite(hi) & ~fixed
+    lo_val, hi_val = xp.where(has_lo, lo, 0.0), xp.where(has_hi, hi, 0.0)
+    relax_lo = lo_val - options.bound_relax * xp.maximum(1.0, xp.abs(lo_val))
+    relax_hi = hi_val + options.bound_relax * xp.maximum(1.0, xp.abs(hi_val))
+    fixed_val = xp.where(fixed, lo, 0.0)
+    return _Bounds(xp.where(has_lo, relax_lo, fixed_val), xp.where(has_hi, relax_hi, fixed_val),
                    has_lo.astype(float), has_hi.astype(float), (~fixed).astype(float))
 
 
@@ -222,12 +228,15 @@ def _fraction_to_boundary(tau, values, steps, mask):
 
 
 def cold_start(nlp: StagedNlp, options: IpOptions = IpOptions(), bounds: tuple[Any, Any] | None = None) -> IpState:
-    """Ipopt's default start: y = 0, lam = 1, bound multipliers 1, mu = mu_init (slacks are set by solve)."""
-    b = _bounds(*((nlp.lower, nlp.upper) if bounds is None else bounds), options)
+    """Ipopt's default start: y = 0, lam = 1, bound multipliers 1, mu = mu_init (slacks are set by solve); host
+    arrays for host bounds."""
+    bounds = (nlp.lower, nlp.upper) if bounds is None else bounds
+    b = _bounds(*bounds, options)
+    xp = _array_module(*bounds)
     dtype = jnp.result_type(float)
     n_ineq = nlp.structure.n_rows - nlp.n_equalities
-    return IpState(slack=jnp.ones(n_ineq, dtype), y=jnp.zeros(nlp.n_equalities, dtype), lam=jnp.ones(n_ineq, dtype),
-                   z_lower=b.has_lower, z_upper=b.has_upper, mu=jnp.asarray(options.mu_init, dtype))
+    return IpState(slack=xp.ones(n_ineq, dtype), y=xp.zeros(nlp.n_equalities, dtype), lam=xp.ones(n_ineq, dtype),
+                   z_lower=b.has_lower, z_upper=b.has_upper, mu=xp.asarray(options.mu_init, dtype))
 
 
 def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), start: IpState | None = None,

@@ -88,10 +88,10 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
     sp = staged.relaxed_program(problem, options.continuation)
     ip = stage_options(options)
     numbers = staged.numeric(problem)
-    lower, upper = (jnp.asarray(side) for side in sp.bounds(problem))
+    lower, upper = sp.bounds(problem)  # host arrays: the start is prepared without compiling
     cold = interior_point.cold_start(sp.nlp, ip, (lower, upper))
-    x = jnp.asarray(x0)
-    state = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (len(x0),) + jnp.shape(leaf)), cold)
+    x = np.asarray(x0)
+    state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x0),) + np.shape(leaf)), cold)
     one = jnp.asarray(1.0)
     compiled, compile_time = compile_once(
         ("newton_homotopy", problem.structure, sp.kind, ip, len(x0)), stage_solver(sp, ip),

@@ -259,14 +259,14 @@ class FixedContactSolves:
                    "verified": check.ok, "max_violation": check.max_violation, "failed_groups": check.failed_groups}
             out[pending[index]] = Solved(row, result.variables[i], check,
                                          self._prices(fixed, result, i, batch[pending[index]]),
-                                         np.asarray(result.solution.value[i]))
+                                         np.asarray(result.solution.value)[i])
         self.verify_time_s += time.perf_counter() - started
 
     def _prices(self, fixed, result, i, schedule) -> Callable[[], np.ndarray]:
         def prices():
             sol = result.solution
-            return staged.contact_gradient(fixed, self.problem, np.asarray(sol.value[i])[None],
-                                           np.asarray(sol.state.y[i])[None], np.asarray(sol.state.lam[i])[None],
+            return staged.contact_gradient(fixed, self.problem, np.asarray(sol.value)[i][None],
+                                           np.asarray(sol.state.y)[i][None], np.asarray(sol.state.lam)[i][None],
                                            contact=schedule[None])[0]
         return prices
 
