@@ -72,7 +72,9 @@ class RelaxedOptions:
     # adam: augmented-Lagrangian stages and polish (first order)
     continuation: Literal["penalty", "scholtes"] = "penalty"  # newton: the penalty on c (1 - c) alone, or with
     # Scholtes rows (contact x gap, (1 - contact) x force, contact x foot speed^2 <= tau, tau shrinking)
-    starts: int = 8  # multi-start initial guesses solved as one batch; the best certified plan wins
+    starts: int = 4  # multi-start initial guesses solved as one batch; the best certified plan wins. 4, not 8:
+    # the schedule search's restarts cover other basins; with 4 (and with 2) starts every one of the quality
+    # benchmark's seeded tasks stays within 1 % of the enumeration's best (results/relaxed/README.md)
     vmap_width: int = 0  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
     start_noise: float = 0.1  # size of the seeded perturbation of each extra start (fraction of each bound range)
     penalty_start: float = 0.1  # homotopy weight on sum c (1 - c) at the first stage
