@@ -4,9 +4,17 @@
   ranges (the forward kinematics the tracker's IK inverts, :mod:`cheetah_jax.kinematics`), rasterised
   on a ``cell`` grid from a ``samples``^3 lattice of the range box; a cell is reachable when a lattice point lands
   in it. The leg is a crescent about its hip, so its bounding box is mostly unreachable.
-* **Kinematic box**: the program holds one box size for both feet, each about its own centre. The box is the
-  largest-area rectangle of one size that fits, for each foot, inside that foot's reachable set and contains the
-  foot's stance point (``stance_depth`` down the straight leg); its centre per foot is where it fits.
+* **Common box** (:func:`inscribed_box`): the largest-area rectangle of one size that fits, for each foot, inside
+  that foot's reachable set and contains the foot's stance point (``stance_depth`` down the straight leg); its
+  centre per foot is where it fits. One size for both feet: the foot with the smaller set decides it.
+* **Per-foot box** (:func:`per_foot_boxes`, the default of ``robot.limits = "mjcf"``): for each foot alone, the
+  largest-area rectangle inside its reachable set that contains that foot's common box: the foot's own largest
+  box about its stance point that still allows every foot position the common box allows (its kinematics rows
+  relax the common box's), grown where the foot's own set is larger.
+* Boxes are searched on the cells: for each height h (cells) and each row span of h rows covering the core (the
+  stance point's cell, or the common box's cells), the columns whose h cells are all reachable form runs; the run
+  through the core is the widest box of that height. The box returned keeps one cell off the run's edges on each
+  side, so it lies inside the cells, not on their edges.
 * **Force bound**: the largest vertical ground force a leg's actuators hold at q = 0. A force F e_y at the contact
   point needs joint torques tau = J^T F e_y = F J_y, and actuator j gives at most gear_j at full action, so
   F_max = min_j gear_j / |J_yj|; the bound is the stronger leg's (a bound below what either leg can do would forbid
@@ -63,19 +71,21 @@ def reachable_set(xml: str, foot: str, com_offset, cell: float = 0.005, samples:
     return ReachableSet(cells, origin, cell)
 
 
-def widest_boxes(reach: ReachableSet, point) -> dict[int, tuple[int, int, int]]:
-    """For every box height h (cells): the widest box of that height inside ``reach`` whose cells include the one
-    holding ``point``, as (width, first column, first row) in cells; heights no such box has are absent."""
-    px, py = reach.index(point)
+def widest_boxes(reach: ReachableSet, core_lo, core_hi) -> dict[int, tuple[int, int, int]]:
+    """For every box height h (cells): the widest box of that height inside ``reach`` whose cells include the core
+    cells ``core_lo`` ..= ``core_hi`` (column, row, both ends included), as (width, first column, first row) in
+    cells; heights no such box has are absent (cutting a box down to a lower height that still covers the core
+    leaves a box, so the search stops at the first height without one)."""
+    (lo_x, lo_y), (hi_x, hi_y) = core_lo, core_hi
     ny = reach.cells.shape[1]
     boxes = {}
-    for h in range(1, ny + 1):
+    for h in range(hi_y - lo_y + 1, ny + 1):
         best = (0, 0, 0)
-        for row in range(max(0, py - h + 1), min(py, ny - h) + 1):
+        for row in range(max(0, hi_y - h + 1), min(lo_y, ny - h) + 1):
             column_full = reach.cells[:, row:row + h].all(axis=1)
-            if not column_full[px]:
+            if not column_full[lo_x:hi_x + 1].all():
                 continue
-            left, right = px - _leading(column_full[px::-1]) + 1, px + _leading(column_full[px:])
+            left, right = lo_x - _leading(column_full[lo_x::-1]) + 1, hi_x + _leading(column_full[hi_x:])
             if right - left > best[0]:
                 best = (right - left, left, row)
         if best[0] == 0:
@@ -89,23 +99,44 @@ def _leading(mask: np.ndarray) -> int:
     return int(mask.size if mask.all() else np.argmin(mask))
 
 
-def inscribed_box(reaches: dict[str, ReachableSet], stance: dict[str, np.ndarray]):
-    """The kinematic box (module docstring): ((width, height), {foot: centre}) in m, body frame."""
-    widest = {foot: widest_boxes(reaches[foot], stance[foot]) for foot in reaches}
+def _in_metres(reach: ReachableSet, width: int, height: int, left: int, row: int):
+    """((width, height), centre) in m of the box of cells [left, left + width) x [row, row + height), one cell
+    less on each side (module docstring)."""
+    centre = reach.origin + reach.cell * np.array([left + width / 2, row + height / 2])
+    return (reach.cell * (width - 2), reach.cell * (height - 2)), centre
+
+
+def _common_cells(reaches: dict[str, ReachableSet], stance: dict[str, np.ndarray]) -> dict[str, tuple[int, ...]]:
+    """The common box in cells, per foot (width, height, first column, first row) (module docstring)."""
+    point = {foot: reaches[foot].index(stance[foot]) for foot in reaches}
+    widest = {foot: widest_boxes(reaches[foot], point[foot], point[foot]) for foot in reaches}
     heights = set.intersection(*(set(w) for w in widest.values()))
     if not heights:
         raise ConfigError("no box holds every foot's stance point inside its reachable set: the stance point "
                           "(robot.stance_depth) lies outside a leg's reach over the joint ranges")
     height = max(heights, key=lambda h: h * min(w[h][0] for w in widest.values()))
     width = min(w[height][0] for w in widest.values())
-    centers = {}
-    for foot, reach in reaches.items():
+    cells = {}
+    for foot in reaches:
         full, left, row = widest[foot][height]
-        px = reach.index(stance[foot])[0]
-        left = int(np.clip(px - width // 2, left, left + full - width))  # as near the stance point as it fits
-        centers[foot] = reach.origin + reach.cell * np.array([left + width / 2, row + height / 2])
-    # one cell less on each side: the box is then inside the cells, not on their edges
-    return (reach.cell * (width - 2), reach.cell * (height - 2)), centers
+        left = int(np.clip(point[foot][0] - width // 2, left, left + full - width))  # near the stance point
+        cells[foot] = (width, height, left, row)
+    return cells
+
+
+def inscribed_box(reaches: dict[str, ReachableSet], stance: dict[str, np.ndarray]):
+    """The common box (module docstring): {foot: ((width, height), centre)} in m, body frame, one size for all."""
+    return {foot: _in_metres(reaches[foot], *cells) for foot, cells in _common_cells(reaches, stance).items()}
+
+
+def per_foot_boxes(reaches: dict[str, ReachableSet], stance: dict[str, np.ndarray]):
+    """Each foot's own box (module docstring): {foot: ((width, height), centre)} in m, body frame."""
+    boxes = {}
+    for foot, (width, height, left, row) in _common_cells(reaches, stance).items():
+        widest = widest_boxes(reaches[foot], (left, row), (left + width - 1, row + height - 1))
+        best = max(widest, key=lambda h: h * widest[h][0])
+        boxes[foot] = _in_metres(reaches[foot], widest[best][0], best, *widest[best][1:])
+    return boxes
 
 
 def force_capacity(xml: str, foot: str) -> float:

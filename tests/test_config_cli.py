@@ -47,6 +47,8 @@ BAD_INPUT = [
     (["grid.scheme='rk4'"], "grid.scheme"),
     (["task.distance=50.0"], "beyond robot.max_body_speed"),
     (["robot.box_size=[0.6, 0.6]"], "robot.box_size"),
+    (["robot.box_size=[0.2, 0.1]", "robot.box_size_front=[0.2, 0.1]", "robot.box_size_hind=[0.3, 0.1]"],
+     "not all three"),
     (["task.duration=0.05"], "task.duration"),
     (["solver.name='gurobi'"], "solver.name"),
     (["nosection.key=1"], "unknown key 'nosection'"),
@@ -127,10 +129,16 @@ def _legs_and_gears():
 
 
 def test_the_planning_tasks_keep_the_seed_robot_limits():
-    robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    from cheetah_jax.program import Problem
+
+    cfg = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml"))
+    robot = cfg.robot
     assert robot.limits == "seed"
     assert (robot.max_force_body_weights, robot.max_foot_speed, robot.max_body_speed) == (2.0, 5.0, 4.0)
     assert robot.box_size == pytest.approx(min(robot.leg_reach_front, robot.leg_reach_hind) * np.array([0.45, 0.2]))
+    # one box for both feet, as before the boxes were per foot: the same resolved config and the same numbers
+    assert not {"box_size_front", "box_size_hind"} & set(config_to_dict(robot))
+    assert np.array_equal(Problem.from_config(cfg).box_half, [np.asarray(robot.box_size) / 2] * 2)
 
 
 def test_every_point_of_the_mjcf_box_is_reached_by_the_leg_within_its_joint_ranges():
@@ -140,21 +148,43 @@ def test_every_point_of_the_mjcf_box_is_reached_by_the_leg_within_its_joint_rang
 
     robot = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
     model, legs = _legs_and_gears()
-    half = np.asarray(robot.box_size) / 2
-    grid = np.stack(np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9)), -1).reshape(-1, 2) * half
+    seed = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
+    unit = np.stack(np.meshgrid(np.linspace(-1, 1, 9), np.linspace(-1, 1, 9)), -1).reshape(-1, 2)
     for foot, (leg, _) in legs.items():
+        size = np.asarray(robot.box_size_of(foot))
         center = np.asarray(getattr(robot, f"foot_center_{foot}"))
-        tips = center + grid + np.asarray(robot.com_offset) + np.array([0.0, model.foot_radius])
+        tips = center + unit * size / 2 + np.asarray(robot.com_offset) + np.array([0.0, model.foot_radius])
         ik = kin.inverse_kinematics(leg, tips, n_foot_angles=241)
         assert ik.reachable.all() and ik.error.max() < 1e-6, foot
-    seed = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml")).robot
-    assert np.prod(robot.box_size) > 2.5 * np.prod(seed.box_size)  # and much larger than the seed's box
-    assert robot.box_size[0] > 0.3 and robot.box_size[1] > 0.2
+        assert np.prod(size) > 2.5 * np.prod(seed.box_size), foot  # and much larger than the seed's box
+        assert size[0] > 0.3 and size[1] > 0.2, foot
 
 
 def test_a_box_beyond_the_reachable_set_is_refused_under_mjcf_limits():
     with pytest.raises(ConfigError, match="leaves the front foot's reachable set"):  # the reverted branch's box
         resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_size=[0.876, 0.379]"]))
+
+
+def test_each_mjcf_foot_box_contains_the_common_box_and_lies_in_its_own_reachable_set():
+    """The per-foot boxes (the mjcf default) relax the common box of one size (every plan of it still holds) and
+    the hind foot, whose reachable set is the wider, gets a wider box; robot.box_size keeps the common box."""
+    from cheetah_jax.leg_limits import inscribed_box
+    from cheetah_jax.mjcf import model_xml
+    from cheetah_jax.robot import reachable_sets
+
+    own = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
+    seed = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT[1:])).robot  # same stance points
+    reaches = reachable_sets(str(model_xml("halfcheetah_v5")), tuple(own.com_offset))
+    common = inscribed_box(reaches, {f: np.asarray(getattr(seed, f"foot_center_{f}")) for f in reaches})
+    for foot, reach in reaches.items():
+        center, half = np.asarray(getattr(own, f"foot_center_{foot}")), np.asarray(own.box_size_of(foot)) / 2
+        common_center, common_half = common[foot][1], np.asarray(common[foot][0]) / 2
+        assert np.all(center - half <= common_center - common_half + 1e-12), foot
+        assert np.all(common_center + common_half <= center + half + 1e-12), foot
+        assert reach.holds_box(center, half), foot
+    assert own.box_size_of("hind")[0] > 1.2 * common["hind"][0][0]
+    kept = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_size=[0.3, 0.2]"]))
+    assert kept.robot.box_size_hind is None and kept.robot.foot_center_hind == pytest.approx(common["hind"][1])
 
 
 def test_mjcf_force_and_speed_bounds():
@@ -180,7 +210,7 @@ def test_mjcf_force_and_speed_bounds():
 
 
 def test_the_inscribed_box_is_the_largest_of_one_size_that_fits_each_foot_and_holds_its_stance_point():
-    from cheetah_jax.leg_limits import ReachableSet, inscribed_box
+    from cheetah_jax.leg_limits import ReachableSet, inscribed_box, per_foot_boxes
 
     cell = 0.01
     hind = np.zeros((60, 40), bool)
@@ -189,10 +219,18 @@ def test_the_inscribed_box_is_the_largest_of_one_size_that_fits_each_foot_and_ho
     front = np.zeros((40, 40), bool)
     front[5:35, 5:35] = True  # a 0.3 x 0.3 m square: no box wider than 0.3 m
     reaches = {"front": ReachableSet(front, np.zeros(2), cell), "hind": ReachableSet(hind, np.zeros(2), cell)}
-    (width, height), centers = inscribed_box(reaches, {"front": np.array([0.2, 0.2]), "hind": np.array([0.05, 0.05])})
+    stance = {"front": np.array([0.2, 0.2]), "hind": np.array([0.05, 0.05])}
+    common = inscribed_box(reaches, stance)
     # 0.3 x 0.12 (the band cut to the square's width, 0.036 m^2) beats 0.1 x 0.3 (the column, 0.03 m^2); the box
     # keeps one cell off the edges of the cells on each side
-    assert (width, height) == pytest.approx((0.3 - 2 * cell, 0.12 - 2 * cell))
     for foot, reach in reaches.items():
-        assert reach.holds_box(centers[foot], np.array([width, height]) / 2), foot
-        assert not reach.holds_box(centers[foot], np.array([width, height]) / 2 + 2 * cell), foot
+        size, center = common[foot]
+        assert size == pytest.approx((0.3 - 2 * cell, 0.12 - 2 * cell)), foot
+        assert reach.holds_box(center, np.array(size) / 2), foot
+        assert not reach.holds_box(center, np.array(size) / 2 + 2 * cell), foot
+    # per foot, each containing the common box: the front foot gets the whole square, the hind foot the whole band
+    own = per_foot_boxes(reaches, stance)
+    assert own["front"][0] == pytest.approx((0.3 - 2 * cell, 0.3 - 2 * cell))
+    assert own["hind"][0] == pytest.approx((0.6 - 2 * cell, 0.12 - 2 * cell))
+    for foot, reach in reaches.items():
+        assert reach.holds_box(own[foot][1], np.array(own[foot][0]) / 2), foot

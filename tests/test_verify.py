@@ -13,6 +13,7 @@ from cheetah_jax.program import NUMPY, Variables, objective, torque
 from cheetah_jax.solvers.output import SolverOutput, SolverReport, StartUse
 from cheetah_jax.solvers.status import PlanStatus
 from cheetah_jax.verify import verify
+from conftest import replace
 
 FRONT, HIND = 0, 1
 FOOT_X = 0.56  # symmetric about the CoM and inside both kinematic boxes
@@ -116,6 +117,27 @@ def test_verifier_names_the_group_of_a_planted_violation(stand, plant):
     assert check.knot == knot
     if foot is not None:
         assert check.foot == foot
+
+
+def test_each_foot_is_held_to_its_own_box(stand):
+    """A hind foot beyond the front foot's box but inside its own: certified with a box per foot, rejected (the
+    hind foot's kinematics rows) when the front foot's box is the size of both."""
+    cfg, problem = stand
+    back = 0.1  # the hind foot stands this much further back; the front foot carries more, so no net torque
+    v = standing_variables(problem)
+    foot_pos, force = v.foot_pos.copy(), v.force.copy()
+    foot_pos[:, HIND, 0] -= back
+    force[:, FRONT, 1] = problem.body_weight * (FOOT_X + back) / (2 * FOOT_X + back)
+    force[:, HIND, 1] = problem.body_weight - force[:, FRONT, 1]
+    v = v._replace(foot_pos=foot_pos, force=force)
+    offset = np.abs(foot_pos[0, :, 0] - problem.foot_center[:, 0])  # the body sits at x = 0, level
+    front_box = (2 * offset[FRONT] + 0.01, cfg.robot.box_size[1])
+    assert offset[FRONT] < front_box[0] / 2 < offset[HIND] < problem.box_half[HIND, 0]
+    per_foot = replace(cfg, robot=replace(cfg.robot, box_size_front=front_box))  # the hind foot keeps box_size
+    result = verify(plan_of(per_foot, problem, v))
+    assert result.ok, result.summary()
+    result = verify(plan_of(replace(cfg, robot=replace(cfg.robot, box_size=front_box)), problem, v))
+    assert result.failed_groups == ["kinematics"] and result.groups["kinematics"].foot == "hind"
 
 
 def test_plan_file_round_trip_and_the_verify_command(stand, tmp_path, capsys):

@@ -62,12 +62,16 @@ class RobotConfig:
     leg_reach_hind: float | None = None
     foot_center_front: tuple[float, float] | None = None  # centre of the kinematic box, body frame (m)
     foot_center_hind: tuple[float, float] | None = None
-    box_size: tuple[float, float] | None = None  # kinematic box (width, height) (m)
+    # Kinematic box (width, height) (m): box_size for both feet; box_size_front / box_size_hind, each foot's own,
+    # override it for that foot (giving all three is refused: box_size would hold for neither foot)
+    box_size: tuple[float, float] | None = None
+    box_size_front: tuple[float, float] | None = None
+    box_size_hind: tuple[float, float] | None = None
     stance_depth: float = 0.85  # stance point below the hip, as a fraction of the leg reach
     # Where the derived box and bounds come from (cheetah_jax.robot): "seed", the planning tasks' robot (a box of
     # box_fraction x the shorter leg reach centred on the stance points, 2 body weights, the seed's 5 m/s foot
-    # speed, 4 m/s body speed); "mjcf", the Brax-facing robot of the gaits and demonstrations (the largest box inside
-    # each foot's reachable set over the joint ranges, the actuators' force bound, 10 m/s body speed).
+    # speed, 4 m/s body speed); "mjcf", the Brax-facing robot of the gaits and demonstrations (each foot's own
+    # largest box inside its reachable set over the joint ranges, the actuators' force bound, 10 m/s body speed).
     limits: Literal["seed", "mjcf"] = "seed"
     box_fraction: tuple[float, float] = (0.45, 0.2)  # limits = "seed": box (width, height) in shorter leg reaches
     max_force_body_weights: float | None = None  # bound on each component of a foot's force, in body weights
@@ -83,13 +87,26 @@ class RobotConfig:
             return self.max_body_speed
         return SEED_BOUNDS["max_body_speed"] if self.limits == "seed" else MJCF_BODY_SPEED
 
+    def box_size_of(self, foot: str) -> tuple[float, float] | None:
+        """The foot's kinematic box (width, height): its own ``box_size_<foot>``, else ``box_size``."""
+        return getattr(self, f"box_size_{foot}") or self.box_size
+
+    def box_key_of(self, foot: str) -> str:
+        """The config key that sets the foot's box (for messages)."""
+        return f"robot.box_size_{foot}" if getattr(self, f"box_size_{foot}") is not None else "robot.box_size"
+
     def validate(self) -> None:
         for name in ("mass", "pitch_inertia", "gravity", "leg_reach_front", "leg_reach_hind"):
             require_positive(getattr(self, name), f"robot.{name}", allow_none=True)
         if self.friction is not None and self.friction < 0:
             raise ConfigError(f"robot.friction = {self.friction} is negative: use a coefficient >= 0")
-        if self.box_size is not None and min(self.box_size) <= 0:
-            raise ConfigError(f"robot.box_size = {list(self.box_size)} must have both sides > 0")
+        for name in ("box_size", "box_size_front", "box_size_hind"):
+            size = getattr(self, name)
+            if size is not None and min(size) <= 0:
+                raise ConfigError(f"robot.{name} = {list(size)} must have both sides > 0")
+        if None not in (self.box_size, self.box_size_front, self.box_size_hind):
+            raise ConfigError("robot.box_size is set but robot.box_size_front and robot.box_size_hind override it for "
+                              "both feet: give box_size (both feet) or the per-foot sizes, not all three")
         if not 0 < self.stance_depth < 1:
             raise ConfigError(f"robot.stance_depth = {self.stance_depth} must lie in (0, 1) (a fraction of the leg reach)")
         if min(self.box_fraction) <= 0:

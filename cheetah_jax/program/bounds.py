@@ -209,7 +209,7 @@ def _foot_offset_range(problem: Problem, theta_lo: float, theta_hi: float) -> tu
     for foot in range(2):
         for sx in (-1.0, 1.0):
             for sy in (-1.0, 1.0):
-                qx, qy = problem.foot_center[foot] + problem.box_half * np.array([sx, sy])
+                qx, qy = problem.foot_center[foot] + problem.box_half[foot] * np.array([sx, sy])
                 xs, ys = cos * qx - sin * qy, sin * qx + cos * qy
                 # sinusoids of theta: their extremes over the interval lie at its ends or at stationary points
                 xs = np.concatenate([xs, _stationary_values(qx, -qy, theta_lo, theta_hi)])

@@ -178,17 +178,18 @@ def swing_clearance(problem: Problem, v: Variables, xp):
 
 
 def kinematics(problem: Problem, v: Variables, xp):
-    """Kinematic box (N+1, 2, 4): -b/2 <= R(theta)^T (P - r) - P_center <= b/2 (the seed's section 1.3.3).
+    """Kinematic box (N+1, 2, 4): -b_f/2 <= R(theta)^T (P_f - r) - P_center,f <= b_f/2 for each foot f (the seed's
+    section 1.3.3, there with one size b for both feet).
 
-    A box in the body frame inner-approximates the leg's reachable workspace; it is sized inside the reach of the
-    MJCF legs (:mod:`cheetah_jax.robot`).
+    A box in the body frame inner-approximates the leg's reachable workspace; each foot's is sized inside the
+    reach of its MJCF leg (:mod:`cheetah_jax.robot`).
     """
     x, y, theta = v.body[:, 0:1], v.body[:, 1:2], v.body[:, 2:3]
     cos, sin = xp.cos(theta), xp.sin(theta)
     dx, dy = v.foot_pos[..., 0] - x, v.foot_pos[..., 1] - y
     local_x = cos * dx + sin * dy - problem.foot_center[:, 0]
     local_y = -sin * dx + cos * dy - problem.foot_center[:, 1]
-    half_w, half_h = problem.box_half[0], problem.box_half[1]
+    half_w, half_h = problem.box_half[:, 0], problem.box_half[:, 1]
     return xp.stack([local_x - half_w, -local_x - half_w, local_y - half_h, -local_y - half_h], axis=-1)
 
 

@@ -19,10 +19,8 @@ import jax
 import numpy as np
 
 from cheetah_jax.config import PlanConfig
-from cheetah_jax.robot import resolve_plan_config
+from cheetah_jax.robot import FEET, resolve_plan_config
 from cheetah_jax.terrain import Terrain, terrain_from_config
-
-FEET = ("front", "hind")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +41,7 @@ class Problem:
     friction: float
     hip: np.ndarray  # (2 feet, 2) body frame from the CoM
     foot_center: np.ndarray  # (2 feet, 2) body frame from the CoM
-    box_half: np.ndarray  # (2,) half width, half height of the kinematic box
+    box_half: np.ndarray  # (2 feet, 2) half width, half height of each foot's kinematic box
     max_force_body_weights: float
     max_foot_speed: float
     max_body_speed: float
@@ -161,7 +159,7 @@ class Problem:
             mass=robot.mass, pitch_inertia=robot.pitch_inertia, gravity=robot.gravity, friction=robot.friction,
             hip=np.array([robot.hip_front, robot.hip_hind]),
             foot_center=np.array([robot.foot_center_front, robot.foot_center_hind]),
-            box_half=np.asarray(robot.box_size) / 2,
+            box_half=np.asarray([robot.box_size_of(foot) for foot in FEET]) / 2,
             max_force_body_weights=robot.max_force_body_weights, max_foot_speed=robot.max_foot_speed,
             max_body_speed=robot.max_body_speed, max_pitch=robot.max_pitch, max_pitch_rate=robot.max_pitch_rate,
             duration=task.duration, distance=task.distance if task.kind == "translate" else 0.0,

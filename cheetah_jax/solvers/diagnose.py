@@ -44,12 +44,13 @@ def failed_checks(problem: Problem) -> list[str]:
     angle = problem.terrain.angle
     rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
     for foot, name in enumerate(("front", "hind")):
-        corners = [problem.foot_center[foot] + problem.box_half * np.array([sx, sy])
+        corners = [problem.foot_center[foot] + problem.box_half[foot] * np.array([sx, sy])
                    for sx in (-1, 1) for sy in (-1, 1)]
         lowest = min((rotation @ c)[1] for c in corners)
         if lowest > -float(problem.nominal_height):
             found.append(f"box: at the rest pose the {name} foot's kinematic box ends {lowest:+.3f} m below the "
-                         f"CoM, above the ground at {-float(problem.nominal_height):+.3f} m (enlarge robot.box_size)")
+                         f"CoM, above the ground at {-float(problem.nominal_height):+.3f} m (enlarge robot.box_size "
+                         f"or robot.box_size_{name})")
     return found
 
 

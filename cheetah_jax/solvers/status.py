@@ -32,7 +32,7 @@ _MESSAGES = {
     PlanStatus.INFEASIBLE: "The solver proved (or strongly indicates) that no plan satisfies the constraints: "
                        "check the task's reach (distance/duration against robot.max_body_speed), the phase "
                        "timing (grid.min_phase_duration x phases <= task.duration <= grid.max_phase_duration x "
-                       "phases) and the kinematic box (robot.box_size).",
+                       "phases) and the kinematic boxes (robot.box_size, robot.box_size_front / _hind).",
     PlanStatus.NO_SOLUTION: "No feasible plan was found before the solver stopped: raise solver.time_limit, give a "
                         "start plan, or loosen the task.",
     PlanStatus.FAILED_VERIFICATION: "The solver returned a plan that the independent verifier rejects: the plan "
