@@ -163,7 +163,8 @@ def test_restarts_from_structured_gaits_leave_a_local_optimum_for_a_better_basin
     stuck = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_restarts=0), tol=1e-5,
                       solve=Landscape("DF.D", decoy="DHFD"))
     assert stuck.rows[stuck.best]["schedule"] == "DHFD" and stuck.one_flip_optimal
-    assert [program.sequence_label(g) for g in ss.structured_gaits(problem)][:4] == ["DDDD", "D.DD", "DD.D", "D..D"]
+    gaits = [program.sequence_label(g) for g in program.gaits.structured_gaits(problem)]
+    assert gaits[:4] == ["DDDD", "D.DD", "DD.D", "D..D"]
     landscape = Landscape("DF.D", decoy="DHFD")
     found = ss.search(problem, relaxed, np.zeros_like(relaxed), replace(base, search_restarts=4), tol=1e-5,
                       solve=landscape)

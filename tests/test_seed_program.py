@@ -224,6 +224,33 @@ def test_stone_choices_put_the_relaxations_stones_first_then_the_nearest(problem
         nearest_stones.stone_choices(problem, contact, np.zeros((2, 2)))
 
 
+def test_the_enumeration_solves_the_gaits_and_the_nearest_stones_first(problem_factory):
+    """The enumeration's order (the best of a finished run does not depend on it): contact sequences by their
+    distance to the textbook gaits ("DDDD", "D.DD", ... on 4 phases from rest to rest; "D.DF", one flip from
+    "D.DD", before "FFFF", two from "FHFH"), and each sequence's stone choices nearest first, as
+    ``stone_choices`` orders them without a relaxation (the front foot's guess, x = 0.58, is on stone 1)."""
+    from cheetah_jax.program import gaits, variable_bounds
+    from cheetah_jax.solvers.enumerate import all_schedules
+
+    problem = problem_factory(phases=4)
+    ordered = [program_label(s) for s in gaits.likely_first(problem, all_schedules(4))]
+    assert ordered[:4] == ["DDDD", "D.DD", "DD.D", "D..D"] and sorted(ordered) == sorted(map(program_label,
+                                                                                             all_schedules(4)))
+    assert ordered.index("D.DF") < ordered.index("FFFF")
+    stones = problem_factory(phases=2, terrain="regions", regions=((-1.5, 0.5, 0.0), (0.55, 2.0, 0.0)))
+    contact = np.array([[1.0, 0.0], [0.0, 1.0]])
+    enumerated = footholds.region_choices(stones, contact, *variable_bounds(stones))
+    assert [footholds.label(stones, s) for s in enumerated] == ["FH 1-/-0", "FH 0-/-0"]
+    assert [footholds.label(stones, s) for s in enumerated] == [
+        footholds.label(stones, s) for s in nearest_stones.stone_choices(stones, contact)]
+
+
+def program_label(schedule) -> str:
+    from cheetah_jax.program import sequence_label
+
+    return sequence_label(schedule)
+
+
 def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
     """Region bits relaxed with the contacts; "DH" needs 281 interior-point iterations (more than the default 150
     of the schedule search), each stance on the stone nearest to it."""

@@ -6,7 +6,7 @@ and the verifier evaluate these same functions, each on its own :mod:`backend <c
 """
 
 from cheetah_jax.program.backend import JAX, NUMPY, Backend, object_backend
-from cheetah_jax.program import footholds, nearest_stones, stance
+from cheetah_jax.program import footholds, gaits, nearest_stones, stance
 from cheetah_jax.program.bounds import stance_foot_bounds, variable_bounds, with_fixed_contacts
 from cheetah_jax.program.constraints import (
     CONSTRAINT_GROUPS,
@@ -27,7 +27,8 @@ __all__ = [
     "BODY_STATES", "CONSTRAINT_GROUPS", "FEET", "JAX", "NUMPY", "Backend",
     "ConstraintGroup", "Kind", "Layout", "Problem", "Variables", "body_rates", "contact_per_knot", "cost_terms",
     "equality_residuals", "inequality_residuals", "initial_guess", "interval_steps", "object_backend", "objective",
-    "footholds", "nearest_stones", "parse_sequence", "row_count", "stance", "quadrature_weights", "sequence_label",
+    "footholds", "gaits", "nearest_stones", "parse_sequence", "row_count", "stance", "quadrature_weights",
+    "sequence_label",
     "stance_foot_bounds", "torque",
     "variable_bounds", "with_fixed_contacts",
 ]

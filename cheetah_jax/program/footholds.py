@@ -16,7 +16,8 @@ its position from knot to knot, so a *run* of consecutive stance locations of on
 region (regions are disjoint). A run may take region r only if r's interval meets the foot's x bounds and r's
 height lies within its y bounds at every knot of the run (:func:`~cheetah_jax.program.variable_bounds`, which
 every plan obeys: at the rest poses of the start and the end, the level kinematic box); the choices are the
-product over runs. Both prunings are exact: no feasible plan is left out.
+product over runs, nearest stones first (:func:`run_distances`). Both prunings are exact: no feasible plan is
+left out.
 
 A contact-only schedule (from letters, or a rounding of relaxed contacts) gets, run by run, the region nearest to
 where :func:`~cheetah_jax.program.initial_guess` puts the foot among those the run may take
@@ -86,20 +87,32 @@ def run_knots(problem: Problem, first: int, last: int) -> np.ndarray:
 
 
 def region_choices(problem: Problem, contact_schedule, lower, upper) -> list[np.ndarray]:
-    """Every schedule of ``contact_schedule`` with a region per stance run (see the module docstring); for R = 0
-    the contact schedule alone."""
+    """Every schedule of ``contact_schedule`` with a region per stance run (see the module docstring), nearest
+    stones first (the summed :func:`run_distances` of its runs; ties in region order: the order of
+    :func:`~cheetah_jax.program.nearest_stones.stone_choices` without a relaxation); for R = 0 the contact schedule
+    alone."""
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return [contact.copy()]
     runs = stance_runs(contact)
     options = [allowed_regions(problem, foot, first, last, lower, upper) for foot, first, last in runs]
+    distances = run_distances(problem, contact, runs)
+    nearest = sorted(itertools.product(*options), key=lambda choice: sum(d[r] for d, r in zip(distances, choice)))
     schedules = []
-    for choice in itertools.product(*options):
+    for choice in nearest:
         schedule = np.zeros(contact.shape)
         for (foot, first, last), r in zip(runs, choice):
             schedule[first:last + 1, foot] = 1 + r
         schedules.append(schedule)
     return schedules
+
+
+def run_distances(problem: Problem, contact, runs) -> list[np.ndarray]:
+    """Per stance run ``(foot, first, last)``, the distance (R,) from where :func:`nominal_foot_x` puts the foot
+    (its mean over the run's knots) to every region."""
+    foot_x = nominal_foot_x(problem, contact)
+    return [problem.terrain.distance(foot_x[run_knots(problem, first, last), foot].mean())
+            for foot, first, last in runs]
 
 
 def allowed_regions(problem: Problem, foot: int, first: int, last: int, lower, upper) -> list[int]:

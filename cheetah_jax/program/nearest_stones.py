@@ -9,9 +9,10 @@ those choices, :func:`stone_choices` orders the schedules by
 
 lexicographically: first the relaxation's region mass on the chosen stones (``relaxed_region`` s~, the region bits
 of a relaxed solution, shape contact shape + (R,); none given: 0), then the distance from where
-:func:`~cheetah_jax.program.initial_guess` puts the foot (x~, the mean of :func:`nominal_foot_x` over the run's
-knots) to the chosen stones. Both terms are sums over runs, so the first choice takes, run by run, the stone the
-relaxation leans on most, and where it leans on none the nearest one (:func:`with_nearest_regions`).
+:func:`~cheetah_jax.program.initial_guess` puts the foot (x~, the mean of
+:func:`~cheetah_jax.program.footholds.nominal_foot_x` over the run's knots: ``run_distances``) to the chosen
+stones. Both terms are sums over runs, so the first choice takes, run by run, the stone the relaxation leans on
+most, and where it leans on none the nearest one (:func:`with_nearest_regions`).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import itertools
 import numpy as np
 
 from cheetah_jax.program.bounds import variable_bounds
-from cheetah_jax.program.footholds import run_knots, allowed_regions, nominal_foot_x, stance_runs
+from cheetah_jax.program.footholds import allowed_regions, run_distances, stance_runs
 from cheetah_jax.program.problem import Problem
 
 
@@ -58,10 +59,8 @@ def run_options(problem: Problem, contact, relaxed_region=None) -> tuple[list, l
     if relaxed_region is not None and np.shape(relaxed_region) != shape:
         raise ValueError(f"relaxed_region has shape {np.shape(relaxed_region)}, expected {shape}")
     bounds = variable_bounds(problem)
-    foot_x = nominal_foot_x(problem, contact)
     runs, options = stance_runs(contact), []
-    for foot, first, last in runs:
-        distance = problem.terrain.distance(foot_x[run_knots(problem, first, last), foot].mean())
+    for (foot, first, last), distance in zip(runs, run_distances(problem, contact, runs)):
         mass = (np.zeros(problem.n_regions) if relaxed_region is None
                 else np.asarray(relaxed_region, float)[first:last + 1, foot].sum(axis=0))
         regions = allowed_regions(problem, foot, first, last, *bounds) or list(range(problem.n_regions))

@@ -17,6 +17,7 @@ import numpy as np
 
 from cheetah_jax import program
 from cheetah_jax.program import Layout, Problem
+from cheetah_jax.program.gaits import rests_at_both_ends
 from cheetah_jax.relaxed.first_order import transcription as tr
 
 SOFTNESS = 0.2  # softened contacts are 0.2 and 0.8
@@ -49,12 +50,6 @@ def initial_guesses(problem: Problem, scale: tr.Scaling, box: tr.Box, starts: in
         u = (np.asarray(layout.flatten(guess, np), float) - center) / half + perturbation
         out.append(np.clip(u, lower, upper))
     return np.stack(out)
-
-
-def rests_at_both_ends(problem: Problem) -> bool:
-    """Whether the good schedules stand on both feet first and last: a task from rest to rest (stand,
-    translate) with at least 3 rows of contacts."""
-    return problem.task_kind in ("stand", "translate") and problem.contact_shape[0] >= 3
 
 
 def distinct_schedules(problem: Problem, count: int, seed: int) -> list[np.ndarray]:

@@ -2,8 +2,11 @@
 
 With contact bits per phase there are ``4^P`` sequences ``s in {0,1}^(P x 2)``; on foothold terrain each comes
 with every choice of region for its stance runs that the bounds allow (an exact pruning,
-:func:`cheetah_jax.program.footholds.region_choices`), the region part of the schedule. For each, the contact and
-region entries are pinned to ``s`` (``with_fixed_contacts``) and the remaining continuous program
+:func:`cheetah_jax.program.footholds.region_choices`, nearest stones first), the region part of the schedule.
+They are solved in the order of :func:`cheetah_jax.program.gaits.likely_first` (the textbook gaits and their
+nearest neighbours first), which changes which plans a time limit leaves unsolved, not the best of a finished run.
+For each, the contact and region entries are pinned to ``s`` (``with_fixed_contacts``) and the remaining
+continuous program
 
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 
@@ -56,7 +59,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     backend = options.enumerate.backend
     # the config refused per-knot contacts and more than max_sequences contact sequences
     bounds = program.variable_bounds(problem)
-    schedules = [schedule for contact in all_schedules(problem.n_phases)
+    schedules = [schedule for contact in program.gaits.likely_first(problem, all_schedules(problem.n_phases))
                  for schedule in program.footholds.region_choices(problem, contact, *bounds)]
     count = len(schedules)
     deadline = time.time() + options.time_limit

@@ -60,7 +60,7 @@ from cheetah_jax import phases, program
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed import multistart
+from cheetah_jax.program.gaits import structured_gaits
 from cheetah_jax.relaxed.second_order import fixed_contact, staged
 from cheetah_jax.verify import Verification, verify_variables
 
@@ -133,26 +133,6 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
                         scored[key] = (change, schedule)
     ranked_ = sorted(scored.items(), key=lambda item: (item[1][0], item[0]))
     return np.array([schedule for _, (_, schedule) in ranked_[:width]]).reshape((-1,) + problem.contact_shape)
-
-
-def structured_gaits(problem: Problem) -> list[np.ndarray]:
-    """A few textbook gaits over the task's phases, in this order (shown for 4 phases): standing ``DDDD``,
-    pronking (both feet, with flights) ``D.D.`` and ``.D.D``, one jump ``D..D``, alternating feet ``FHFH`` and
-    ``HFHF``, bounding ``F.H.`` and ``H.F.``. For a task from rest to rest every one stands on both feet in its
-    first and last phase (:func:`~cheetah_jax.relaxed.multistart.rests_at_both_ends`); duplicates are dropped.
-    None for contacts per knot."""
-    if problem.contact_per != "phase":
-        return []
-    n = problem.n_phases
-
-    def repeated(unit: str) -> str:
-        return "".join(unit[k % len(unit)] for k in range(n))
-
-    labels = [repeated("D"), repeated("D."), repeated(".D"), ("D" + "." * (n - 2) + "D")[:n], repeated("FH"),
-              repeated("HF"), repeated("F.H."), repeated("H.F.")]
-    if multistart.rests_at_both_ends(problem):
-        labels = ["D" + label[1:-1] + "D" for label in labels]
-    return [program.parse_sequence(label) for label in dict.fromkeys(labels)]
 
 
 def restart_seeds(problem: Problem, relaxed_contacts: np.ndarray) -> list[np.ndarray]:
