@@ -61,8 +61,16 @@ def draw_gantt(ax, times, contact, label_prefix=""):
 
 
 def plot_plan(plan: Plan, path: str | Path, title: str | None = None) -> Path:
+    """A side view of the plan on its terrain (:func:`draw_side_view`), then over time: the body, the feet, the
+    ground forces and the stance chart."""
     problem, v, t, contact = _plan_arrays(plan)
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True, gridspec_kw={"height_ratios": [2, 2, 2, 1]})
+    fig, (side, *axes) = plt.subplots(5, 1, figsize=(8, 11.5), gridspec_kw={"height_ratios": [2.2, 2, 2, 2, 1]})
+    for ax in axes[1:]:
+        ax.sharex(axes[0])
+    for ax in axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    fig.subplots_adjust(hspace=0.3, top=0.94)
+    draw_side_view(side, problem, v, contact)
     ax = axes[0]
     ax.plot(t, v.body[:, 0], label="x (m)")
     ax.plot(t, v.body[:, 1], label="y (m)")
@@ -117,6 +125,29 @@ def draw_terrain(ax, terrain, xs) -> None:
         if left < right:
             ax.fill_between([left, right], [height, height], -0.2, color="0.75")
     ax.plot(xs, terrain.height(xs, np), "--", color="0.5", lw=0.8)
+
+
+def draw_side_view(ax, problem, v, contact) -> None:
+    """The terrain (:func:`draw_terrain`: stones and gaps), the path of the CoM and of each foot, each stance
+    foothold as a filled dot, and the stick figure at the start, at every phase boundary and at the end."""
+    x_min, x_max = float(v.foot_pos[:, :, 0].min()) - 0.2, float(v.foot_pos[:, :, 0].max()) + 0.2
+    draw_terrain(ax, problem.terrain, np.linspace(x_min, x_max, 400))
+    for k in np.unique(np.r_[0, np.arange(1, problem.n_phases) * problem.knots_per_phase, problem.n_knots - 1]):
+        torso, legs = stick_figure(problem, v.body[k], v.foot_pos[k])
+        ax.plot(*torso.T, color="0.3", lw=2, alpha=0.5)
+        for i, foot in enumerate(FEET):
+            ax.plot(*legs[i].T, color=FOOT_COLORS[foot], lw=1, alpha=0.5)
+    ax.plot(v.body[:, 0], v.body[:, 1], color="k", lw=1, label="CoM")
+    for i, foot in enumerate(FEET):
+        stance = contact[:, i] > 0.5
+        ax.plot(v.foot_pos[:, i, 0], v.foot_pos[:, i, 1], ":", color=FOOT_COLORS[foot], lw=1)
+        ax.plot(v.foot_pos[stance, i, 0], v.foot_pos[stance, i, 1], "o", color=FOOT_COLORS[foot], ms=5,
+                label=f"{foot} foot in stance")
+    ax.set_xlim(x_min, x_max)
+    ax.set_ylim(-0.2, float(v.body[:, 1].max()) + 0.3)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("side view (m)")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
 
 
 def animate_plan(plan: Plan, path: str | Path, fps: int = 12, repeats: int = 1) -> Path:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config
-from cheetah_jax.program import Layout, footholds, nearest_stones, row_count, stance
+from cheetah_jax.program import Layout, contact_per_knot, footholds, nearest_stones, row_count, stance
 from cheetah_jax.solvers.run import run_solver
 from cheetah_jax.verify import verify, verify_variables
 
@@ -249,6 +249,26 @@ def program_label(schedule) -> str:
     from cheetah_jax.program import sequence_label
 
     return sequence_label(schedule)
+
+
+def test_the_plan_figure_draws_the_stones_and_the_feet_on_them(stepping, tmp_path, monkeypatch):
+    """The PNG's side view (its first panel): one grey patch per stone in view, the gap between them open, and
+    every stance foot drawn on its stone."""
+    from matplotlib.collections import PolyCollection
+
+    from cheetah_jax import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, **kwargs: figures.append(fig) or path)
+    plots.plot_plan(stepping, tmp_path / "plan.png")
+    side = figures[0].axes[0]
+    spans = [(path.vertices[:, 0].min(), path.vertices[:, 0].max()) for patch in side.collections
+             if isinstance(patch, PolyCollection) for path in patch.get_paths()]
+    assert len(spans) == 2 and spans[0][1] == pytest.approx(0.58) and spans[1][0] == pytest.approx(0.68)
+    stance = contact_per_knot(stepping.problem(), stepping.variables.contact) > 0.5
+    drawn = [np.sort(line.get_xdata()) for line in side.lines if line.get_marker() == "o"]
+    feet_x = stepping.variables.foot_pos[..., 0]
+    assert len(drawn) == 2 and all(np.allclose(drawn[foot], np.sort(feet_x[stance[:, foot], foot])) for foot in (0, 1))
 
 
 def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
