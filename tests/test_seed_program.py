@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError, load_plan_config
-from cheetah_jax.program import Layout, footholds, nearest_stones, row_count, stance
+from cheetah_jax.program import Layout, contact_per_knot, footholds, nearest_stones, row_count, stance
 from cheetah_jax.solvers.run import run_solver
 from cheetah_jax.verify import verify, verify_variables
 
@@ -222,6 +222,53 @@ def test_stone_choices_put_the_relaxations_stones_first_then_the_nearest(problem
     assert footholds.label(problem, nearest_stones.with_nearest_regions(problem, contact, relaxed)) == labels[1]
     with pytest.raises(ValueError, match="relaxed_region has shape"):
         nearest_stones.stone_choices(problem, contact, np.zeros((2, 2)))
+
+
+def test_the_enumeration_solves_the_gaits_and_the_nearest_stones_first(problem_factory):
+    """The enumeration's order (the best of a finished run does not depend on it): contact sequences by their
+    distance to the textbook gaits ("DDDD", "D.DD", ... on 4 phases from rest to rest; "D.DF", one flip from
+    "D.DD", before "FFFF", two from "FHFH"), and each sequence's stone choices nearest first, as
+    ``stone_choices`` orders them without a relaxation (the front foot's guess, x = 0.58, is on stone 1)."""
+    from cheetah_jax.program import gaits, variable_bounds
+    from cheetah_jax.solvers.enumerate import all_schedules
+
+    problem = problem_factory(phases=4)
+    ordered = [program_label(s) for s in gaits.likely_first(problem, all_schedules(4))]
+    assert ordered[:4] == ["DDDD", "D.DD", "DD.D", "D..D"] and sorted(ordered) == sorted(map(program_label,
+                                                                                             all_schedules(4)))
+    assert ordered.index("D.DF") < ordered.index("FFFF")
+    stones = problem_factory(phases=2, terrain="regions", regions=((-1.5, 0.5, 0.0), (0.55, 2.0, 0.0)))
+    contact = np.array([[1.0, 0.0], [0.0, 1.0]])
+    enumerated = footholds.region_choices(stones, contact, *variable_bounds(stones))
+    assert [footholds.label(stones, s) for s in enumerated] == ["FH 1-/-0", "FH 0-/-0"]
+    assert [footholds.label(stones, s) for s in enumerated] == [
+        footholds.label(stones, s) for s in nearest_stones.stone_choices(stones, contact)]
+
+
+def program_label(schedule) -> str:
+    from cheetah_jax.program import sequence_label
+
+    return sequence_label(schedule)
+
+
+def test_the_plan_figure_draws_the_stones_and_the_feet_on_them(stepping, tmp_path, monkeypatch):
+    """The PNG's side view (its first panel): one grey patch per stone in view, the gap between them open, and
+    every stance foot drawn on its stone."""
+    from matplotlib.collections import PolyCollection
+
+    from cheetah_jax import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, **kwargs: figures.append(fig) or path)
+    plots.plot_plan(stepping, tmp_path / "plan.png")
+    side = figures[0].axes[0]
+    spans = [(path.vertices[:, 0].min(), path.vertices[:, 0].max()) for patch in side.collections
+             if isinstance(patch, PolyCollection) for path in patch.get_paths()]
+    assert len(spans) == 2 and spans[0][1] == pytest.approx(0.58) and spans[1][0] == pytest.approx(0.68)
+    stance = contact_per_knot(stepping.problem(), stepping.variables.contact) > 0.5
+    drawn = [np.sort(line.get_xdata()) for line in side.lines if line.get_marker() == "o"]
+    feet_x = stepping.variables.foot_pos[..., 0]
+    assert len(drawn) == 2 and all(np.allclose(drawn[foot], np.sort(feet_x[stance[:, foot], foot])) for foot in (0, 1))
 
 
 def test_the_relaxed_planner_steps_over_the_gap_at_the_exact_cost(stepping):
