@@ -106,8 +106,9 @@ class RelaxedOptions:
     # costs in 41 % of the iterations; a 4 x 6 task's 256, 97 of 98 (HDFD, which plateaus at 9e-3 for 40
     # iterations, then converges) in 70 %, the best unchanged. The incumbent's neighbours it stopped are solved
     # again with it off before the search ends (translate: 79 -> 86 solves, same plan)
-    search_rounds: int = 3  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
-    # schedule are always all solved before the search stops)
+    search_rounds: int = 1  # schedule search: batches of two-flip moves at most (one-flip neighbours of the best
+    # schedule are always all solved before the search stops). 1, not 3: with the restarts the 60 seeded quality
+    # tasks stay within 1 % of the enumeration's best with 17 % fewer solves (results/relaxed/20261218T001158Z)
     search_restarts: int = 4  # schedule search: descents from other basins once the local search stops (structured
     # gaits, then the homotopy's roundings; 0 = none; see cheetah_jax.relaxed.second_order.schedule_search)
     search_warm_start: bool = False  # schedule search: start each move's fixed-contact NLP from its centre's plan
