@@ -26,39 +26,40 @@ from cheetah_jax.program.footholds import allowed_regions, run_distances, stance
 from cheetah_jax.program.problem import Problem
 
 
-def stone_choices(problem: Problem, contact_schedule, relaxed_region=None, limit: int = 256) -> list[np.ndarray]:
+def stone_choices(problem: Problem, contact_schedule, relaxed_region=None, limit: int = 256,
+                  bounds=None) -> list[np.ndarray]:
     """Every foothold schedule of ``contact_schedule`` over its runs' stones, in the order of the module
     docstring (ties in region order); the contact schedule alone off foothold terrain. There are prod_runs R_run
     of them (per-phase contacts on 4 phases: at most R^4); above ``limit`` (per-knot contacts, many runs) only the
-    first, :func:`with_nearest_regions`."""
+    first, :func:`with_nearest_regions`. ``bounds``: the task's ``variable_bounds`` (computed when not given)."""
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return [contact.copy()]
-    runs, options = run_options(problem, contact, relaxed_region)
+    runs, options = run_options(problem, contact, relaxed_region, bounds)
     if np.prod([len(option) for option in options]) > limit:
-        return [with_nearest_regions(problem, contact, relaxed_region)]
+        return [_first_choice(contact, runs, options)]
     ranked = sorted(itertools.product(*options), key=_preference)
     return [_schedule(contact, runs, [r for r, _, _ in choice]) for choice in ranked]
 
 
-def with_nearest_regions(problem: Problem, contact_schedule, relaxed_region=None) -> np.ndarray:
+def with_nearest_regions(problem: Problem, contact_schedule, relaxed_region=None, bounds=None) -> np.ndarray:
     """The first of :func:`stone_choices`, run by run (the key is a sum over runs): without a relaxation, per
     stance run the allowed region nearest to the initial guess's foot there, so a run the bounds keep off the near
     stone (a landing beyond a gap, a step up) takes the far one."""
     contact = np.asarray(contact_schedule, float)
     if problem.n_regions == 0:
         return contact.copy()
-    runs, options = run_options(problem, contact, relaxed_region)
-    return _schedule(contact, runs, [min(option, key=lambda item: item[1:])[0] for option in options])
+    runs, options = run_options(problem, contact, relaxed_region, bounds)
+    return _first_choice(contact, runs, options)
 
 
-def run_options(problem: Problem, contact, relaxed_region=None) -> tuple[list, list[list[tuple]]]:
+def run_options(problem: Problem, contact, relaxed_region=None, bounds=None) -> tuple[list, list[list[tuple]]]:
     """The stance runs of ``contact`` and, per run, ``(region, -relaxed mass, distance)`` of every region it may
-    stand on (see the module docstring)."""
+    stand on (see the module docstring); ``bounds`` the task's ``variable_bounds`` (computed when not given)."""
     shape = contact.shape + (problem.n_regions,)
     if relaxed_region is not None and np.shape(relaxed_region) != shape:
         raise ValueError(f"relaxed_region has shape {np.shape(relaxed_region)}, expected {shape}")
-    bounds = variable_bounds(problem)
+    bounds = variable_bounds(problem) if bounds is None else bounds
     runs, options = stance_runs(contact), []
     for (foot, first, last), distance in zip(runs, run_distances(problem, contact, runs)):
         mass = (np.zeros(problem.n_regions) if relaxed_region is None
@@ -66,6 +67,11 @@ def run_options(problem: Problem, contact, relaxed_region=None) -> tuple[list, l
         regions = allowed_regions(problem, foot, first, last, *bounds) or list(range(problem.n_regions))
         options.append([(r, -float(mass[r]), float(distance[r])) for r in regions])
     return runs, options
+
+
+def _first_choice(contact: np.ndarray, runs: list, options: list[list[tuple]]) -> np.ndarray:
+    """The first schedule in the module docstring's order, found run by run (its key is a sum over runs)."""
+    return _schedule(contact, runs, [min(option, key=lambda item: item[1:])[0] for option in options])
 
 
 def _preference(choice: tuple) -> tuple[float, float]:

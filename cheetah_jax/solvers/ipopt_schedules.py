@@ -19,6 +19,7 @@ schedule's initial guess.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import casadi
@@ -57,6 +58,11 @@ class IpoptSchedules:
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
+    @functools.cached_property
+    def bounds(self) -> tuple[program.Variables, program.Variables]:
+        """The task's ``variable_bounds``, once for every schedule solved."""
+        return program.variable_bounds(self.problem)
+
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
                  early_stop: bool = True) -> list[Solved]:
         """Each schedule on its stone choices (Ipopt has no early infeasibility stop: ``early_stop`` is moot)."""
@@ -72,14 +78,13 @@ class IpoptSchedules:
     def solve_on_stones(self, schedule: np.ndarray, deadline: float) -> Solved | None:
         """The first certified plan of ``schedule`` over its stone choices, else the last one tried; None when
         the deadline cut its first solve."""
-        bounds = program.variable_bounds(self.problem)
         solved = None
-        stones = program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region)
+        stones = program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region, bounds=self.bounds)
         for footholds in stones[:self.stones]:
             solver = self.ipopt.solver() if time.time() < deadline else None
             if solver is None:
                 break
-            result = casadi_nlp.solve_fixed_contacts(solver, self.nlp, self.problem, bounds, footholds)
+            result = casadi_nlp.solve_fixed_contacts(solver, self.nlp, self.problem, self.bounds, footholds)
             self.solve_time_s += result.solve_time_s
             if result.return_status == "Maximum_WallTime_Exceeded":
                 break

@@ -57,6 +57,7 @@ order only), so each is solved.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import time
 from typing import Callable, Protocol
@@ -197,7 +198,11 @@ class FixedContactSolves:
     compile_time_s: float = 0.0
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
-    bounds: tuple | None = dataclasses.field(default=None, repr=False)  # the task's variable_bounds, once
+
+    @functools.cached_property
+    def bounds(self) -> tuple[program.Variables, program.Variables]:
+        """The task's ``variable_bounds``, once per search (tens of ms: the tightening runs on the host)."""
+        return program.variable_bounds(self.problem)
 
     def __call__(self, batch: np.ndarray, deadline: float, starts: list | None = None,
                  early_stop: bool = True) -> list[Solved]:
@@ -206,7 +211,7 @@ class FixedContactSolves:
         fixed = staged.fixed_program(self.problem)
         window = self.options.search_stall_window if early_stop else 0
         ip = fixed_contact.FIXED_CONTACT_OPTIONS._replace(max_iter=self.options.search_iterations, stall_window=window)
-        stones = [program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region)
+        stones = [program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region, bounds=self.bounds)
                   [:self.options.search_stones] for schedule in batch]
         out: list[Solved | None] = [None] * len(batch)
         verified_before = self.verify_time_s
@@ -224,7 +229,6 @@ class FixedContactSolves:
         return solved
 
     def _solve(self, fixed, ip, batch, pending, footholds, x0, deadline, out) -> None:
-        self.bounds = program.variable_bounds(self.problem) if self.bounds is None else self.bounds
         run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
                                         phase="search", bounds=[self.bounds] * len(footholds))
         self.compile_time_s += run.compile_time_s
@@ -357,6 +361,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             run([seed], "restart", restarts)
         if key in solved:
             descend({solved[key]}, restarts)
+
     def stopped_early(schedule) -> bool:
         return canonical(schedule) in solved and rows[solved[canonical(schedule)]]["status"] == STOPPED_EARLY
 
