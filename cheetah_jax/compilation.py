@@ -222,7 +222,7 @@ def compile_once(key, jitted, args: tuple, what: str, **static) -> tuple[object,
     loaded = time.perf_counter()
     _count_cache_hits()
     hits = _CACHE_HITS["count"]
-    compiled = jax.jit(exported.call).lower(*leaves).compile()
+    compiled = _compile_kept(jax.jit(exported.call).lower(*leaves))
     phases.record("compile or cache load", time.perf_counter() - loaded, what)
     phases.event("program", what=what, source="traced" if saved is None else "loaded",
                  executable="cache" if _CACHE_HITS["count"] > hits else "compiled")
@@ -230,6 +230,23 @@ def compile_once(key, jitted, args: tuple, what: str, **static) -> tuple[object,
     elapsed = time.perf_counter() - started
     log.info("%s %s in %.1f s", "compiled" if saved is None else "loaded", what, elapsed)
     return _COMPILED[key], elapsed
+
+
+def _compile_kept(lowered):
+    """``lowered.compile()`` with its executable written to the persistent cache whatever its compile time.
+
+    The cache keeps only executables that took ``jax_persistent_cache_min_compile_time_secs`` to compile (0.5 s
+    here, so that op-by-op JAX does not fill it). A program of :func:`compile_once` is worth keeping even when it
+    compiled faster: the relaxed planner's contact gradient compiles in about 0.3 s on a quiet machine, under the
+    threshold, and so was compiled again in every process, while on a loaded one it crossed it and was kept."""
+    import jax
+
+    threshold = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    try:
+        return lowered.compile()
+    finally:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", threshold)
 
 
 _CACHE_HITS = {"count": 0}

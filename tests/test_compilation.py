@@ -64,6 +64,8 @@ def test_a_second_process_loads_the_saved_program_instead_of_tracing_it(tmp_path
     assert [(e["event"], e["source"]) for e in first["events"]] == [("program", "traced"), ("kept", "computed")]
     assert [(e["event"], e["source"]) for e in second["events"]] == [("program", "loaded"), ("kept", "loaded")]
     assert first["sum"] == second["sum"] == [4.0, 4.0, 4.0] and second["analysis"] == {"rows": [1, 2]}
+    # the executable comes from the persistent cache though it compiled faster than the cache's threshold
+    assert first["events"][0]["executable"] == "compiled" and second["events"][0]["executable"] == "cache"
     assert "tracing and lowering" in first["phases"] and "tracing and lowering" not in second["phases"]
     assert len(list((tmp_path / compilation.PROGRAMS).glob("*.pkl"))) == 2
     off = run_process("off")  # no cache: traced every time, nothing saved
