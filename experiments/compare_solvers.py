@@ -53,7 +53,7 @@ class SolverSpec:
     set: tuple[str, ...] = ()  # overrides, at least "solver.name='...'"
     exact: bool = False  # an exact mixed-integer solver (its certified plans compete for "best exact")
     start_from: str = ""  # label of the solver whose plan of the same task seeds this one
-    max_phases: int = 0  # skip tasks with more phases (0 = no limit), e.g. enumeration's 4^P
+    max_schedules: int = 0  # skip tasks whose grid allows more contact schedules (0 = no limit): enumeration's 4^P
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,17 +106,22 @@ def cell_key(task: str, solver: str) -> str:
 
 def build_cells(cfg: CompareConfig) -> tuple[list[Cell], list[str]]:
     cells, skipped = [], []
+    quick = cfg.quick.set if cfg.quick_run else ()
     for task in cfg.tasks:
+        try:
+            schedules = plan_config_from_dict(apply_overrides(cfg.base, [*task.set, *quick])).grid.contact_schedules
+        except ConfigError as exc:
+            raise ConfigError(f"task '{task.name}': {exc}") from None
         for spec in cfg.solvers:
-            overrides = [*task.set, *spec.set, *(cfg.quick.set if cfg.quick_run else ())]
-            try:
-                plan_cfg = resolve_plan_config(plan_config_from_dict(apply_overrides(cfg.base, overrides)))
-            except ConfigError as exc:
-                raise ConfigError(f"task '{task.name}' x solver '{spec.label}': {exc}") from None
             key = cell_key(task.name, spec.label)
-            if spec.max_phases and plan_cfg.grid.phases > spec.max_phases:
+            if spec.max_schedules and schedules > spec.max_schedules:
                 skipped.append(key)
                 continue
+            try:
+                plan_cfg = resolve_plan_config(plan_config_from_dict(apply_overrides(cfg.base, [*task.set, *spec.set,
+                                                                                           *quick])))
+            except ConfigError as exc:
+                raise ConfigError(f"task '{task.name}' x solver '{spec.label}': {exc}") from None
             start = cell_key(task.name, spec.start_from) if spec.start_from else None
             cells.append(Cell(key, {"task": task.name, "solver": spec.label, "config": config_to_dict(plan_cfg),
                                     "start_from": start, "figures": cfg.experiment.figures}, depends_on=start))
@@ -176,7 +181,7 @@ def summary_markdown(cfg: CompareConfig, results: dict[str, dict], comparisons: 
         for spec in cfg.solvers:
             key = cell_key(task.name, spec.label)
             if key in skipped:
-                lines.append(f"| {task.name} | {spec.label} | skipped (phases > {spec.max_phases}) |"
+                lines.append(f"| {task.name} | {spec.label} | skipped (more than {spec.max_schedules} contact schedules) |"
                              " | | | | | | | | | |")
                 continue
             r = results.get(key)

@@ -182,6 +182,11 @@ class GridConfig:
     min_phase_duration: float = 0.05  # s
     max_phase_duration: float = 1.0  # s
 
+    @property
+    def contact_schedules(self) -> int:
+        """How many contact schedules the grid allows: 4 contact pairs per phase, or per knot."""
+        return 4 ** (self.phases if self.contact_per == "phase" else self.phases * self.knots_per_phase + 1)
+
     def validate(self) -> None:
         if self.phases < 1:
             raise ConfigError(f"grid.phases = {self.phases}: need at least 1 phase")
@@ -279,9 +284,9 @@ class PlanConfig:
                 raise ConfigError(
                     "solver 'enumerate' needs grid.contact_per = 'phase': with per-knot contact bits there are "
                     f"4^{grid.phases * grid.knots_per_phase + 1} sequences; use solver scip or bonmin")
-            if 4 ** grid.phases > self.solver.enumerate.max_sequences:
+            if grid.contact_schedules > self.solver.enumerate.max_sequences:
                 raise ConfigError(
-                    f"grid.phases = {grid.phases} gives {4 ** grid.phases} contact sequences, more than "
+                    f"grid.phases = {grid.phases} gives {grid.contact_schedules} contact sequences, more than "
                     f"solver.enumerate.max_sequences = {self.solver.enumerate.max_sequences}: lower grid.phases or "
                     "raise the limit")
         speed = {"stand": 0.0, "translate": task.distance / task.duration, "periodic": abs(task.speed)}[task.kind]
