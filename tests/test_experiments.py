@@ -36,6 +36,18 @@ def test_the_full_config_names_the_whole_suite():
     assert all(c.depends_on.endswith("__relaxed") for c in seeded)
 
 
+def test_the_scaling_comparison_enumerates_only_where_the_schedules_are_few():
+    cfg = compare.load(tomllib.loads((CONFIGS / "compare_scaling.toml").read_text()), quick=False)
+    cells, skipped = compare.build_cells(cfg)
+    assert skipped == ["phases_8__enumerate_jax", "per_knot_4__enumerate_jax"]  # 65,536 and 4^25 > 4,096
+    grids = {c.payload["task"]: c.payload["config"]["grid"] for c in cells if c.payload["solver"] == "scip"}
+    assert [grids[t]["phases"] for t in ("phases_4", "phases_6", "phases_8", "per_knot_4")] == [4, 6, 8, 4]
+    assert grids["per_knot_4"]["contact_per"] == "knot"
+    comparisons = {task.name: compare.task_comparison(cfg, {}, task.name) for task in cfg.tasks}
+    summary = compare.summary_markdown(cfg, {}, comparisons, skipped)
+    assert "| phases_8 | enumerate_jax | skipped (more than 4096 contact schedules) |" in summary
+
+
 def test_the_stance_forms_of_a_task_are_reported_side_by_side():
     cfg = compare.load(raw_compare(), quick=False)
     assert compare.stance_pairs(cfg) == [("translate_long", "translate_long_position"), ("gap", "gap_position")]
@@ -51,7 +63,7 @@ def test_the_stance_forms_of_a_task_are_reported_side_by_side():
 def test_bad_experiment_configs_name_the_culprit():
     raw = raw_compare()
     raw["tasks"][0]["set"] = ["task.distanse=0.3"]
-    with pytest.raises(ConfigError, match="task 'translate_short' x solver 'relaxed': unknown key 'task.distanse'"):
+    with pytest.raises(ConfigError, match="task 'translate_short': unknown key 'task.distanse'"):
         compare.load(raw, quick=False)
     raw = raw_compare()
     raw["solvers"][3]["start_from"] = "nobody"
