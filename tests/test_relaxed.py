@@ -16,7 +16,7 @@ from cheetah_jax.config import ConfigError, load_plan_config  # noqa: E402
 from cheetah_jax.program import Problem  # noqa: E402
 from cheetah_jax.relaxed.first_order import planner
 from cheetah_jax.relaxed import search
-from cheetah_jax.relaxed.second_order import sensitivity  # noqa: E402
+from cheetah_jax.relaxed.second_order import newton_homotopy, sensitivity, staged  # noqa: E402
 from cheetah_jax.robot import resolve_plan_config  # noqa: E402
 from cheetah_jax.solvers.run import run_solver  # noqa: E402
 from cheetah_jax.solvers.status import PlanStatus  # noqa: E402
@@ -125,6 +125,17 @@ def test_scholtes_continuation_certifies(tiny):
     best, report = search.plan(problem, options, seed=0)
     assert best is not None and verify_variables(problem, best.variables).ok
     assert report["stages_run"] == options.penalty_stages
+
+
+def test_a_looser_tolerance_on_the_early_homotopy_stages_saves_their_iterations(tiny):
+    cfg, problem = tiny
+    relaxed = staged.relaxed_program(problem, cfg.solver.relaxed.continuation)
+    x0 = search.staged_starts(relaxed, search.prepare(problem, cfg.solver.relaxed, 0))
+    loose = dataclasses.replace(cfg.solver.relaxed, early_stage_tolerance=1e-2)
+    assert [tol for *_, tol in newton_homotopy.stage_values(loose)] == [1e-2] * (loose.penalty_stages - 1) + [1e-6]
+    tight, early = (newton_homotopy.run(problem, options, x0) for options in (cfg.solver.relaxed, loose))
+    assert early.iterations[:-1].sum() < tight.iterations[:-1].sum()  # one compiled program served both
+    assert np.all(early.status[-1] == 0) and np.all(tight.status[-1] == 0)  # the last stage converges at 1e-6
 
 
 def test_newton_pipeline_stops_at_the_deadline_with_what_it_has(tiny, planned):

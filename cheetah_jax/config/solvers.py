@@ -94,7 +94,8 @@ class RelaxedOptions:
     tau_start: float = 0.1  # scholtes: bound on the contact products at the first stage
     tau_end: float = 1e-4  # ... at the last stage (geometric in between)
     stage_iterations: int = 100  # newton: interior-point iterations per homotopy stage
-    stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of a stage
+    stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of the last homotopy stage
+    early_stage_tolerance: float = 1e-6  # newton: ... of every earlier stage (its point only starts the next)
     warm_mu: float = 0.01  # newton: barrier parameter a warm-started stage restarts from (at least)
     search_flips: int = 2  # schedule search: bit flips of the rounded contacts in the first batch (0: the roundings
     # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
@@ -123,7 +124,7 @@ class RelaxedOptions:
             if getattr(self, name) < 1:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 1")
         for name in ("penalty_start", "penalty_end", "tolerance", "adam_learning_rate", "sqp_regularization",
-                     "tau_start", "tau_end", "stage_tolerance", "warm_mu"):
+                     "tau_start", "tau_end", "stage_tolerance", "early_stage_tolerance", "warm_mu"):
             if getattr(self, name) <= 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be > 0")
         if self.penalty_end < self.penalty_start:

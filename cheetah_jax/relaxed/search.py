@@ -108,12 +108,17 @@ def plan(problem: Problem, options: RelaxedOptions, seed: int, start: Variables 
     return plan_first_order(problem, options, seed, start, tol)
 
 
+def staged_starts(relaxed: staged.StagedProgram, prepared: Prepared) -> np.ndarray:
+    """The prepared starts as the staged program's variables (B, n): scaled, in stage order."""
+    return np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
+
+
 def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,
                 tol: float = DEFAULT_TOL, deadline: float = np.inf) -> tuple[Certified | None, dict]:
     relaxed = staged.relaxed_program(problem, options.continuation)
     with phases.phase("problem build", "the relaxed planner's starts"):
         prepared = prepare(problem, options, seed, start)
-        x0 = np.stack([np.asarray(prepared.scale.to_z(u))[relaxed.order] for u in prepared.starts])
+        x0 = staged_starts(relaxed, prepared)
     homotopy = newton_homotopy.run(problem, options, x0, deadline)
     regions = np.mean([np.asarray(relaxed.to_variables(x).region) for x in homotopy.x], axis=0)
     solves = schedule_search.FixedContactSolves(problem, options, tol, regions if problem.n_regions else None)

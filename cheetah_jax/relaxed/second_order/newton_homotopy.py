@@ -38,28 +38,33 @@ from cheetah_jax.relaxed.second_order import staged
 from cheetah_jax.relaxed.second_order.staged import RelaxedParams, StagedProgram
 
 
-def stage_values(options: RelaxedOptions) -> list[tuple[float, float]]:
-    """(weight, tau) of every stage; tau is inert (1) for the penalty continuation."""
-    weights = np.geomspace(options.penalty_start, options.penalty_end, options.penalty_stages)
-    taus = (np.geomspace(options.tau_start, options.tau_end, options.penalty_stages)
-            if options.continuation == "scholtes" else np.ones(options.penalty_stages))
-    return [(float(w), float(t)) for w, t in zip(weights, taus)]
+def stage_values(options: RelaxedOptions) -> list[tuple[float, float, float]]:
+    """(weight, tau, tolerance) of every stage; tau is inert (1) for the penalty continuation. Every stage but the
+    last solves to ``early_stage_tolerance``: its point only starts the next stage."""
+    n = options.penalty_stages
+    weights = np.geomspace(options.penalty_start, options.penalty_end, n)
+    taus = (np.geomspace(options.tau_start, options.tau_end, n) if options.continuation == "scholtes"
+            else np.ones(n))
+    tolerances = [options.early_stage_tolerance] * (n - 1) + [options.stage_tolerance]
+    return [(float(w), float(t), float(tol)) for w, t, tol in zip(weights, taus, tolerances)]
 
 
 def stage_options(options: RelaxedOptions) -> IpOptions:
-    return IpOptions(tol=options.stage_tolerance, constr_viol_tol=options.stage_tolerance,
-                     max_iter=options.stage_iterations, mu_init=options.warm_mu)
+    """The stages' interior-point options but their tolerance, which :func:`stage_values` gives per stage."""
+    return IpOptions(max_iter=options.stage_iterations, mu_init=options.warm_mu)
 
 
 def stage_solver(sp: StagedProgram, options: IpOptions):
-    """A jitted ``(problem, x (B, n), state (B, ...), weight, tau, lower, upper) -> Solution`` (batched over B)."""
-    def one(args, problem, weight, tau, lower, upper):
+    """A jitted ``(problem, x (B, n), state (B, ...), weight, tau, tolerance, lower, upper) -> Solution`` (batched
+    over B); the tolerance (optimality and constraints) is traced, so every stage runs one compiled program."""
+    def one(args, problem, weight, tau, tolerance, lower, upper):
         x, state = args
-        return interior_point.solve(sp.nlp, x, RelaxedParams(problem, weight, tau), options, start=state,
+        return interior_point.solve(sp.nlp, x, RelaxedParams(problem, weight, tau),
+                                    options._replace(tol=tolerance, constr_viol_tol=tolerance), start=state,
                                     bounds=(lower, upper))
 
-    def batch(problem, x, state, weight, tau, lower, upper):
-        return jax.lax.map(lambda args: one(args, problem, weight, tau, lower, upper), (x, state))
+    def batch(problem, x, state, weight, tau, tolerance, lower, upper):
+        return jax.lax.map(lambda args: one(args, problem, weight, tau, tolerance, lower, upper), (x, state))
 
     return jax.jit(batch)
 
@@ -95,13 +100,14 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
     one = jnp.asarray(1.0)
     compiled, compile_time = compile_once(
         ("newton_homotopy", problem.structure, sp.kind, ip, len(x0)), stage_solver(sp, ip),
-        (numbers, x, state, one, one, lower, upper),
+        (numbers, x, state, one, one, one, lower, upper),
         f"the relaxed interior point for {problem.n_phases} x {problem.knots_per_phase} knots, batch {len(x0)}")
     non_integrality, iterations, status, started = [], [], [], time.perf_counter()
-    for weight, tau in stage_values(options):
+    for weight, tau, tolerance in stage_values(options):
         if time.time() > deadline:
             break
-        sol = jax.block_until_ready(compiled(numbers, x, state, jnp.asarray(weight), jnp.asarray(tau), lower, upper))
+        sol = jax.block_until_ready(compiled(numbers, x, state, jnp.asarray(weight), jnp.asarray(tau),
+                                             jnp.asarray(tolerance), lower, upper))
         x, state = sol.value, warm_state(sol.state, options.warm_mu)
         c = _contacts(sp, np.asarray(x))
         non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
