@@ -305,6 +305,7 @@ def quality(bench: dict, run_dir: Path) -> dict:
                     "ratio": None if relaxed_cost is None or exact_cost is None else relaxed_cost / exact_cost,
                     "relaxed_schedule": report.get("best_schedule"),
                     "one_flip_optimal": report.get("one_flip_optimal"), "solves": len(report.get("schedules", [])),
+                    "homotopy_iterations": int(np.sum(report.get("homotopy_iterations", 0))),
                     "certified_solves": report.get("certified"),
                     "relaxed_time_s": relaxed_time, "relaxed_compile_s": report["compile_time_s"],
                     "load_average": load,
