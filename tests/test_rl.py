@@ -153,6 +153,22 @@ def test_every_rlpd_batch_holds_the_configured_demo_share(venv, demo_paths):
     assert all(np.isclose(normalised, row, atol=1e-6).all(axis=1).any() for row in batches[0].observations[:16].numpy())
 
 
+def test_the_demo_share_decays_linearly_with_the_online_transitions_to_zero(venv, demo_paths):
+    model = _rlpd_model(venv, demo_paths, demo_ratio=0.5)
+    buffer = model.replay_buffer = demo_rl.DemoMixReplayBuffer(200, venv.observation_space, venv.action_space,
+                                                               n_envs=2, demo_ratio=0.5, demo_decay_steps=100)
+    buffer.set_demonstrations(bc.load_demos(demo_paths))
+    online = np.full((2, 17), 5.0, dtype=np.float32)
+    shares = []
+    for _ in range(3):
+        for _ in range(25):  # 50 online transitions (2 envs), reward -10
+            buffer.add(online, online, np.zeros((2, 6)), np.full(2, -10.0), np.zeros(2), [{}, {}])
+        rewards = buffer.sample(64, model.get_vec_normalize_env()).rewards.flatten().numpy()
+        assert len(rewards) == 64
+        shares.append((buffer.demo_share, int((rewards != -10.0).sum())))
+    assert shares == [(0.25, 16), (0.0, 0), (0.0, 0)]  # after 50, 100 and 150 of the 100 decay steps
+
+
 def test_critic_pretraining_lowers_the_td_error_on_the_demos_and_leaves_the_actor(venv, demo_paths):
     """A short horizon (gamma 0.5) and a small entropy weight, so 300 steps reach the TD fixed point and the
     sampled targets' noise stays small: the TD loss then falls from about r^2 to the fitting error."""
@@ -254,12 +270,13 @@ def _evaluations(progress: dict) -> list[tuple]:
                                              ("sac", "rlpd_paper")])
 def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupted_run(tmp_path, demo_paths, algo,
                                                                                      condition):
-    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer, and imitate's weight
-    follows the step count: resuming reproduces the uninterrupted run's evaluations exactly."""
+    """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer (with rlpd_paper's
+    decaying share), and imitate's weight follows the step count: resuming reproduces the uninterrupted run's
+    evaluations exactly."""
     cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
-        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2)))
+        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=512)))
     reference_progress = train(cfg)
     reference = _evaluations(reference_progress)
     assert [row[0] for row in reference] == [0, 256, 512, 768]
@@ -273,6 +290,9 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
         assert len(norms) == 2 and model.gradient_steps == cfg.warmstart.rlpd_paper.gradient_steps
         assert "held_out_action_mse_after" not in reference_progress["warm_start"]
         assert reference_progress["warm_start"]["demo_buffer"] == 600
+        # the share decays over 512 steps and is logged; an evaluation comes before its step's 2 transitions are added
+        shares = [e["demo_share"] for e in reference_progress["evaluations"]]
+        assert shares == pytest.approx([0.5, 0.5 * (1 - 254 / 512), 0.5 * (1 - 510 / 512), 0.0])
 
 
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):

@@ -33,7 +33,11 @@ would move too slowly to propagate returns over ``1 / (1 - gamma)`` steps in a f
 ``critic_tau``. (b) Demo share: :class:`DemoMixReplayBuffer` keeps the demonstrations in a buffer of their own,
 never overwritten by online data, and every sampled batch of ``n`` holds exactly ``round(demo_ratio * n)``
 demonstration transitions (first) and ``n - round(demo_ratio * n)`` online ones, each part uniform over its
-buffer. Both buffers use NumPy's global generator, as SB3's own does, and travel in ``checkpoint.pkl``.
+buffer. Both buffers use NumPy's global generator, as SB3's own does, and travel in ``checkpoint.pkl``. With
+``demo_decay_steps = N > 0`` the share decays linearly with the online transitions taken in so far (``t``, all envs
+together: SAC stores every env step, so ``t`` is the run's env step count), ``demo_ratio * max(0, 1 - t / N)``:
+demonstrations that help early stop holding the learner at their own return once it has data of its own
+(``N = 0``: the share is held for the whole run). The share of the moment is logged with every evaluation.
 
 SAC, RLPD as published (condition ``rlpd_paper``; Ball et al. 2023). No cloning and no pre-training: SAC from
 scratch whose every batch is half demonstrations (``DemoMixReplayBuffer`` with ``demo_ratio = 1/2``, "symmetric
@@ -83,24 +87,27 @@ class DAPGConfig:
 @dataclasses.dataclass(frozen=True)
 class RLPDConfig:
     demo_ratio: float = 0.5  # share of every SAC batch drawn from the demonstrations
+    demo_decay_steps: int = 0  # env steps over which that share falls linearly to 0 (0: held for the whole run)
     critic_steps: int = 10_000  # critic pre-training gradient steps on the demonstrations (0: none)
     critic_tau: float = 0.05  # target smoothing during critic pre-training
 
     def validate(self) -> None:
-        if not 0 <= self.demo_ratio < 1 or self.critic_steps < 0 or not 0 < self.critic_tau <= 1:
+        if (not 0 <= self.demo_ratio < 1 or self.demo_decay_steps < 0 or self.critic_steps < 0
+                or not 0 < self.critic_tau <= 1):
             raise ConfigError(f"warmstart.rlpd = {self} is impossible: it needs 0 <= demo_ratio < 1, "
-                              "critic_steps >= 0, 0 < critic_tau <= 1")
+                              "demo_decay_steps >= 0, critic_steps >= 0, 0 < critic_tau <= 1")
 
 
 @dataclasses.dataclass(frozen=True)
 class RLPDPaperConfig:
     demo_ratio: float = 0.5  # share of every batch from the demonstrations (the paper's symmetric sampling)
+    demo_decay_steps: int = 0  # env steps over which that share falls linearly to 0 (0: the paper's, held)
     gradient_steps: int = 8  # SAC gradient steps per vector step of 8 envs: UTD 1 (the other conditions: 0.5)
 
     def validate(self) -> None:
-        if not 0 < self.demo_ratio < 1 or self.gradient_steps < 1:
-            raise ConfigError(f"warmstart.rlpd_paper = {self} is impossible: it needs 0 < demo_ratio < 1 and "
-                              "gradient_steps >= 1")
+        if not 0 < self.demo_ratio < 1 or self.demo_decay_steps < 0 or self.gradient_steps < 1:
+            raise ConfigError(f"warmstart.rlpd_paper = {self} is impossible: it needs 0 < demo_ratio < 1, "
+                              "demo_decay_steps >= 0 and gradient_steps >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,12 +182,27 @@ class DAPG(PPO):
 # ------------------------------------------------------------------------------------------------ SAC
 class DemoMixReplayBuffer(ReplayBuffer):
     """SB3's replay buffer for the online transitions, plus the demonstrations in a buffer of their own; every
-    batch holds ``round(demo_ratio * n)`` demonstration transitions, then online ones."""
+    batch holds ``round(demo_share * n)`` demonstration transitions, then online ones (the share: module docstring)."""
 
-    def __init__(self, *args, demo_ratio: float = 0.5, **kwargs):
+    demo_decay_steps: int = 0  # class defaults: a buffer pickled before the decay existed holds its share
+    online_transitions: int = 0
+
+    def __init__(self, *args, demo_ratio: float = 0.5, demo_decay_steps: int = 0, **kwargs):
         super().__init__(*args, **kwargs)
-        self.demo_ratio = demo_ratio
+        self.demo_ratio, self.demo_decay_steps = demo_ratio, demo_decay_steps
+        self.online_transitions = 0  # taken in by add(), all envs together
         self.demos: ReplayBuffer | None = None
+
+    @property
+    def demo_share(self) -> float:
+        """The share of the next batch drawn from the demonstrations."""
+        if not self.demo_decay_steps:
+            return self.demo_ratio
+        return self.demo_ratio * max(0.0, 1.0 - self.online_transitions / self.demo_decay_steps)
+
+    def add(self, *args, **kwargs) -> None:
+        super().add(*args, **kwargs)
+        self.online_transitions += self.n_envs
 
     def set_demonstrations(self, demos: bc.Demos) -> int:
         """Hold the raw demonstration transitions (SB3 normalises samples with ``VecNormalize``); returns how many."""
@@ -188,7 +210,9 @@ class DemoMixReplayBuffer(ReplayBuffer):
         return bc.add_transitions(self.demos, demos)
 
     def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
-        n_demo = round(self.demo_ratio * batch_size)
+        n_demo = round(self.demo_share * batch_size)
+        if n_demo == 0:  # the share has decayed: online data alone
+            return super().sample(batch_size, env)
         demo, online = self.demos.sample(n_demo, env), super().sample(batch_size - n_demo, env)
         return ReplayBufferSamples(*(None if d is None else th.cat([d, o]) for d, o in zip(demo, online)))
 

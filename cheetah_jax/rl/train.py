@@ -11,6 +11,7 @@ The condition (``warmstart.condition``) is one of
                learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``);
   ``rlpd_paper`` (SAC) RLPD as published: no clone and no pre-training, half of every batch from the
                demonstrations from the first step, LayerNorm critics, more updates per env step (``demo_rl``);
+               ``warmstart.rlpd_paper.demo_decay_steps`` (and ``rlpd``'s) lets that share decay to zero;
   ``imitate``  RL from scratch whose training reward adds a decaying term for following the plan's reference pose
                (``cheetah_jax.rl.imitation``): no demonstrations, no tracker, no clone.
 Every cloning condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
@@ -241,8 +242,9 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
     if cfg.warmstart.uses_demos:  # a clone acts well from the start; rlpd_paper has the demonstrations in every batch
         hyper["learning_starts"] = 0
     if cfg.condition in ("rlpd", "rlpd_paper"):
-        ratio = getattr(cfg.warmstart, cfg.condition).demo_ratio
-        hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer, replay_buffer_kwargs=dict(demo_ratio=ratio))
+        share = getattr(cfg.warmstart, cfg.condition)
+        hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
+                     replay_buffer_kwargs=dict(demo_ratio=share.demo_ratio, demo_decay_steps=share.demo_decay_steps))
     policy = "MlpPolicy"
     if cfg.condition == "rlpd_paper":
         hyper["gradient_steps"] = cfg.warmstart.rlpd_paper.gradient_steps
@@ -370,6 +372,9 @@ class EvalAndCheckpoint(BaseCallback):
             row.update(imitate_weight=self.imitate.last_weight, imitate_pose_reward=self.imitate.last_pose_reward)
             self.logger.record("imitate/weight", row["imitate_weight"])
             self.logger.record("imitate/pose_reward", row["imitate_pose_reward"])
+        if isinstance(getattr(self.model, "replay_buffer", None), demo_rl.DemoMixReplayBuffer):  # rlpd: the demo share
+            row["demo_share"] = self.model.replay_buffer.demo_share
+            self.logger.record("train/demo_share", row["demo_share"])
         self.progress["evaluations"].append(row)
         self.logger.record("eval/mean_return", row["mean_return"])
         self.logger.record("eval/mean_forward_speed", row["mean_forward_speed"])
