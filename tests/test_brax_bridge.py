@@ -209,6 +209,10 @@ def test_demo_from_a_planner_plan_file(tmp_path, recorder):
     out = tmp_path / "out" / "p"
     assert json.loads((out / "demo.json").read_text())["return"] == pytest.approx(meta["return"])
     assert np.load(out / "demo.npz")["obs"].shape == (STEPS, 17) and (out / "tracking.png").is_file()
+    saved = json.loads((out / "demo.json").read_text())  # as a demo recorded before [[plan]] had a policy key
+    saved["config"]["plans"] = [{k: v for k, v in p.items() if k != "policy"} for p in saved["config"]["plans"]]
+    (out / "demo.json").write_text(json.dumps(saved))
+    assert demos.finished_demo(cfg, cfg.plans[0]) is not None  # kept: a rerun resumes after it
 
 
 def test_demo_refuses_a_plan_that_fails_the_verifier(tmp_path, recorder):
@@ -219,6 +223,62 @@ def test_demo_refuses_a_plan_that_fails_the_verifier(tmp_path, recorder):
     cfg = _demos_config(tmp_path, broken)
     with pytest.raises(ConfigError, match="fails the verifier"):
         demos.make_demo(recorder, cfg.plans[0], cfg)
+
+
+def test_the_states_of_a_rollout_are_a_reference_with_its_body_feet_and_speed(reference):
+    """A plan's retargeted states read back as a reference give the plan's body point, pitch and feet: the geometry
+    a policy's rollout is turned into a reference with (it plans no contacts or forces)."""
+    again = retarget.reference_from_states(reference.qpos, reference.qvel, DT, MODEL)
+    np.testing.assert_allclose(again.body, reference.body, atol=1e-9)
+    np.testing.assert_allclose(again.foot, reference.foot, atol=1e-9)
+    assert again.plan_speed == pytest.approx(hand_made_bound().mean_speed)
+    assert not again.contact.any() and not again.force.any() and again.reachable.all()
+
+
+RL_POLICIES = Path(__file__).parents[1] / "results" / "warmstart" / "20261215T120015Z"  # committed best policies
+
+
+def _policy_demos_config(tmp_path, policy, extra=""):
+    path = tmp_path / "demos.toml"
+    path.write_text(f'[demos]\noutput = "{tmp_path / "out"}"\nsteps = {STEPS}\nepisodes = 1\ntune = false\n'
+                    f'start = "reference"\n{extra}[[plan]]\nname = "rl"\npolicy = "{policy}"\n')
+    return demos.load_demos_config(path)
+
+
+def test_a_policy_rollout_is_tracked_from_its_first_state_and_reported_beside_it(tmp_path, recorder):
+    cfg = _policy_demos_config(tmp_path, RL_POLICIES / "best_ppo_scratch.zip")
+    meta = demos.make_demo(recorder, cfg.plans[0], cfg)
+    rollout = meta["plan"]["rollout"]
+    assert rollout["steps"] == STEPS and np.isfinite(rollout["return"]) and meta["plan"]["policy"].endswith(".zip")
+    assert meta["plan"]["speed"] == pytest.approx(rollout["mean_speed"])
+    saved = np.load(tmp_path / "out" / "rl" / "demo.npz")
+    assert saved["obs"].shape == (STEPS, 17)
+    np.testing.assert_allclose(saved["qpos"][0, 1:], saved["obs"][0, :8])  # tracked from the policy's reset state
+    assert demos.finished_demo(cfg, cfg.plans[0])["return"] == pytest.approx(meta["return"])
+
+
+@pytest.mark.parametrize("policy, extra, message", [
+    ("none.zip", "", "not an existing SB3 .zip"),
+    (RL_POLICIES / "best_sac_scratch.zip", "", "is a SAC policy"),
+])
+def test_a_policy_reference_refuses_a_missing_or_sac_policy(tmp_path, recorder, policy, extra, message):
+    cfg = _policy_demos_config(tmp_path, tmp_path / policy if policy == "none.zip" else policy, extra)
+    with pytest.raises(ConfigError, match=message) as err:
+        demos.make_demo(recorder, cfg.plans[0], cfg)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[demos]\ntune = true\n[[plan]]\nname = "a"\npolicy = "p.zip"\n', "demos.tune = false"),
+    ('[demos]\ntune = false\n[controller]\nforce_ff = 1.0\n[[plan]]\nname = "a"\npolicy = "p.zip"\n', "force_ff"),
+    ('[[plan]]\nname = "a"\nfile = "p.json"\npolicy = "p.zip"\n', "both a file and a policy"),
+])
+def test_policy_reference_config_errors_are_one_line(tmp_path, text, message):
+    bad = tmp_path / "demos.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError, match=message) as err:
+        demos.load_demos_config(bad)
+    assert "\n" not in str(err.value)
 
 
 # --- halfcheetah_v5 and the model-predictive tracker (tiny sizes: the mjx compile dominates) ---
@@ -325,6 +385,15 @@ def test_the_fast_demonstrations_come_from_plans_of_the_brax_facing_robot_with_f
         plan = load_plan(root / source.file)
         assert plan.config["robot"]["limits"] == "mjcf" and plan.config["task"]["speed"] >= 5.0
         assert plan.config["program"]["swing_clearance"] >= 0.05
+
+
+def test_the_tracker_check_tracks_a_committed_policy_with_the_fast_demonstrations_tracker():
+    root = Path(__file__).parents[1]
+    check = demos.load_demos_config(root / "configs" / "demos_tracker_check.toml")
+    fast = demos.load_demos_config(root / "configs" / "demos_v5_fast.toml")
+    assert check.demos.env == fast.demos.env and check.controller == fast.controller
+    assert [check.mpc_for(i) for i in range(len(check.plans))] == [fast.mpc_for(0)] * len(check.plans)
+    assert all((root / source.policy).is_file() for source in check.plans)
 
 
 def test_plan_mpc_keys_override_the_mpc_section(tmp_path):

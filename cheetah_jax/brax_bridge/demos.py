@@ -12,6 +12,13 @@ Zero-action and random-action episodes from the same start are the baselines of
 `<output>/quality.json` and `quality.md`. A `[[plan]]` may carry its own `mpc = { key = value }` keys
 over `[mpc]` (each distinct setting compiles its own tracker).
 
+A `[[plan]]` may name a `policy` (an SB3 PPO `.zip` with its VecNormalize `.pkl`) instead of a plan `file`: the
+reference is then the policy's own deterministic rollout in the env from the first episode's reset (seed
+`demos.seed`; `retarget.reference_from_states`), a motion known to be physically achievable there. Tracking it
+with the same tracker tells whether the tracker or the plan limits a demonstration (`demo.json`'s `plan.rollout`
+holds the policy's own return over the same steps). Such a reference plans no contacts or forces, so it needs
+`tune = false` and no force or pitch feed-back in `[controller]` (one-line errors otherwise).
+
 Replay: every transition is one `env.step` from the recorded state. One step of the physics from the
 recorded (qpos, qvel) with the recorded action gives the recorded next state and observation on both
 backends; on mjx (`halfcheetah_v5`) the reward differences body positions that mjx keeps one substep
@@ -82,13 +89,17 @@ class ControllerOptions:
 class PlanSource:
     name: str = ""  # demo name, the directory under demos.output
     file: str = ""  # plan.json written by `cheetah-jax plan`
-    made_by: str = ""  # the command that made the plan file (recorded in the metadata)
+    policy: str = ""  # instead of a plan: an SB3 PPO policy .zip whose rollout is the reference (module docstring)
+    made_by: str = ""  # the command that made the plan file or policy (recorded in the metadata)
 
     def validate(self) -> None:
         if not self.name or "/" in self.name:
             raise ConfigError(f"[[plan]] name = '{self.name}': give each plan a non-empty directory name")
-        if not self.file:
-            raise ConfigError(f"[[plan]] '{self.name}' has no file: name the plan.json that `cheetah-jax plan` wrote")
+        if self.file and self.policy:
+            raise ConfigError(f"[[plan]] '{self.name}' names both a file and a policy: give one reference")
+        if not self.file and not self.policy:
+            raise ConfigError(f"[[plan]] '{self.name}' has no file: name the plan.json that `cheetah-jax plan` wrote "
+                              "(or a policy .zip whose rollout to track)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +134,15 @@ def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
             raise ConfigError(f"plan[{i}].mpc must be a table of [mpc] keys, got {type(extra).__name__}")
     plan_mpc = tuple(load_section(mpc.MPCOptions, {**base_mpc, **extra}, f"plan[{i}].mpc")
                      for i, extra in enumerate(own_mpc))
+    controller = load_section(ControllerOptions, raw.get("controller", {}), "controller")
+    run_options = load_section(DemoRunOptions, raw.get("demos", {}), "demos")
+    for source in plans:
+        if source.policy and run_options.tune:
+            raise ConfigError(f"[[plan]] '{source.name}' tracks a policy's rollout: set demos.tune = false (tuning "
+                              "searches a plan's phase)")
+        if source.policy and (controller.force_ff or controller.kp_pitch or controller.kd_pitch):
+            raise ConfigError(f"[[plan]] '{source.name}' tracks a policy's rollout, which plans no forces or "
+                              "contacts: set controller.force_ff, kp_pitch and kd_pitch to 0")
     dagger = None
     if "dagger" in raw:
         from cheetah_jax.rl.dagger import DaggerOptions
@@ -133,8 +153,8 @@ def load_demos_config(path: str | Path, overrides=()) -> DemosConfig:
                               f"{[p.name for p in plans]}")
     return DemosConfig(
         dagger=dagger,
-        demos=load_section(DemoRunOptions, raw.get("demos", {}), "demos"),
-        controller=load_section(ControllerOptions, raw.get("controller", {}), "controller"),
+        demos=run_options,
+        controller=controller,
         tuning=load_section(tuning.TuningOptions, raw.get("tuning", {}), "tuning"),
         plans=plans,
         mpc=load_section(mpc.MPCOptions, base_mpc, "mpc"),
@@ -247,11 +267,20 @@ def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: re
     }
 
 
-def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, provenance: dict | None = None) -> dict:
-    """Retarget, tune, record and save one plan's demonstrations; returns their metadata.
-    `provenance` (default: taken now) should be taken when the run starts, before the tree can change."""
-    from cheetah_jax.io import provenance as current_provenance
-    from cheetah_jax.io import write_json
+@dataclasses.dataclass(frozen=True)
+class TrackedReference:
+    """What a demonstration tracks and how it was chosen."""
+
+    ref: retarget.Reference  # steps + 1 samples
+    ahead: retarget.Reference | None  # the same extended by the MPC's look-ahead (None: no look-ahead)
+    gains: tracking.Gains
+    offset_steps: int  # the reference's first sample, in env steps from the plan's start
+    tuning: dict | None  # the gain search's summary, if it ran
+    origin: dict  # where the reference came from (demo.json's "plan")
+
+
+def plan_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> TrackedReference:
+    """The plan file's reference, retargeted to the env (gains tuned when `demos.tune`)."""
     from cheetah_jax.plan import load_plan
     from cheetah_jax.verify import verify
 
@@ -270,25 +299,65 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
                           "stage1_returns": [r["return"] for r in choice.stage1],
                           "stage1_falls": sum(r["fell"] for r in choice.stage1),
                           "finalists": [{k: f[k] for k in ("candidate", "offset_steps", "score")} for f in choice.stage2]}
-    ref = recorder.reference(traj, offset)
-    ahead = recorder.reference(traj, offset, recorder.lookahead) if recorder.lookahead else None
-    out = recorder.record(ref, gains, ahead)
+    origin = {"file": source.file, "made_by": source.made_by, "status": plan.status, "objective": plan.objective,
+              "solver": plan.solver.name, "task": plan.config["task"], "periodic": traj.periodic,
+              "cycle_duration_s": traj.duration, "speed": traj.mean_speed}
+    return TrackedReference(recorder.reference(traj, offset),
+                            recorder.reference(traj, offset, recorder.lookahead) if recorder.lookahead else None,
+                            gains, offset, tuning_summary, origin)
+
+
+def policy_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> TrackedReference:
+    """The deterministic rollout of the PPO policy `source.policy` from the first episode's reset, as a reference
+    (module docstring); `origin["rollout"]` holds the policy's own return, speed and falls over the recorded steps."""
+    from stable_baselines3 import PPO
+
+    from cheetah_jax.rl import dagger
+    from cheetah_jax.rl.evaluate import load_policy
+
+    model, stats = load_policy(source.policy)
+    if not isinstance(model, PPO):
+        raise ConfigError(f"[[plan]] '{source.name}': policy '{source.policy}' is a {type(model).__name__} policy; "
+                          "a reference rollout runs a PPO MlpPolicy (cheetah_jax.rl.dagger.jax_policy)")
+    if stats is None:
+        raise ConfigError(f"[[plan]] '{source.name}': policy '{source.policy}' has no VecNormalize statistics "
+                          f"beside it ({Path(source.policy).with_suffix('.pkl')})")
+    samples = recorder.steps + recorder.lookahead
+    rollout = tracking.make_policy_rollout(recorder.env, dagger.policy_action, samples)
+    start = jax.tree.map(lambda a: a[0], recorder.initial_states())  # the first episode's seeded reset
+    out = jax.tree.map(np.asarray, rollout(dagger.jax_policy(model, stats), start))
+    recorded = slice(0, recorder.steps + 1)
+    ref = retarget.reference_from_states(out.qpos[recorded], out.qvel[recorded], recorder.dt, recorder.model)
+    ahead = retarget.reference_from_states(out.qpos, out.qvel, recorder.dt, recorder.model)
+    own = quality.episode_metrics(out.rewards[: recorder.steps], out.qpos[recorded], recorder.dt, recorder.model)
+    origin = {"policy": source.policy, "made_by": source.made_by, "periodic": False, "speed": ref.plan_speed,
+              "rollout": {"seed": recorder.seeds[0], "steps": recorder.steps, **own}}
+    return TrackedReference(ref, ahead if recorder.lookahead else None, cfg.controller.gains(), 0, None, origin)
+
+
+def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, provenance: dict | None = None) -> dict:
+    """Retarget (or roll out), tune, record and save one plan's (or policy's) demonstrations; returns their metadata.
+    `provenance` (default: taken now) should be taken when the run starts, before the tree can change."""
+    from cheetah_jax.io import provenance as current_provenance
+    from cheetah_jax.io import write_json
+
+    tracked = (policy_reference if source.policy else plan_reference)(recorder, source, cfg)
+    ref, gains = tracked.ref, tracked.gains
+    out = recorder.record(ref, gains, tracked.ahead)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
     plot_tracking(out_dir / "tracking.png", out, ref, source.name)
     meta = {
         "name": source.name,
-        "plan": {"file": source.file, "made_by": source.made_by, "status": plan.status,
-                 "objective": plan.objective, "solver": plan.solver.name, "task": plan.config["task"],
-                 "periodic": traj.periodic, "cycle_duration_s": traj.duration, "speed": traj.mean_speed},
+        "plan": tracked.origin,
         "env": {"name": recorder.env_name, "backend": recorder.backend, "dt": recorder.dt, "steps": recorder.steps},
         "tracker": {"kind": recorder.tracker,
                     "mpc": dataclasses.asdict(recorder.mpc_options) if recorder.tracker == "mpc" else None},
         "seeds": recorder.seeds,
         "start": recorder.start,
         "controller": gains.to_dict(),
-        "reference_start_step": offset,
-        "tuning": tuning_summary,
+        "reference_start_step": tracked.offset_steps,
+        "tuning": tracked.tuning,
         "reach": retarget.reach_report(ref),
         "fall_criterion": {"abs_pitch_above_rad": quality.FALL_PITCH, "torso_height_below_m": quality.FALL_HEIGHT},
         "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",
@@ -357,7 +426,10 @@ def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
         return None
     meta = json.loads(path.read_text())
     recording = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "dagger"}  # [dagger] records nothing here
-    same = json.loads(json.dumps(recording)) == {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
+    saved = {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
+    if "plans" in saved:  # completed with today's defaults: a demo saved before a [[plan]] key existed (policy)
+        saved["plans"] = [{**dataclasses.asdict(PlanSource()), **p} for p in saved["plans"]]
+    same = json.loads(json.dumps(recording)) == saved
     if same:
         print(f"{source.name}: recorded already by this config ({path}), kept", flush=True)
     return meta if same else None

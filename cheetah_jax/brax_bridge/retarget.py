@@ -196,6 +196,32 @@ def retarget(traj: PlanTrajectory, n_steps: int, dt: float, model: kin.CheetahMo
     )
 
 
+def reference_from_states(qpos: np.ndarray, qvel: np.ndarray, dt: float, model: kin.CheetahModel) -> Reference:
+    """The states a rollout visited (qpos, qvel (T+1, 9), one per env step) as a reference: a motion known to be
+    physically achievable in the env, e.g. a trained RL policy's. It plans no contacts and no forces (both zero: a
+    tracker may use neither); the body point and feet are those of the states, every sample is reachable, and its
+    speed is the rollout's mean forward speed."""
+    qpos, qvel = np.asarray(qpos, float), np.asarray(qvel, float)
+    pitch = qpos[:, 2]
+    root = np.stack([qpos[:, 0], qpos[:, 1] + model.torso_height, pitch], axis=-1)  # torso origin, world
+    body_point = kin.world_from_torso(root, np.broadcast_to(model.com_offset, (len(qpos), 2)))
+    feet = np.stack([kin.world_from_torso(root, kin.foot_tip(leg, qpos[:, list(leg.qpos_index)]))
+                     - np.array([0.0, model.foot_radius]) for leg in model.legs], axis=1)
+    samples = len(qpos)
+    return Reference(
+        dt=dt,
+        qpos=qpos,
+        qvel=qvel,
+        contact=np.zeros((samples, 2)),
+        foot=feet,
+        force=np.zeros((samples, 2, 2)),
+        body=np.concatenate([body_point, -pitch[:, None]], axis=-1),
+        reachable=np.ones((samples, 2), bool),
+        ik_error=np.zeros((samples, 2)),
+        plan_speed=float((qpos[-1, 0] - qpos[0, 0]) / ((samples - 1) * dt)),
+    )
+
+
 def reach_report(ref: Reference) -> dict:
     """Where the IK targets were out of reach: counts and worst misses per leg."""
     report = {}

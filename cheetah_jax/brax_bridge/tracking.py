@@ -149,9 +149,10 @@ def initial_state(env, key: jax.Array, ref_qpos0=None, ref_qvel0=None):
 
 
 def _scan_actions(env, state, step_inputs, policy) -> Rollout:
+    """One step per row of ``step_inputs`` with the action ``policy(env_state, row)``."""
     def step(state, inputs):
         ps = state.pipeline_state
-        action = policy(ps.q, ps.qd, inputs)
+        action = policy(state, inputs)
         nxt = env.step(state, action)
         return nxt, (state.obs, action, nxt.reward, nxt.obs, nxt.done, ps.q, ps.qd)
 
@@ -166,7 +167,10 @@ def make_tracker(env):
     gear = jnp.asarray(env.sys.actuator.gear, float)
 
     def rollout(gains: Gains, tgt: Targets, state0) -> Rollout:
-        return _scan_actions(env, state0, tgt, lambda q, qd, t: control(gains, gear, q, qd, t))
+        def pd(state, t):
+            return control(gains, gear, state.pipeline_state.q, state.pipeline_state.qd, t)
+
+        return _scan_actions(env, state0, tgt, pd)
 
     return jax.jit(rollout)
 
@@ -175,6 +179,16 @@ def make_open_loop(env):
     """jit(rollout(actions (T, 6), state0) -> Rollout) replaying fixed actions (baselines)."""
 
     def rollout(actions: jax.Array, state0) -> Rollout:
-        return _scan_actions(env, state0, actions, lambda q, qd, a: a)
+        return _scan_actions(env, state0, actions, lambda state, a: a)
+
+    return jax.jit(rollout)
+
+
+def make_policy_rollout(env, policy, steps: int):
+    """jit(rollout(params, state0) -> Rollout of `steps` steps) of an observation policy ``policy(params, obs) ->
+    action`` in closed loop (e.g. a trained RL policy, `cheetah_jax.rl.dagger.policy_action`)."""
+
+    def rollout(params, state0) -> Rollout:
+        return _scan_actions(env, state0, jnp.arange(steps), lambda state, _: policy(params, state.obs))
 
     return jax.jit(rollout)

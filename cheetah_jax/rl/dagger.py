@@ -216,13 +216,8 @@ def run(cfg, config_path: str) -> list[Round]:
     labeller = jax.jit(jax.vmap(mpc.make_mpc_labeller(env, mpc_options, options.steps, model_kin.torso_height,
                                                       policy_action), in_axes=(None, None, 0, 0, None, None)))
 
-    def closed_loop(params, states):
-        def step(state, _):
-            nxt = env.step(state, policy_action(params, state.obs))
-            return nxt, nxt.reward
-        return jax.lax.scan(step, states, None, length=options.eval_steps)[1]
-
-    evaluate_all = jax.jit(jax.vmap(closed_loop, in_axes=(None, 0)))
+    closed_loop = tracking.make_policy_rollout(env, policy_action, options.eval_steps)
+    evaluate_all = jax.jit(jax.vmap(lambda params, state: closed_loop(params, state).rewards, in_axes=(None, 0)))
     eval_keys = jax.random.split(jax.random.PRNGKey(options.eval_seed), options.eval_episodes)
 
     def evaluate(policy):
