@@ -209,6 +209,7 @@ def test_demo_from_a_planner_plan_file(tmp_path, recorder):
     out = tmp_path / "out" / "p"
     assert json.loads((out / "demo.json").read_text())["return"] == pytest.approx(meta["return"])
     assert np.load(out / "demo.npz")["obs"].shape == (STEPS, 17) and (out / "tracking.png").is_file()
+    assert (out / "course.png").is_file() and len(meta["episodes"][0]["windows"]) == 1  # 60 steps: one window
     saved = json.loads((out / "demo.json").read_text())  # as a demo recorded before [[plan]] had a policy key
     saved["config"]["plans"] = [{k: v for k, v in p.items() if k != "policy"} for p in saved["config"]["plans"]]
     (out / "demo.json").write_text(json.dumps(saved))
@@ -233,6 +234,19 @@ def test_the_states_of_a_rollout_are_a_reference_with_its_body_feet_and_speed(re
     np.testing.assert_allclose(again.foot, reference.foot, atol=1e-9)
     assert again.plan_speed == pytest.approx(hand_made_bound().mean_speed)
     assert not again.contact.any() and not again.force.any() and again.reachable.all()
+
+
+def test_windows_of_an_episode_that_follows_its_reference_then_stops(reference):
+    """On the reference for 40 steps, then standing still where it was: no lag in the first window; in the second
+    the speed is zero and the lag is what the reference advanced meanwhile."""
+    qpos, qvel = reference.qpos[:61].copy(), reference.qvel[:61].copy()
+    qpos[41:], qvel[41:] = qpos[40], 0.0
+    rows = quality.window_metrics(np.ones(60), qpos, qvel, reference, window=40)
+    assert [r["first_step"] for r in rows] == [0, 40] and rows[0]["return"] == 40 and rows[1]["return"] == 20
+    assert rows[0]["behind_m"] == pytest.approx(0.0) and rows[0]["pitch_rms"] == pytest.approx(0.0)
+    assert rows[0]["mean_speed"] == pytest.approx(rows[0]["reference_speed"])
+    assert rows[1]["mean_speed"] == 0.0
+    assert rows[1]["behind_m"] == pytest.approx(reference.qpos[60, 0] - reference.qpos[40, 0])
 
 
 RL_POLICIES = Path(__file__).parents[1] / "results" / "warmstart" / "20261215T120015Z"  # committed best policies

@@ -253,11 +253,12 @@ class DemoRecorder:
 
 def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: retarget.Reference | None = None) -> dict:
     """Per-episode metrics and their summary (mean return and speed, worst return, any fall)."""
-    rewards, qpos = np.asarray(out.rewards), np.asarray(out.qpos)
+    rewards, qpos, qvel = np.asarray(out.rewards), np.asarray(out.qpos), np.asarray(out.qvel)
     episodes = [quality.episode_metrics(r, q, dt, model) for r, q in zip(rewards, qpos)]
     if ref is not None:
-        for metrics, q in zip(episodes, qpos):
+        for metrics, r, q, qd in zip(episodes, rewards, qpos, qvel):
             metrics["tracking"] = quality.tracking_metrics(q, ref, model)
+            metrics["windows"] = quality.window_metrics(r, q, qd, ref)
     returns = [e["return"] for e in episodes]
     return {
         "return": float(np.mean(returns)), "return_min": float(np.min(returns)), "return_std": float(np.std(returns)),
@@ -347,6 +348,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
     plot_tracking(out_dir / "tracking.png", out, ref, source.name)
+    plot_course(out_dir / "course.png", out, ref, source.name, recorder.model)
     meta = {
         "name": source.name,
         "plan": tracked.origin,
@@ -391,6 +393,44 @@ def plot_tracking(path: Path, out: tracking.Rollout, ref: retarget.Reference, ti
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{title}: tracking, episode 0 (first {shown} steps)")
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=90)
+
+
+def plot_course(path: Path, out: tracking.Rollout, ref: retarget.Reference, title: str,
+                model: kin.CheetahModel) -> Path:
+    """Forward speed (20-step moving means) and pitch of every episode over its whole length against the reference,
+    each episode's first fall marked: where a tracker loses its reference."""
+    import matplotlib.pyplot as plt
+
+    from cheetah_jax.plots import save_figure
+
+    qpos, qvel = np.asarray(out.qpos), np.asarray(out.qvel)
+    smooth = 20
+    t = np.arange(qpos.shape[1]) * ref.dt
+
+    def moving_mean(v):
+        return np.convolve(v, np.ones(smooth) / smooth, mode="valid")
+
+    fig, (speed, pitch) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    t_smooth = t[smooth - 1:]
+    speed.plot(t_smooth, moving_mean(ref.qvel[:, 0]), "k--", label="reference")
+    pitch.plot(t, ref.qpos[:, 2], "k--", lw=0.8, label="reference")
+    for e in range(qpos.shape[0]):
+        color = f"C{e}"
+        speed.plot(t_smooth, moving_mean(qvel[e, :, 0]), color, label=f"episode {e}")
+        pitch.plot(t, qpos[e, :, 2], color, lw=0.8, label=f"episode {e}")
+        fallen = quality.falls(qpos[e], model)
+        if fallen.any():
+            for ax in (speed, pitch):
+                ax.axvline(t[np.argmax(fallen)], color=color, ls=":", lw=1.5)
+    speed.set_ylabel(f"forward speed (m/s, {smooth}-step mean)")
+    pitch.set_ylabel("pitch rooty (rad)")
+    pitch.set_xlabel("time (s); dotted: an episode's first fall")
+    for ax in (speed, pitch):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower left")
+    fig.suptitle(f"{title}: forward speed and pitch over the episodes")
     fig.tight_layout()
     return save_figure(fig, path, dpi=90)
 

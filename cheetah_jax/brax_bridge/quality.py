@@ -7,6 +7,9 @@ reference at time (k + 1) dt:
   feet                 contact point (foot tip minus one capsule radius) relative to the torso
                        origin, world axes, per leg: the leg's shape, independent of body drift;
   joints               the six joint angles (rad).
+Over time (`window_metrics`), per window of WINDOW_STEPS steps: return, mean forward speed against the
+reference's, pitch rms error, and how far the torso origin is behind the reference's at the window's end: when a
+tracker loses its reference, and what it does after.
 A fall is a step whose torso pitch exceeds FALL_PITCH in magnitude (the cheetah turning onto its
 back or nose) or whose torso origin drops below FALL_HEIGHT (lying on the ground; standing with zero
 action it rests at 0.57 m).
@@ -21,6 +24,7 @@ from cheetah_jax.brax_bridge.retarget import Reference
 
 FALL_PITCH = 1.0  # rad
 FALL_HEIGHT = 0.25  # m, torso origin above the floor
+WINDOW_STEPS = 100  # env steps per window of `window_metrics` (5 s)
 
 
 def contact_points(qpos: np.ndarray, model: kin.CheetahModel) -> np.ndarray:
@@ -71,3 +75,18 @@ def tracking_metrics(qpos, ref: Reference, model: kin.CheetahModel | None = None
         "feet_rms": {leg.name: rms(feet_err[:, i]) for i, leg in enumerate(model.legs)},
         "joints_rms": rms(qpos[:, kin.N_ROOT :] - want[:, kin.N_ROOT :]),
     }
+
+
+def window_metrics(rewards, qpos, qvel, ref: Reference, window: int = WINDOW_STEPS) -> list[dict]:
+    """The episode (rewards (T,), states qpos, qvel (T+1, 9)) in windows of ``window`` steps against the reference
+    (module docstring); the last window may be shorter."""
+    rewards, qpos, qvel = np.asarray(rewards, float), np.asarray(qpos, float), np.asarray(qvel, float)
+    rows = []
+    for start in range(0, len(rewards), window):
+        steps = slice(start + 1, min(start + window, len(rewards)) + 1)  # the states after the window's steps
+        pitch_error = qpos[steps, 2] - ref.qpos[steps, 2]
+        rows.append({"first_step": start, "return": float(rewards[start:start + window].sum()),
+                     "mean_speed": float(qvel[steps, 0].mean()), "reference_speed": float(ref.qvel[steps, 0].mean()),
+                     "pitch_rms": float(np.sqrt(np.mean(np.square(pitch_error)))),
+                     "behind_m": float(ref.qpos[steps.stop - 1, 0] - qpos[steps.stop - 1, 0])})
+    return rows
