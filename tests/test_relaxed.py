@@ -131,9 +131,9 @@ def test_a_looser_tolerance_on_the_early_homotopy_stages_saves_their_iterations(
     cfg, problem = tiny
     relaxed = staged.relaxed_program(problem, cfg.solver.relaxed.continuation)
     x0 = search.staged_starts(relaxed, search.prepare(problem, cfg.solver.relaxed, 0))
-    loose = dataclasses.replace(cfg.solver.relaxed, early_stage_tolerance=1e-2)
+    strict, loose = (dataclasses.replace(cfg.solver.relaxed, early_stage_tolerance=tol) for tol in (1e-6, 1e-2))
     assert [tol for *_, tol in newton_homotopy.stage_values(loose)] == [1e-2] * (loose.penalty_stages - 1) + [1e-6]
-    tight, early = (newton_homotopy.run(problem, options, x0) for options in (cfg.solver.relaxed, loose))
+    tight, early = (newton_homotopy.run(problem, options, x0) for options in (strict, loose))
     assert early.iterations[:-1].sum() < tight.iterations[:-1].sum()  # one compiled program served both
     assert np.all(early.status[-1] == 0) and np.all(tight.status[-1] == 0)  # the last stage converges at 1e-6
 

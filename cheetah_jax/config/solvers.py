@@ -95,7 +95,9 @@ class RelaxedOptions:
     tau_end: float = 1e-4  # ... at the last stage (geometric in between)
     stage_iterations: int = 100  # newton: interior-point iterations per homotopy stage
     stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of the last homotopy stage
-    early_stage_tolerance: float = 1e-6  # newton: ... of every earlier stage (its point only starts the next)
+    early_stage_tolerance: float = 1e-3  # newton: ... of every earlier stage (its point only starts the next).
+    # 1e-3, not 1e-6: the 60 seeded quality tasks stay certified and within 1 % of the enumeration's best, the search
+    # unchanged (results/relaxed/20261218T015425Z); the homotopy takes 19-44 % fewer iterations (translate 783 -> 441)
     warm_mu: float = 0.01  # newton: barrier parameter a warm-started stage restarts from (at least)
     search_flips: int = 2  # schedule search: bit flips of the rounded contacts in the first batch (0: the roundings
     # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
