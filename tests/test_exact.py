@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 
 import numpy as np
 import pytest
@@ -235,3 +236,33 @@ def test_cli_plans_the_committed_bound_and_writes_provenance(tmp_path):
     assert plan.status == PlanStatus.FEASIBLE.value and verify(plan).ok
     assert sequence_label(plan.variables.contact) == "H.F."
     assert {"git_revision", "versions"} <= set(json.loads((tmp_path / "provenance.json").read_text()))
+
+
+def test_bonmin_takes_a_certified_start_as_its_incumbent_and_returns_only_as_good_or_better(enumerated):
+    plan = run_solver(tiny('solver.name="bonmin"', "solver.node_limit=5"), start=enumerated)
+    assert "incumbent" in plan.solver.start.mode
+    assert plan.solver.start.objective == pytest.approx(enumerated.objective)
+    assert verify(plan).ok and plan.objective <= enumerated.objective * (1 + 1e-9)
+
+
+def test_bonmin_stopped_at_its_limit_returns_its_certified_start(enumerated):
+    plan = run_solver(tiny('solver.name="bonmin"', "solver.time_limit=0.001"), start=enumerated)
+    assert plan.status == PlanStatus.TIME_LIMIT.value and "its start, kept" in plan.solver.message
+    assert verify(plan).ok and plan.objective == pytest.approx(enumerated.objective)
+
+
+def test_bonmin_takes_a_start_the_verifier_rejects_as_an_initial_point_only(enumerated):
+    problem = Problem.from_config(resolve_plan_config(tiny()))
+    moved = enumerated.variables._replace(body=enumerated.variables.body + 0.1)
+    use = bonmin.offer_start(problem, moved, 1e-5)
+    assert use.accepted and use.objective is None and "not an incumbent" in use.reason
+    assert not bonmin.offer_start(problem, moved._replace(body=moved.body[:2]), 1e-5).accepted
+
+
+def test_bonmins_cpu_time_limit_is_the_wall_time_left_at_the_measured_cpu_share():
+    since_wall, since_cpu = time.time(), time.process_time()
+    time.sleep(0.2)  # asleep: a CPU share near 0, floored
+    left = bonmin.cpu_seconds_left(time.time() + 100.0, since_wall, since_cpu)
+    assert left == pytest.approx(100.0 * bonmin.MIN_CPU_SHARE * bonmin.CPU_MARGIN, rel=0.01)
+    with pytest.raises(ConfigError, match="node_iterations"):
+        tiny('solver.name="bonmin"', "solver.bonmin.node_iterations=0")

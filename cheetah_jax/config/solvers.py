@@ -37,13 +37,19 @@ class BonminOptions:
     """Bonmin through CasADi (:mod:`cheetah_jax.solvers.bonmin`): NLP branch-and-bound, local on the continuous part."""
 
     algorithm: Literal["B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP"] = "B-BB"  # B-BB: NLP branch-and-bound
-    resolves_at_root: int = 0  # extra Ipopt solves from random starts at the root (nonconvexity heuristic)
+    resolves_at_root: int = 3  # extra Ipopt solves of the root from perturbed starts (nonconvexity heuristic): on
+    # the stairs Ipopt calls the root infeasible from the initial guess and solves it from a perturbed one
     resolves_at_node: int = 0  # the same at every node
+    node_iterations: int = 500  # Ipopt iterations per node NLP; a node cut by it is fathomed (as the enumeration
+    # stops a sequence at solver.enumerate.max_iter): at Ipopt's 3,000 one infeasible node ran past a 120 s limit
+    variable_selection: Literal["osi-simple", "strong-branching", "reliability-branching"] = "osi-simple"
+    # osi-simple: the most fractional bit, one NLP per node (Bonmin's "most-fractional" crashed in Cbc's
+    # CbcNode::chooseBranch on the step task, 3 runs of 3); strong branching solves up to 2 x 20 more per node
     verbose: bool = False  # print Bonmin's and Ipopt's logs
 
     def validate(self) -> None:
-        if self.resolves_at_root < 0 or self.resolves_at_node < 0:
-            raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0")
+        if self.resolves_at_root < 0 or self.resolves_at_node < 0 or self.node_iterations < 1:
+            raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0, node_iterations >= 1")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -130,21 +130,24 @@ def _build_nlp(problem: program.Problem, lower: program.Variables | None,
 
 
 def ipopt(nlp: CasadiNlp, *, tol: float | None = None, max_iter: int | None = None,
-          linear_solver: str | None = None, max_wall_time: float | None = None) -> casadi.Function:
+          linear_solver: str | None = None, max_wall_time: float | None = None,
+          iteration_callback: casadi.Function | None = None) -> casadi.Function:
     """An Ipopt solver of ``nlp`` (built once, reusable with other bounds, starts and penalty weights).
 
-    :data:`IPOPT_DEFAULTS`, with each setting given here (not None) in place of its default.
+    :data:`IPOPT_DEFAULTS`, with each setting given here (not None) in place of its default;
+    ``iteration_callback`` is called at every iteration and stops the solve by returning nonzero.
     """
     given = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.linear_solver": linear_solver,
-             "ipopt.max_wall_time": max_wall_time}
+             "ipopt.max_wall_time": max_wall_time, "iteration_callback": iteration_callback}
     options = IPOPT_DEFAULTS | {key: value for key, value in given.items() if value is not None}
     return casadi.nlpsol("ipopt_plan", "ipopt", nlp.problem(), options)
 
 
-def configured_ipopt(nlp: CasadiNlp, options, max_wall_time: float | None = None) -> casadi.Function:
+def configured_ipopt(nlp: CasadiNlp, options, max_wall_time: float | None = None,
+                     iteration_callback: casadi.Function | None = None) -> casadi.Function:
     """:func:`ipopt` with the ``[solver.ipopt]`` settings ``options`` (tolerance, iterations, linear solver)."""
     return ipopt(nlp, tol=options.tol, max_iter=options.max_iter, linear_solver=options.linear_solver,
-                 max_wall_time=max_wall_time)
+                 max_wall_time=max_wall_time, iteration_callback=iteration_callback)
 
 
 class DeadlineIpopt:
