@@ -200,6 +200,27 @@ def test_ipopt_peer_certifies_the_tiny_task_at_the_enumerations_best(tiny):
     assert details["best_schedule"] == "DH" and plan.objective == pytest.approx(0.267745, rel=1e-4)
 
 
+def test_ipopt_peers_early_stop_ends_infeasible_schedules_near_the_jax_searchs_19_iterations(tiny):
+    """The stall test of the JAX interior point on Ipopt's iterates: the infeasible ".." and "HD" stop at 19
+    iterations (Ipopt alone declares them infeasible after 71 and 90), the feasible "DH" converges untouched."""
+    from cheetah_jax import program
+    from cheetah_jax.solvers import ipopt_schedules, nlp
+
+    _, problem = tiny
+    casadi_nlp = nlp.build_nlp(problem)
+    stall = ipopt_schedules.StallStop(casadi_nlp)
+    solver = nlp.ipopt(casadi_nlp, max_iter=500, iteration_callback=stall)
+    bounds = program.variable_bounds(problem)
+    for label, infeasible in (("DH", False), ("..", True), ("HD", True)):
+        stall.arm(10)
+        result = nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, program.parse_sequence(label))
+        assert stall.stopped is infeasible and result.success is not infeasible, label
+        assert result.iterations < 30 if infeasible else verify_variables(problem, result.variables).ok
+    stall.arm(0)  # off: Ipopt runs to its own verdict
+    nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, program.parse_sequence(".."))
+    assert not stall.stopped
+
+
 def test_bad_relaxed_option_is_a_config_error():
     with pytest.raises(ConfigError, match="solver.relaxed.starts"):
         load_plan_config(CONFIG, ["solver.relaxed.starts=0"])
