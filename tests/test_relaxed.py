@@ -200,24 +200,28 @@ def test_ipopt_peer_certifies_the_tiny_task_at_the_enumerations_best(tiny):
     assert details["best_schedule"] == "DH" and plan.objective == pytest.approx(0.267745, rel=1e-4)
 
 
-def test_ipopt_peers_early_stop_ends_infeasible_schedules_near_the_jax_searchs_19_iterations(tiny):
-    """The stall test of the JAX interior point on Ipopt's iterates: the infeasible ".." and "HD" stop at 19
-    iterations (Ipopt alone declares them infeasible after 71 and 90), the feasible "DH" converges untouched."""
+def test_ipopt_peers_early_stop_ends_infeasible_schedules_and_lets_the_feasible_one_converge(tiny):
+    """The JAX interior point's stall test on Ipopt's iterates, at Ipopt's window 20 and decrease 0.9: the
+    infeasible "F." and "H." stop at 39 iterations (Ipopt alone declares them infeasible after 220 and 160), the
+    feasible "DH" converges untouched."""
     from cheetah_jax import program
+    from cheetah_jax.config import IpoptOptions
     from cheetah_jax.solvers import ipopt_schedules, nlp
 
     _, problem = tiny
+    options = IpoptOptions()
     casadi_nlp = nlp.build_nlp(problem)
-    stall = ipopt_schedules.StallStop(casadi_nlp)
+    stall = ipopt_schedules.StallStop(casadi_nlp, options.stall_decrease)
     solver = nlp.ipopt(casadi_nlp, max_iter=500, iteration_callback=stall)
     bounds = program.variable_bounds(problem)
-    for label, infeasible in (("DH", False), ("..", True), ("HD", True)):
-        stall.arm(10)
+    for label, infeasible in (("DH", False), ("F.", True), ("H.", True)):
+        stall.arm(options.stall_window)
         result = nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, program.parse_sequence(label))
         assert stall.stopped is infeasible and result.success is not infeasible, label
-        assert result.iterations < 30 if infeasible else verify_variables(problem, result.variables).ok
+        assert result.iterations < 2 * options.stall_window + 1 if infeasible else verify_variables(
+            problem, result.variables).ok
     stall.arm(0)  # off: Ipopt runs to its own verdict
-    nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, program.parse_sequence(".."))
+    nlp.solve_fixed_contacts(solver, casadi_nlp, problem, bounds, program.parse_sequence("F."))
     assert not stall.stopped
 
 
@@ -226,6 +230,8 @@ def test_bad_relaxed_option_is_a_config_error():
         load_plan_config(CONFIG, ["solver.relaxed.starts=0"])
     with pytest.raises(ConfigError, match="solver.relaxed.inner"):
         load_plan_config(CONFIG, ["solver.relaxed.inner='bfgs'"])
+    with pytest.raises(ConfigError, match="stall_decrease"):
+        load_plan_config(CONFIG, ["solver.ipopt.stall_decrease=1.5"])
     with pytest.raises(ConfigError, match="solver.relaxed.tau_end"):
         load_plan_config(CONFIG, ["solver.relaxed.tau_end=1.0", "solver.relaxed.tau_start=0.1"])
 

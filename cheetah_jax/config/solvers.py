@@ -149,10 +149,17 @@ class IpoptOptions:
     tol: float = 1e-8  # Ipopt's optimality tolerance
     max_iter: int = 3000  # Ipopt iterations per homotopy stage or polish
     linear_solver: str = "mumps"  # Ipopt's linear solver (mumps ships with CasADi)
+    stall_window: int = 20  # the peer's schedule search: > 0 stops a fixed-contact solve as locally infeasible
+    # when, every this many iterations, its least constraint violation so far is above 1e-3 and above stall_decrease
+    # x its value a window earlier (cheetah_jax.solvers.ipopt_schedules.StallStop); 0 = off. Not the JAX search's
+    # 10 and 0.5: Ipopt's feasible foothold solves creep (the step's D..D 0.28 -> 0.26 from iteration 20 to 30,
+    # certified at 134), its infeasible ones sit at 1.1 from iteration 10 to 60
+    stall_decrease: float = 0.9
 
     def validate(self) -> None:
-        if self.tol <= 0 or self.max_iter < 1:
-            raise ConfigError("solver.ipopt.tol must be > 0 and solver.ipopt.max_iter >= 1")
+        if self.tol <= 0 or self.max_iter < 1 or self.stall_window < 0 or not 0 < self.stall_decrease < 1:
+            raise ConfigError("solver.ipopt.tol must be > 0, max_iter >= 1, stall_window >= 0 and stall_decrease "
+                              "in (0, 1)")
 
 
 @dataclasses.dataclass(frozen=True)

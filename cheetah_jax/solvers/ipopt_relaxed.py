@@ -7,10 +7,11 @@ the last. Then the relaxed planner's schedule search (:func:`~cheetah_jax.relaxe
 every start's rounding at 1/2 and its cheapest flips, priced by the relaxation's multipliers, then the one-flip
 local search around the best certified schedule), its fixed-contact NLPs solved by Ipopt
 (:class:`~cheetah_jax.solvers.ipopt_schedules.IpoptSchedules`: at most ``search_iterations`` Ipopt iterations
-each, the JAX search's limit, with its early infeasibility stop ``search_stall_window``; on foothold terrain a
-schedule's stones in the order of the relaxation's region bits, then the nearest) and every plan checked by the verifier. The best verified plan wins. A rounding alone is not
-enough: a contact bit that a large penalty leaves at 0.07 is held there by a row (the foot carries a little
-force), and its rounding to 0 can be infeasible (the tiny task's rounding ``HD``; its best schedule is ``DH``).
+each, the JAX search's limit, with its early infeasibility stop (``[solver.ipopt] stall_window``); on foothold
+terrain a schedule's stones in the order of the relaxation's region bits, then the nearest) and every plan
+checked by the verifier. The best verified plan wins. A rounding alone is not enough: a contact bit that a
+large penalty leaves at 0.07 is held there by a row (the foot carries a little force), and its rounding to 0 can
+be infeasible (the tiny task's rounding ``HD``; its best schedule is ``DH``).
 
 Everything runs under ``solver.time_limit``: each Ipopt call gets the time left as its ``max_wall_time``
 (:class:`~cheetah_jax.solvers.nlp.DeadlineIpopt`), so the solve ends within the limit plus
@@ -47,7 +48,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     ipopt = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, options.ipopt, max_wall_time=wall),
                                      deadline, slack)
     search_ipopt = dataclasses.replace(options.ipopt, max_iter=relaxed.search_iterations)  # as the JAX search's
-    stall = ipopt_schedules.StallStop(nlp)  # its early infeasibility stop, as the JAX search's
+    stall = ipopt_schedules.StallStop(nlp, options.ipopt.stall_decrease)  # the early stop, as the JAX search's
     fixed = casadi_nlp.DeadlineIpopt(lambda wall: casadi_nlp.configured_ipopt(nlp, search_ipopt, max_wall_time=wall,
                                                                               iteration_callback=stall),
                                      deadline, slack)
@@ -59,7 +60,7 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     contacts, gradients, regions = (np.stack(part) for part in zip(*ends)) if ends else (None, None, None)
     solves = ipopt_schedules.IpoptSchedules(problem, nlp, fixed, prices, tol, relaxed.search_stones,
                                             regions.mean(axis=0) if ends and problem.n_regions else None,
-                                            stall=stall, stall_window=relaxed.search_stall_window)
+                                            stall=stall, stall_window=options.ipopt.stall_window)
     found = schedule_search.search(problem, contacts, gradients, relaxed, tol, deadline, solves) if ends else None
     cut = len(rows) < len(prepared.starts) or found is None or found.cut
     best = None if found is None else found.best

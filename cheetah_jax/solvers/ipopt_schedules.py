@@ -6,11 +6,11 @@ Each contact schedule of a batch is solved on its stones: the foothold schedules
 stones, one Ipopt solve each (contact and region entries pinned, from the schedule's initial guess, every plan
 checked by the verifier) until one certifies or ``search_stones`` were tried; the schedule's row is that plan's,
 or the last one tried. Off foothold terrain that is one solve, as in the JAX search. Each solve stops early as
-locally infeasible by the JAX interior point's test (:class:`StallStop`, ``search_stall_window``), unless the
-search asks for a solve without it (its ``re-solve`` move): before, every infeasible stone choice ran to
-``search_iterations`` (500 on the foothold tasks, 4-25 s each at load 6-8), and the peer solved 9 of the stairs'
-schedules in 360 s where the JAX search, whose infeasible solves stop near 19 iterations, solved 77. Its contact
-*prices* are the
+locally infeasible by the JAX interior point's test with Ipopt's own window and decrease (:class:`StallStop`,
+``[solver.ipopt] stall_window`` and ``stall_decrease``), unless the search asks for a solve without it (its
+``re-solve`` move): before, every infeasible stone choice ran to ``search_iterations`` (500 on the foothold tasks,
+4-25 s each at load 6-8), and the peer solved 9 of the stairs' schedules in 360 s where the JAX search, whose
+infeasible solves stop near 19 iterations, solved 77. Its contact *prices* are the
 gradient of the Lagrangian with respect to the contacts at the solution,
 
     g = d/dc (J(z) + lam_g^T g(z)),
@@ -54,14 +54,13 @@ class StallStop(casadi.Callback):
     """Ipopt's iteration callback ending a solve as locally infeasible by the JAX interior point's test
     (:mod:`cheetah_jax.optim.second_order.interior_point`, "Local infeasibility, detected early"): at every
     ``window``-th iteration it stops the solve when the least constraint violation so far (the infinity norm of
-    ``g`` outside ``[lbg, ubg]``) is above ``stall_violation`` and above ``stall_decrease`` times its value one
-    window earlier (the first window only records). :meth:`arm` starts a solve's count with a window, 0 = off;
-    ``stopped`` says whether the last solve was stopped by it."""
+    ``g`` outside ``[lbg, ubg]``) is above the interior point's ``stall_violation`` and above ``decrease`` times
+    its value one window earlier (the first window only records). :meth:`arm` starts a solve's count with a
+    window, 0 = off; ``stopped`` says whether the last solve was stopped by it."""
 
-    def __init__(self, nlp: casadi_nlp.CasadiNlp):
+    def __init__(self, nlp: casadi_nlp.CasadiNlp, decrease: float):
         casadi.Callback.__init__(self)
-        defaults = IpOptions()
-        self.violation, self.decrease = float(defaults.stall_violation), float(defaults.stall_decrease)
+        self.violation, self.decrease = float(IpOptions().stall_violation), decrease
         self.lbg, self.ubg = nlp.lbg, nlp.ubg
         self.sizes = {"x": nlp.x.shape[0], "f": 1, "g": nlp.g.shape[0], "lam_x": nlp.x.shape[0],
                       "lam_g": nlp.g.shape[0], "lam_p": nlp.p.shape[0]}
@@ -109,7 +108,7 @@ class IpoptSchedules:
     stones: int = 1  # stone choices solved per schedule at most (``search_stones``)
     relaxed_region: np.ndarray | None = None  # region bits of the relaxation (contact shape + (R,)), or None
     stall: StallStop | None = None  # the iteration callback of ``ipopt``'s solvers, or None (no early stop)
-    stall_window: int = 0  # its window when the search asks for the early stop (``search_stall_window``)
+    stall_window: int = 0  # its window when the search asks for the early stop (``[solver.ipopt] stall_window``)
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
