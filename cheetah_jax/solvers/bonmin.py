@@ -22,7 +22,8 @@ Time limit: Bonmin checks its ``time_limit`` only between nodes, and counts it i
 runs in a spawned child process (:mod:`cheetah_jax.solvers.child`), given as its ``time_limit`` the wall time left
 at the CPU share the child got while building the NLP (:func:`cpu_seconds_left`), so it stops with its incumbent
 when it can, and killed at ``solver.time_limit`` + :func:`~cheetah_jax.solvers.nlp.deadline_slack` from the start
-of :func:`solve` (if the share fell after the build): the solve ends by then, and a killed one says
+of :func:`solve` (if the share fell after the build, or inside Bonmin's feasibility pump at the root, which ran
+for minutes on the step task): the solve ends by then, and a killed one says
 ``no_solution`` (Bonmin's own incumbent dies with the child; a certified start survives) with a message naming
 the limit.
 """
@@ -112,8 +113,8 @@ def _keeps_start(start_use: StartUse) -> bool:
 
 
 def _killed(options, start: program.Variables | None, start_use: StartUse) -> SolverOutput:
-    limit = (f"time limit of {options.time_limit:g} s hit: Bonmin was still inside a node solve and was stopped; "
-             "its own incumbent, if any, is lost")
+    limit = (f"time limit of {options.time_limit:g} s hit: Bonmin was still inside an Ipopt solve (a node's or its "
+             "root feasibility pump's) and was stopped; its own incumbent, if any, is lost")
     if _keeps_start(start_use):
         return SolverOutput(start, PlanStatus.TIME_LIMIT, start_use.objective, start=start_use, guarantee=GUARANTEE,
                             message=f"{limit}: the plan is its start, kept")
