@@ -37,13 +37,19 @@ class BonminOptions:
     """Bonmin through CasADi (:mod:`cheetah_jax.solvers.bonmin`): NLP branch-and-bound, local on the continuous part."""
 
     algorithm: Literal["B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP"] = "B-BB"  # B-BB: NLP branch-and-bound
-    resolves_at_root: int = 0  # extra Ipopt solves from random starts at the root (nonconvexity heuristic)
+    resolves_at_root: int = 3  # extra Ipopt solves of the root from perturbed starts (nonconvexity heuristic): on
+    # the stairs Ipopt calls the root infeasible from the initial guess and solves it from a perturbed one
     resolves_at_node: int = 0  # the same at every node
+    node_iterations: int = 500  # Ipopt iterations per node NLP; a node cut by it is fathomed (as the enumeration
+    # stops a sequence at solver.enumerate.max_iter): at Ipopt's 3,000 one infeasible node ran past a 120 s limit
+    variable_selection: Literal["osi-simple", "strong-branching", "reliability-branching"] = "osi-simple"
+    # osi-simple: the most fractional bit, one NLP per node (Bonmin's "most-fractional" crashed in Cbc's
+    # CbcNode::chooseBranch on the step task, 3 runs of 3); strong branching solves up to 2 x 20 more per node
     verbose: bool = False  # print Bonmin's and Ipopt's logs
 
     def validate(self) -> None:
-        if self.resolves_at_root < 0 or self.resolves_at_node < 0:
-            raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0")
+        if self.resolves_at_root < 0 or self.resolves_at_node < 0 or self.node_iterations < 1:
+            raise ConfigError("solver.bonmin.resolves_at_root and resolves_at_node must be >= 0, node_iterations >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,10 +152,17 @@ class IpoptOptions:
     tol: float = 1e-8  # Ipopt's optimality tolerance
     max_iter: int = 3000  # Ipopt iterations per homotopy stage or polish
     linear_solver: str = "mumps"  # Ipopt's linear solver (mumps ships with CasADi)
+    stall_window: int = 20  # the peer's schedule search: > 0 stops a fixed-contact solve as locally infeasible
+    # when, every this many iterations, its least constraint violation so far is above 1e-3 and above stall_decrease
+    # x its value a window earlier (cheetah_jax.solvers.ipopt_schedules.StallStop); 0 = off. Not the JAX search's
+    # 10 and 0.5: Ipopt's feasible foothold solves creep (the step's D..D 0.28 -> 0.26 from iteration 20 to 30,
+    # certified at 134), its infeasible ones sit at 1.1 from iteration 10 to 60
+    stall_decrease: float = 0.9
 
     def validate(self) -> None:
-        if self.tol <= 0 or self.max_iter < 1:
-            raise ConfigError("solver.ipopt.tol must be > 0 and solver.ipopt.max_iter >= 1")
+        if self.tol <= 0 or self.max_iter < 1 or self.stall_window < 0 or not 0 < self.stall_decrease < 1:
+            raise ConfigError("solver.ipopt.tol must be > 0, max_iter >= 1, stall_window >= 0 and stall_decrease "
+                              "in (0, 1)")
 
 
 @dataclasses.dataclass(frozen=True)
