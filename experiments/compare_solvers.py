@@ -84,8 +84,19 @@ class CompareConfig:
                 raise ConfigError(f"each {what} must be unique")
 
 
+def _renamed_keys(raw: dict) -> dict:
+    """``raw`` with keys renamed since older runs recorded their configs: a solver's ``max_phases = P`` (skip tasks of
+    more than P phases, runs before 2026-12-18) is ``max_schedules = 4^P``."""
+    solvers = raw.get("solvers")
+    if not isinstance(solvers, list) or not any(isinstance(s, dict) and "max_phases" in s for s in solvers):
+        return raw
+    renamed = [{k: v for k, v in s.items() if k != "max_phases"} | {"max_schedules": 4 ** s["max_phases"]}
+               if isinstance(s, dict) and "max_phases" in s else s for s in solvers]
+    return {**raw, "solvers": renamed}
+
+
 def load(raw: dict, quick: bool) -> CompareConfig:
-    cfg = load_section(CompareConfig, raw, "config")
+    cfg = load_section(CompareConfig, _renamed_keys(raw), "config")
     if quick:
         keep_tasks, keep_solvers = set(cfg.quick.tasks), set(cfg.quick.solvers)
         unknown = (keep_tasks - {t.name for t in cfg.tasks}) | (keep_solvers - {s.label for s in cfg.solvers})
@@ -245,11 +256,17 @@ def bounds_panels(cfg: CompareConfig, results: dict[str, dict]) -> list[BoundsPa
     return panels
 
 
+def recorded_config(run_dir: Path) -> CompareConfig:
+    """The config a run recorded in its ``config.json``, keys renamed since in their new form."""
+    return load_section(CompareConfig, _renamed_keys(json.loads((run_dir / "config.json").read_text())["config"]),
+                        "config")
+
+
 def replot_bounds(run_dir: Path) -> Path | None:
     """Redraw ``scip_bounds.png`` of a finished run from its ``config.json`` and ``metrics.json`` alone."""
     from cheetah_jax.plots import plot_bounds
 
-    cfg = load_section(CompareConfig, json.loads((run_dir / "config.json").read_text())["config"], "config")
+    cfg = recorded_config(run_dir)
     panels = bounds_panels(cfg, json.loads((run_dir / "metrics.json").read_text())["cells"])
     return plot_bounds(panels, run_dir / "scip_bounds.png") if panels else None
 

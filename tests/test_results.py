@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cheetah_jax.config import load_section
 from cheetah_jax.plan import FORMAT, load_plan
 from cheetah_jax.solvers.output import SolverReport
 
@@ -55,7 +54,7 @@ def test_every_committed_plan_loads_with_a_typed_report_that_keeps_its_keys(path
 @pytest.mark.parametrize("run_dir", COMPARE_RUNS, ids=lambda p: p.name)
 def test_scip_bounds_panels_of_a_committed_run_have_primal_and_dual_series(run_dir):
     compare = importlib.import_module("experiments.compare_solvers")
-    cfg = load_section(compare.CompareConfig, json.loads((run_dir / "config.json").read_text())["config"], "config")
+    cfg = compare.recorded_config(run_dir)
     cells = json.loads((run_dir / "metrics.json").read_text())["cells"]
     panels = compare.bounds_panels(cfg, cells)
     assert {panel.title for panel in panels} == {cell["task"] for cell in cells.values() if cell.get("history")}

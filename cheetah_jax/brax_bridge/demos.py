@@ -399,23 +399,25 @@ def plot_tracking(path: Path, out: tracking.Rollout, ref: retarget.Reference, ti
 
 def plot_course(path: Path, out: tracking.Rollout, ref: retarget.Reference, title: str,
                 model: kin.CheetahModel) -> Path:
-    """Forward speed (20-step moving means) and pitch of every episode over its whole length against the reference,
-    each episode's first fall marked: where a tracker loses its reference."""
+    """Forward speed (20-step moving means, or over the whole episode if it is shorter) and pitch of every episode
+    over its whole length against the reference, each episode's first fall marked: where a tracker loses its
+    reference."""
     import matplotlib.pyplot as plt
 
     from cheetah_jax.plots import save_figure
 
     qpos, qvel = np.asarray(out.qpos), np.asarray(out.qvel)
-    smooth = 20
-    t = np.arange(qpos.shape[1]) * ref.dt
+    steps = qpos.shape[1]
+    smooth = min(20, steps)
+    t = np.arange(steps) * ref.dt
 
     def moving_mean(v):
-        return np.convolve(v, np.ones(smooth) / smooth, mode="valid")
+        return np.convolve(v[:steps], np.ones(smooth) / smooth, mode="valid")
 
     fig, (speed, pitch) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     t_smooth = t[smooth - 1:]
     speed.plot(t_smooth, moving_mean(ref.qvel[:, 0]), "k--", label="reference")
-    pitch.plot(t, ref.qpos[:, 2], "k--", lw=0.8, label="reference")
+    pitch.plot(t, ref.qpos[:steps, 2], "k--", lw=0.8, label="reference")
     for e in range(qpos.shape[0]):
         color = f"C{e}"
         speed.plot(t_smooth, moving_mean(qvel[e, :, 0]), color, label=f"episode {e}")
