@@ -103,7 +103,8 @@ class RelaxedOptions:
     stage_tolerance: float = 1e-6  # newton: optimality and constraint tolerance of the last homotopy stage
     early_stage_tolerance: float = 1e-3  # newton: ... of every earlier stage (its point only starts the next).
     # 1e-3, not 1e-6: the 60 seeded quality tasks stay certified and within 1 % of the enumeration's best, the search
-    # unchanged (results/relaxed/20261218T015425Z); the homotopy takes 19-44 % fewer iterations (translate 783 -> 441)
+    # unchanged, every task's schedule and cost the same as at 1e-6, in 33 % fewer homotopy iterations
+    # (results/relaxed/20261218T025356Z against 20261218T023130Z)
     warm_mu: float = 0.01  # newton: barrier parameter a warm-started stage restarts from (at least)
     search_flips: int = 2  # schedule search: bit flips of the rounded contacts in the first batch (0: the roundings
     # only); 2 also tries two-flip moves once the best schedule's one-flip neighbours are all solved
