@@ -60,7 +60,10 @@ def test_scip_bounds_panels_of_a_committed_run_have_primal_and_dual_series(run_d
     assert {panel.title for panel in panels} == {cell["task"] for cell in cells.values() if cell.get("history")}
     for panel in panels:
         series = [panel.series(label) for label, _ in panel.histories]
-        assert any(np.isfinite(primal).any() for _, primal, _ in series), panel.title
+        # a primal curve wherever SCIP recorded an incumbent (on the stairs of 20261218T042256Z it found none)
+        incumbent = any(sample.get("primal") is not None for cell in cells.values() if cell["task"] == panel.title
+                        for sample in cell.get("history") or [])
+        assert any(np.isfinite(primal).any() for _, primal, _ in series) == incumbent, panel.title
         assert any(np.isfinite(dual).any() for _, _, dual in series), panel.title
         assert all(np.isfinite(time_s).all() for time_s, _, _ in series), panel.title
 
