@@ -171,7 +171,8 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
 
 
 def demo_arrays(out: tracking.Rollout, ref: retarget.Reference) -> dict[str, np.ndarray]:
-    """Episodes (E, T, ...) flattened to (E T, ...) transitions; states before/after each step; its target."""
+    """Episodes (E, T, ...) flattened to (E T, ...) transitions; states before/after each step; its target by the
+    clock (qpos_ref, qvel_ref) and, from the MPC tracker, the index of the target it followed (`phase`)."""
     episodes, steps = out.rewards.shape
 
     def flat(a):
@@ -188,6 +189,7 @@ def demo_arrays(out: tracking.Rollout, ref: retarget.Reference) -> dict[str, np.
         "next_qpos": flat(qpos[:, 1:]), "next_qvel": flat(qvel[:, 1:]),
         "qpos_ref": np.tile(ref.qpos[1:], (episodes, 1)).astype(np.float32),
         "qvel_ref": np.tile(ref.qvel[1:], (episodes, 1)).astype(np.float32),
+        **({} if out.phase is None else {"phase": flat(out.phase).astype(np.int32)}),
     }
 
 
@@ -215,7 +217,7 @@ class DemoRecorder:
         self.mpc_options = mpc_options or mpc.MPCOptions()
         if tracker == "mpc":
             run = mpc.make_mpc_tracker(self.env, self.mpc_options, steps, self.model.torso_height)
-            self._mpc_all = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0)))
+            self._mpc_all = jax.jit(jax.vmap(run, in_axes=(None, None, 0, 0, None)))
             self.mpc_keys = jnp.stack([jax.random.PRNGKey(self.mpc_options.seed + i) for i in range(episodes)])
 
     @property
@@ -233,16 +235,17 @@ class DemoRecorder:
         return self._resets(self.keys)
 
     def record(self, ref: retarget.Reference, gains: tracking.Gains,
-               lookahead: retarget.Reference | None = None) -> tracking.Rollout:
+               lookahead: retarget.Reference | None = None, cycle: int = 0) -> tracking.Rollout:
         """Episodes tracking `ref` (steps + 1 samples); the MPC reads `lookahead` (the same reference extended
-        by `self.lookahead` steps; default: `ref` with its last sample repeated)."""
+        by `self.lookahead` steps; default: `ref` with its last sample repeated); `cycle`: the reference's period
+        in env steps (0: not periodic), where `mpc.phase = "state"` wraps its phase."""
         if self.tracker == "pd":
             return self._track_all(gains, tracking.targets(ref, self.model), self.initial_states(ref))
         tgt = tracking.targets(lookahead if lookahead is not None else ref, self.model)
         need = self.steps + self.lookahead
         if tgt.qpos.shape[0] < need:
             tgt = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], need - a.shape[0], 0)]), tgt)
-        return self._mpc_all(gains, tgt, self.initial_states(ref), self.mpc_keys)
+        return self._mpc_all(gains, tgt, self.initial_states(ref), self.mpc_keys, jnp.asarray(cycle, jnp.int32))
 
     def baselines(self) -> dict[str, tracking.Rollout]:
         shape = (self.keys.shape[0], self.steps, 6)
@@ -278,6 +281,7 @@ class TrackedReference:
     offset_steps: int  # the reference's first sample, in env steps from the plan's start
     tuning: dict | None  # the gain search's summary, if it ran
     origin: dict  # where the reference came from (demo.json's "plan")
+    cycle_steps: int = 0  # the reference's period in env steps (0: not periodic at the env's step)
 
 
 def plan_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> TrackedReference:
@@ -302,10 +306,10 @@ def plan_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig)
                           "finalists": [{k: f[k] for k in ("candidate", "offset_steps", "score")} for f in choice.stage2]}
     origin = {"file": source.file, "made_by": source.made_by, "status": plan.status, "objective": plan.objective,
               "solver": plan.solver.name, "task": plan.config["task"], "periodic": traj.periodic,
-              "cycle_duration_s": traj.duration, "speed": traj.mean_speed}
+              "cycle_duration_s": traj.duration, "cycle_steps": traj.period_steps(recorder.dt), "speed": traj.mean_speed}
     return TrackedReference(recorder.reference(traj, offset),
                             recorder.reference(traj, offset, recorder.lookahead) if recorder.lookahead else None,
-                            gains, offset, tuning_summary, origin)
+                            gains, offset, tuning_summary, origin, traj.period_steps(recorder.dt))
 
 
 def policy_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig) -> TrackedReference:
@@ -344,7 +348,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
 
     tracked = (policy_reference if source.policy else plan_reference)(recorder, source, cfg)
     ref, gains = tracked.ref, tracked.gains
-    out = recorder.record(ref, gains, tracked.ahead)
+    out = recorder.record(ref, gains, tracked.ahead, tracked.cycle_steps)
     out_dir = Path(cfg.demos.output) / source.name
     save_npz(out_dir / "demo.npz", demo_arrays(out, ref))
     plot_tracking(out_dir / "tracking.png", out, ref, source.name)
@@ -471,6 +475,11 @@ def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
     saved = {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
     if "plans" in saved:  # completed with today's defaults: a demo saved before a [[plan]] key existed (policy)
         saved["plans"] = [{**dataclasses.asdict(PlanSource()), **p} for p in saved["plans"]]
+    mpc_defaults = dataclasses.asdict(mpc.MPCOptions())  # and before an [mpc] key existed (phase, ...)
+    if "mpc" in saved:
+        saved["mpc"] = {**mpc_defaults, **saved["mpc"]}
+    if "plan_mpc" in saved:
+        saved["plan_mpc"] = [{**mpc_defaults, **o} for o in saved["plan_mpc"]]
     same = json.loads(json.dumps(recording)) == saved
     if same:
         print(f"{source.name}: recorded already by this config ({path}), kept", flush=True)

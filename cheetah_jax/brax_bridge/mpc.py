@@ -28,6 +28,21 @@ over a receding horizon of H steps. Every `replan` env steps, from the current (
   4. apply the first `replan` actions of U with the feedback law in the env and record those transitions,
      then shift U by `replan` steps (zeros appended).
 
+The reference window of a re-plan starts at step k of the targets (target k: the reference at time (k+1) dt).
+With `phase = "clock"` (the default) k is the clock, r * replan in round r. With `phase = "state"` k is read off
+the state (`reference_phase`): after the previous window's start k' the clock expects e = k' + replan, and
+
+    k = 1 + argmin_{j in J} d(j),  d(j) = |q[1:] - q*_j[1:]|^2 + dt^2 |qd - qd*_j|^2   (`nearest_phase`)
+    J = {e - 1 - phase_behind, ..., e - 1 + phase_ahead}
+
+(the state is taken to be target j's, so what follows starts at j + 1; every coordinate but the forward
+position, which the cost does not use either). A periodic reference of C env steps (the tracker's `cycle`
+argument > 0) wraps: k is taken mod C (targets k and k + C are the same up to the forward position), so a
+search window of C steps or more searches every phase. Any other reference (a policy's rollout) is searched only
+around e, clipped to its ends, so the phase can slip ahead or behind the clock but cannot jump across the episode.
+A robot knocked out of step then re-plans toward the part of the reference that matches its state instead of one
+it can no longer reach.
+
 The rollouts run in the very environment that records the demonstrations, so the predicted costs are
 those of the real transitions; the recorded transitions are plain `env.step` calls from the true state
 (one-step replay reproduces them). The whole episode -- planning and recording -- is one jitted
@@ -53,6 +68,9 @@ from cheetah_jax.brax_bridge import quality
 from cheetah_jax.brax_bridge.tracking import Gains, Rollout, Targets, control
 
 
+PHASE_SOURCES = ("clock", "state")  # where a re-plan's reference window starts (module docstring)
+
+
 @dataclasses.dataclass(frozen=True)
 class MPCOptions:
     horizon: int = 10  # H: env steps of each candidate rollout (0.05 s each)
@@ -70,6 +88,9 @@ class MPCOptions:
     w_speed: float = 0.0  # per (m/s)^2 of forward-velocity error (0: progress only through the reward)
     w_fall: float = 100.0  # per step of a fallen state (quality's criterion)
     w_terminal_speed: float = 0.0  # per m/s of forward velocity at the end of the horizon
+    phase: str = "clock"  # reference window at the clock's step ("clock") or at the state's nearest phase ("state")
+    phase_behind: int = 3  # phase = "state": reference steps searched behind the clock's expected step
+    phase_ahead: int = 3  # phase = "state": reference steps searched ahead of it
     seed: int = 0  # PRNG seed of the sampling noise (episode i uses seed + i)
 
     def validate(self) -> None:
@@ -89,6 +110,11 @@ class MPCOptions:
             raise ConfigError(f"mpc.noise = {self.noise} must be >= 0 and mpc.temperature = {self.temperature} > 0")
         if min(self.w_joints, self.w_pitch, self.w_height, self.w_speed, self.w_fall) < 0:
             raise ConfigError("mpc weights w_joints, w_pitch, w_height, w_speed, w_fall must be >= 0")
+        if self.phase not in PHASE_SOURCES:
+            raise ConfigError(f"mpc.phase = '{self.phase}': choose one of {list(PHASE_SOURCES)}")
+        if self.phase_behind < 0 or self.phase_ahead < 0:
+            raise ConfigError(f"mpc.phase_behind = {self.phase_behind} and mpc.phase_ahead = {self.phase_ahead} "
+                              "must be >= 0 (reference steps searched around the clock's)")
 
     @property
     def horizon_pad(self) -> int:
@@ -111,6 +137,7 @@ class _Carry(NamedTuple):
     state: object  # env state
     plan: jax.Array  # (H, 6) residual sequence
     key: jax.Array
+    phase: jax.Array  # () int: the reference step the last window started at
 
 
 def _window(tgt: Targets, start, length: int) -> Targets:
@@ -162,16 +189,46 @@ def make_planner(env, options: MPCOptions, torso_height: float):
     return act, update
 
 
+def nearest_phase(tgt: Targets, q, qd, candidates, dt: float):
+    """The reference step k whose target follows the state (q, qd) most closely: with j = argmin over the target
+    indices ``candidates`` (an int array) of |q[1:] - q*_j[1:]|^2 + dt^2 |qd - qd*_j|^2 (all but the forward
+    position: a periodic reference repeats), the state is taken to be target j's, so the window of what follows
+    starts at k = j + 1."""
+    pose = jnp.sum(jnp.square(tgt.qpos[candidates, 1:] - q[1:]), axis=-1)
+    rates = jnp.sum(jnp.square(tgt.qvel[candidates] - qd), axis=-1)
+    return candidates[jnp.argmin(pose + dt**2 * rates)] + 1
+
+
+def reference_phase(tgt: Targets, q, qd, expected, behind: int, ahead: int, cycle, horizon: int, dt: float):
+    """The tracker's window start with ``phase = "state"`` (module docstring): the :func:`nearest_phase` of (q, qd)
+    among the targets from ``behind`` steps before to ``ahead`` steps after the clock's ``expected`` window start,
+    taken mod ``cycle`` when it is > 0 (a periodic reference), else kept where a ``horizon``-step window fits."""
+    offsets = jnp.arange(-behind, ahead + 1)
+    last = tgt.qpos.shape[0] - horizon - 1  # the last target a window of `horizon` steps can follow
+    periodic = cycle > 0
+    candidates = jnp.where(periodic, jnp.mod(expected - 1 + offsets, jnp.maximum(cycle, 1)),
+                           jnp.clip(expected - 1 + offsets, 0, last))
+    k = nearest_phase(tgt, q, qd, candidates, dt)
+    return jnp.where(periodic, jnp.mod(k, jnp.maximum(cycle, 1)), k)
+
+
 def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
-    """jit(rollout(gains, targets, state0, key) -> Rollout of `steps` steps) (module docstring).
-    `targets` needs at least steps + options.horizon_pad rows."""
+    """jit(rollout(gains, targets, state0, key, cycle=0) -> Rollout of `steps` steps) (module docstring); ``cycle``:
+    the reference's period in env steps (0: not periodic), used by ``options.phase = "state"`` only. The Rollout's
+    ``phase`` holds the target each recorded step followed. `targets` needs at least steps + options.horizon_pad
+    rows."""
     act, update = make_planner(env, options, torso_height)
     H, m = options.horizon, options.replan
     rounds = -(-steps // m)
+    dt = float(env.dt)
 
-    def rollout(gains: Gains, tgt: Targets, state0, key) -> Rollout:
+    def rollout(gains: Gains, tgt: Targets, state0, key, cycle=0) -> Rollout:
         def one_round(carry: _Carry, r):
             k = r * m
+            if options.phase == "state":
+                ps = carry.state.pipeline_state
+                k = reference_phase(tgt, ps.q, ps.qd, carry.phase + m, options.phase_behind,
+                                    options.phase_ahead, cycle, H, dt)
             window = _window(tgt, k, H)
             plan, key = carry.plan, carry.key
             for _ in range(options.iterations):
@@ -187,10 +244,13 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
 
             state, rec = jax.lax.scan(apply, carry.state, (_window(tgt, k, m), plan[:m]))
             shifted = jnp.concatenate([plan[m:], jnp.zeros((m, 6), plan.dtype)])
-            return _Carry(state, shifted, key), (rec, state.pipeline_state.q, state.pipeline_state.qd)
+            followed = k + jnp.arange(m)
+            return (_Carry(state, shifted, key, jnp.asarray(k, jnp.int32)),
+                    (rec, followed, state.pipeline_state.q, state.pipeline_state.qd))
 
         plan0 = jnp.zeros((H, 6), jnp.asarray(state0.obs).dtype)
-        _, (rec, q_last, qd_last) = jax.lax.scan(one_round, _Carry(state0, plan0, key), jnp.arange(rounds))
+        carry0 = _Carry(state0, plan0, key, jnp.asarray(-m, jnp.int32))  # round 0 expects step 0
+        _, (rec, followed, q_last, qd_last) = jax.lax.scan(one_round, carry0, jnp.arange(rounds))
         flat = [a.reshape((rounds * m,) + a.shape[2:]) for a in rec]
         obs, actions, rewards, next_obs, dones, q, qd = (a[:steps] for a in flat)
         if rounds * m > steps:  # the state after the last recorded step: inside the last round
@@ -199,7 +259,7 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
             q_end, qd_end = q_last[-1], qd_last[-1]
         qpos = jnp.concatenate([q, q_end[None]])
         qvel = jnp.concatenate([qd, qd_end[None]])
-        return Rollout(obs, actions, rewards, next_obs, dones, qpos, qvel)
+        return Rollout(obs, actions, rewards, next_obs, dones, qpos, qvel, followed.reshape(-1)[:steps])
 
     return jax.jit(rollout)
 
@@ -213,15 +273,6 @@ class Labels(NamedTuple):
     rewards: jax.Array  # (T,) reward of the executed step
     next_obs: jax.Array  # (T, 17)
     phase: jax.Array  # (T,) the reference step the MPC's window started at
-
-
-def nearest_phase(tgt: Targets, q, qd, candidates: int, dt: float):
-    """The reference step k whose target follows the state (q, qd) most closely: with j = argmin over the first
-    ``candidates`` targets of |q[1:] - q*_j[1:]|^2 + dt^2 |qd - qd*_j|^2 (all but the forward position: a periodic
-    reference repeats), the state is taken to be target j's, so the window of what follows starts at k = j + 1."""
-    pose = jnp.sum(jnp.square(tgt.qpos[:candidates, 1:] - q[1:]), axis=-1)
-    rates = jnp.sum(jnp.square(tgt.qvel[:candidates] - qd), axis=-1)
-    return jnp.argmin(pose + dt**2 * rates) + 1
 
 
 def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner):
@@ -243,7 +294,7 @@ def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float,
         def step(carry, _):
             state, plan, key = carry
             ps = state.pipeline_state
-            k = nearest_phase(tgt, ps.q, ps.qd, candidates, dt)
+            k = nearest_phase(tgt, ps.q, ps.qd, jnp.arange(candidates), dt)
             window = _window(tgt, k, H)
             for _ in range(options.iterations):
                 key, sub = jax.random.split(key)

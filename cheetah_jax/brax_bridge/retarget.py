@@ -55,6 +55,12 @@ class PlanTrajectory:
         """Env steps in one cycle (1 for a plan that does not repeat)."""
         return max(1, int(self.duration // dt)) if self.periodic else 1
 
+    def period_steps(self, dt: float) -> int:
+        """The period in env steps when the plan repeats with a whole number of them (its samples k and k + C
+        are then the same pose), else 0 (not periodic at the env's step)."""
+        steps = round(self.duration / dt)
+        return steps if self.periodic and steps > 0 and abs(self.duration - steps * dt) < 1e-6 * dt else 0
+
     @property
     def mean_speed(self) -> float:
         return self.cycle_shift / self.duration

@@ -137,6 +137,7 @@ class Rollout(NamedTuple):
     dones: jax.Array  # (T,) the env's own done flags (the half-cheetah never terminates)
     qpos: jax.Array  # (T+1, 9)
     qvel: jax.Array  # (T+1, 9)
+    phase: jax.Array | None = None  # (T,) the target index each step followed (MPC tracker; None: target k at step k)
 
 
 def initial_state(env, key: jax.Array, ref_qpos0=None, ref_qvel0=None):
