@@ -39,7 +39,8 @@ the state (`reference_phase`): after the previous window's start k' the clock ex
 position, which the cost does not use either). A periodic reference of C env steps (the tracker's `cycle`
 argument > 0) wraps: k is taken mod C (targets k and k + C are the same up to the forward position), so a
 search window of C steps or more searches every phase. Any other reference (a policy's rollout) is searched only
-around e, clipped to its ends, so the phase can slip ahead or behind the clock but cannot jump across the episode.
+around e, clipped to its ends, so the phase can slip ahead or behind the clock but cannot jump across the episode;
+its first window starts at step 0 (the episode starts at the reference's first state, which is no target).
 A robot knocked out of step then re-plans toward the part of the reference that matches its state instead of one
 it can no longer reach.
 
@@ -229,6 +230,7 @@ def make_mpc_tracker(env, options: MPCOptions, steps: int, torso_height: float):
                 ps = carry.state.pipeline_state
                 k = reference_phase(tgt, ps.q, ps.qd, carry.phase + m, options.phase_behind,
                                     options.phase_ahead, cycle, H, dt)
+                k = jnp.where((r == 0) & (cycle <= 0), 0, k)  # a rollout reference starts where the episode does
             window = _window(tgt, k, H)
             plan, key = carry.plan, carry.key
             for _ in range(options.iterations):
