@@ -1,5 +1,6 @@
 """Plan -> Brax bridge: kinematics against MuJoCo, IK round trip, retargeting, real Brax transitions."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -212,6 +213,8 @@ def test_demo_from_a_planner_plan_file(tmp_path, recorder):
     assert (out / "course.png").is_file() and len(meta["episodes"][0]["windows"]) == 1  # 60 steps: one window
     saved = json.loads((out / "demo.json").read_text())  # as a demo recorded before [[plan]] had a policy key
     saved["config"]["plans"] = [{k: v for k, v in p.items() if k != "policy"} for p in saved["config"]["plans"]]
+    saved["config"]["mpc"] = {k: v for k, v in saved["config"]["mpc"].items() if not k.startswith("phase")}  # nor
+    saved["config"]["plan_mpc"] = [saved["config"]["mpc"] for _ in saved["config"]["plan_mpc"]]  # [mpc] a phase
     (out / "demo.json").write_text(json.dumps(saved))
     assert demos.finished_demo(cfg, cfg.plans[0]) is not None  # kept: a rerun resumes after it
 
@@ -247,6 +250,10 @@ def test_windows_of_an_episode_that_follows_its_reference_then_stops(reference):
     assert rows[0]["mean_speed"] == pytest.approx(rows[0]["reference_speed"])
     assert rows[1]["mean_speed"] == 0.0
     assert rows[1]["behind_m"] == pytest.approx(reference.qpos[60, 0] - reference.qpos[40, 0])
+    assert "phase_lead_steps" not in rows[0]
+    followed = np.r_[np.arange(40), np.full(20, 38)]  # a tracker that reads the phase: in step, then held at 38
+    leads = [r["phase_lead_steps"] for r in quality.window_metrics(np.ones(60), qpos, qvel, reference, 40, followed)]
+    assert leads == [0, 38 - 59]
 
 
 RL_POLICIES = Path(__file__).parents[1] / "results" / "warmstart" / "20261215T120015Z"  # committed best policies
@@ -293,6 +300,58 @@ def test_policy_reference_config_errors_are_one_line(tmp_path, text, message):
     with pytest.raises(ConfigError, match=message) as err:
         demos.load_demos_config(bad)
     assert "\n" not in str(err.value)
+
+
+def _numbered_targets(rows: int, cycle: int = 0) -> tracking.Targets:
+    """Targets whose row j has every coordinate but the forward position equal to j (mod `cycle` when > 0): a
+    state equal to row j is nearest to it alone (or to its repeats)."""
+    value = np.arange(rows, dtype=float) % (cycle or rows)
+    qpos = np.repeat(value[:, None], 9, axis=1)
+    qpos[:, 0] = 7.0 * np.arange(rows)  # the forward position advances and is ignored
+    zeros = np.zeros((rows, 2))
+    return tracking.Targets(qpos, qpos.copy(), zeros, np.zeros((rows, 6)), np.zeros((rows, 6)))
+
+
+def _phase(tgt, j, expected, behind=3, ahead=3, cycle=0, horizon=4):
+    state = tgt.qpos[j] + np.r_[50.0, np.zeros(8)]  # at target j's pose and rates, elsewhere on the track
+    return int(mpc.reference_phase(tgt, state, tgt.qvel[j], expected, behind, ahead, cycle, horizon, DT))
+
+
+def test_the_state_sets_the_phase_within_the_search_window_of_a_reference_that_does_not_repeat():
+    tgt = _numbered_targets(40)
+    assert _phase(tgt, 11, expected=10) == 12  # one step ahead of the clock: the window follows the state
+    assert _phase(tgt, 7, expected=10) == 8  # and behind it
+    assert _phase(tgt, 30, expected=10) == 10 + 3  # a state like step 30 pulls only to the window's edge
+    assert _phase(tgt, 2, expected=10) == 10 - 3
+    assert _phase(tgt, 39, expected=36) == 40 - 4  # clipped: a 4-step window still fits in the targets
+    assert _phase(tgt, 11, expected=10, behind=0, ahead=0) == 10  # no search: the clock
+
+
+def test_the_phase_of_a_periodic_reference_wraps_around_its_cycle():
+    tgt = _numbered_targets(40, cycle=6)
+    assert _phase(tgt, 4, expected=1, cycle=6) == 5  # phase 4 of the cycle is 3 steps ahead of the clock's 1
+    assert _phase(tgt, 5, expected=1, cycle=6) == 0  # phase 5, 3 steps behind the clock (1 - 2 mod 6): wraps to 0
+    assert _phase(tgt, 2 + 6 * 5, expected=0, cycle=6) == 3  # a later cycle's phase 2 is phase 2
+    assert _phase(tgt, 3, expected=0, behind=6, ahead=6, cycle=6) == 4  # a window over the cycle finds any phase
+
+
+def test_a_periodic_plan_repeats_at_whole_env_steps_only():
+    assert hand_made_bound(period=0.5).period_steps(DT) == 10
+    assert hand_made_bound(period=0.52).period_steps(DT) == 0  # 10.4 steps: its samples do not repeat
+    single = dataclasses.replace(hand_made_bound(), periodic=False)
+    assert single.period_steps(DT) == 0
+
+
+def test_the_mpc_follows_the_clock_unless_told_to_read_the_phase_off_the_state():
+    assert mpc.MPCOptions().phase == "clock"
+    root = Path(__file__).parents[1]
+    clock = demos.load_demos_config(root / "configs" / "demos_tracker_check.toml")
+    phase = demos.load_demos_config(root / "configs" / "demos_tracker_check_phase.toml")
+    assert phase.mpc_for(0).phase == "state" and clock.mpc_for(0).phase == "clock"
+    phase_keys = {"phase": "clock", "phase_behind": 3, "phase_ahead": 3}
+    assert dataclasses.replace(phase.mpc_for(0), **phase_keys) == clock.mpc_for(0)  # the rest as in the baseline
+    assert phase.plans == clock.plans and phase.controller == clock.controller
+    assert phase.demos == dataclasses.replace(clock.demos, output=phase.demos.output)
 
 
 # --- halfcheetah_v5 and the model-predictive tracker (tiny sizes: the mjx compile dominates) ---
@@ -428,6 +487,9 @@ def test_plan_mpc_keys_override_the_mpc_section(tmp_path):
     ('[mpc]\nhorizon = 2\nreplan = 4\n', "mpc.replan"),
     ('[mpc]\nsamples = 2\n', "mpc.samples"),
     ('[mpc]\nhorizn = 2\n', "mpc.horizn"),
+    ('[mpc]\nphase = "time"\n', "mpc.phase"),
+    ('[mpc]\nphase_behind = -1\n', "mpc.phase_behind"),
+    ('[mpc]\nphase_ahead = 1.5\n', "phase_ahead"),
 ])
 def test_env_tracker_and_mpc_config_errors_are_one_line(tmp_path, text, key):
     bad = tmp_path / "demos.toml"

@@ -254,14 +254,18 @@ class DemoRecorder:
                 for name, a in (("zero_action", jnp.zeros(shape)), ("random_action", rand))}
 
 
-def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: retarget.Reference | None = None) -> dict:
-    """Per-episode metrics and their summary (mean return and speed, worst return, any fall)."""
+def summarize(out: tracking.Rollout, dt: float, model: kin.CheetahModel, ref: retarget.Reference | None = None,
+              cycle: int = 0) -> dict:
+    """Per-episode metrics and their summary (mean return and speed, worst return, any fall); the windows give the
+    phase's lead on the clock where the tracker read it off the state of a reference that does not repeat
+    (``cycle`` 0)."""
     rewards, qpos, qvel = np.asarray(out.rewards), np.asarray(out.qpos), np.asarray(out.qvel)
+    phases = np.asarray(out.phase) if out.phase is not None and cycle == 0 else [None] * len(rewards)
     episodes = [quality.episode_metrics(r, q, dt, model) for r, q in zip(rewards, qpos)]
     if ref is not None:
-        for metrics, r, q, qd in zip(episodes, rewards, qpos, qvel):
+        for metrics, r, q, qd, phase in zip(episodes, rewards, qpos, qvel, phases):
             metrics["tracking"] = quality.tracking_metrics(q, ref, model)
-            metrics["windows"] = quality.window_metrics(r, q, qd, ref)
+            metrics["windows"] = quality.window_metrics(r, q, qd, ref, phase=phase)
     returns = [e["return"] for e in episodes]
     return {
         "return": float(np.mean(returns)), "return_min": float(np.min(returns)), "return_std": float(np.std(returns)),
@@ -368,7 +372,7 @@ def make_demo(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfig, prov
         "fall_criterion": {"abs_pitch_above_rad": quality.FALL_PITCH, "torso_height_below_m": quality.FALL_HEIGHT},
         "npz_layout": "episodes concatenated along axis 0; truncations mark each episode's last step",
         "config": dataclasses.asdict(cfg),
-        **summarize(out, recorder.dt, recorder.model, ref),
+        **summarize(out, recorder.dt, recorder.model, ref, tracked.cycle_steps),
         "provenance": provenance or current_provenance(),
     }
     write_json(out_dir / "demo.json", meta)

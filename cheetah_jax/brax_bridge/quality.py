@@ -77,9 +77,11 @@ def tracking_metrics(qpos, ref: Reference, model: kin.CheetahModel | None = None
     }
 
 
-def window_metrics(rewards, qpos, qvel, ref: Reference, window: int = WINDOW_STEPS) -> list[dict]:
+def window_metrics(rewards, qpos, qvel, ref: Reference, window: int = WINDOW_STEPS, phase=None) -> list[dict]:
     """The episode (rewards (T,), states qpos, qvel (T+1, 9)) in windows of ``window`` steps against the reference
-    (module docstring); the last window may be shorter."""
+    (module docstring); the last window may be shorter. With ``phase`` (T,), the target each step followed (a
+    tracker that reads its phase off the state, on a reference that does not repeat), each window also gives
+    ``phase_lead_steps``: how many steps its last followed target is ahead of the clock's (negative: behind)."""
     rewards, qpos, qvel = np.asarray(rewards, float), np.asarray(qpos, float), np.asarray(qvel, float)
     rows = []
     for start in range(0, len(rewards), window):
@@ -89,4 +91,6 @@ def window_metrics(rewards, qpos, qvel, ref: Reference, window: int = WINDOW_STE
                      "mean_speed": float(qvel[steps, 0].mean()), "reference_speed": float(ref.qvel[steps, 0].mean()),
                      "pitch_rms": float(np.sqrt(np.mean(np.square(pitch_error)))),
                      "behind_m": float(ref.qpos[steps.stop - 1, 0] - qpos[steps.stop - 1, 0])})
+        if phase is not None:
+            rows[-1]["phase_lead_steps"] = int(phase[steps.stop - 2]) - (steps.stop - 2)
     return rows
