@@ -140,3 +140,28 @@ def test_critic_warmup_sac_keeps_the_actor_and_entropy_weight_until_its_step_the
     assert not th.equal(flat(model.critic), critic)
     model.learn(20, reset_num_timesteps=False)
     assert not th.equal(flat(model.actor), actor) and not th.equal(model.log_ent_coef.detach(), alpha)
+
+
+@pytest.mark.slow  # rolls the committed PPO policy out in the stock env (compiles it)
+def test_the_expert_of_a_policy_demonstration_labels_against_the_policys_whole_rollout(tmp_path):
+    """A demonstration that tracked a policy's rollout (no plan file) gets that rollout as the expert's reference:
+    every recorded step and the MPC's look-ahead, starting one step after the policy's reset."""
+    from pathlib import Path
+
+    import jax
+
+    from cheetah_jax.brax_bridge import demos, tracking
+    from cheetah_jax.rl.dagger import expert_targets
+    from cheetah_jax.rl.evaluate import load_policy
+
+    policy = Path(__file__).parents[1] / "results" / "warmstart" / "20261215T120015Z" / "best_ppo_scratch.zip"
+    path = tmp_path / "demos.toml"
+    path.write_text(f'[demos]\noutput = "{tmp_path}"\nsteps = 12\nepisodes = 1\ntune = false\nstart = "reference"\n'
+                    f'tracker = "mpc"\n[mpc]\nhorizon = 3\nsamples = 3\n[[plan]]\nname = "rl"\npolicy = "{policy}"\n')
+    cfg = demos.load_demos_config(path)
+    tgt = expert_targets(cfg, 0)
+    assert tgt.qpos.shape == (12 + cfg.mpc.horizon_pad, 9)
+    env = tracking.make_env("halfcheetah")
+    start = env.reset(jax.random.PRNGKey(cfg.demos.seed))
+    first = tracking.make_policy_rollout(env, policy_action, 1)(jax_policy(*load_policy(str(policy))), start)
+    np.testing.assert_allclose(tgt.qpos[0], np.asarray(first.qpos[1]), atol=1e-5)

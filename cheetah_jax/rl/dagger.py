@@ -12,8 +12,10 @@ where it has no data, and the errors compound (Ross et al. 2011). DAgger aggrega
 
 The expert label a*(s) is the MPC's first action re-planned from the learner's own state s, over the reference
 window at the phase the state is nearest to (``mpc.nearest_phase``: the clone keeps no clock, so neither may the
-expert), with the MPC options the demonstration was recorded with. The learner's episodes start from the env's
-random resets (seeds ``seed + 1000 i + e``), as the evaluation's (seed ``eval_seed``) and RL's do.
+expert), with the MPC options the demonstration was recorded with, against the demonstration's own reference
+(:func:`expert_targets`: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The learner's
+episodes start from the env's random resets (seeds ``seed + 1000 i + e``), as the evaluation's (seed
+``eval_seed``) and RL's do.
 
 The learner runs inside the jitted labeller as a JAX port of the SB3 policy's deterministic action:
 ``a = clip(W_L tanh(... tanh(W_1 z + b_1) ...) + b_L, -1, 1)`` on the VecNormalize input
@@ -164,6 +166,26 @@ def demo_folder(demos_output: str, name: str, env_name: str) -> Path:
     return folder
 
 
+def expert_targets(cfg, index: int, start_step: int = 0):
+    """The targets the expert labels against for ``cfg.plans[index]``, as its demonstration was recorded: a plan's
+    first cycle from ``start_step`` and a horizon past it (a periodic plan repeats, so one cycle holds every phase),
+    or a policy's whole rollout with the MPC's look-ahead (``demos.policy_reference``: the same rollout, from the
+    same reset; it does not repeat, so the expert's phase search sees all of it)."""
+    from cheetah_jax.brax_bridge import demos, retarget, tracking
+    from cheetah_jax.plan import load_plan
+
+    source, mpc_options = cfg.plans[index], cfg.mpc_for(index)
+    model_kin = tracking.load_model(cfg.demos.env)
+    if source.policy:
+        recorder = demos.DemoRecorder(cfg.demos.steps, cfg.demos.seed, 1, cfg.demos.start, cfg.demos.env, "mpc",
+                                      mpc_options)
+        return tracking.targets(demos.policy_reference(recorder, source, cfg).ahead, model_kin)
+    dt = float(tracking.make_env(cfg.demos.env).dt)
+    traj = retarget.trajectory_from_plan(load_plan(source.file))
+    ref = retarget.retarget(traj, traj.cycle_steps(dt) + mpc_options.horizon + 3, dt, model_kin, start_step)
+    return tracking.targets(ref, model_kin)
+
+
 def run(cfg, config_path: str) -> list[Round]:
     """DAgger for ``cfg.dagger`` (a :class:`cheetah_jax.brax_bridge.demos.DemosConfig` with a ``[dagger]`` table):
     the demonstration's plan, gains and MPC options from the demos config, the learner from ``train_config``."""
@@ -173,16 +195,15 @@ def run(cfg, config_path: str) -> list[Round]:
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from cheetah_jax.brax_bridge import mpc, retarget, tracking
+    from cheetah_jax.brax_bridge import mpc, tracking
     from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-    from cheetah_jax.plan import load_plan
     from cheetah_jax.rl import bc, train
     from cheetah_jax.rl.vecenv import BraxVecEnv
 
     options: DaggerOptions = cfg.dagger
     folder = demo_folder(cfg.demos.output, options.demo, cfg.demos.env)
     index = [p.name for p in cfg.plans].index(options.demo)
-    source, mpc_options = cfg.plans[index], cfg.mpc_for(index)
+    mpc_options = cfg.mpc_for(index)
     meta = json.loads((folder / "demo.json").read_text())
     goal = options.target * float(meta["return"])
     learner_cfg = train.load_train_config(options.train_config, [f"run.env='{cfg.demos.env}'"])
@@ -193,11 +214,7 @@ def run(cfg, config_path: str) -> list[Round]:
     env = tracking.make_env(cfg.demos.env)
     model_kin = tracking.load_model(cfg.demos.env)
     gains = cfg.controller.gains() if meta.get("controller") is None else tracking.Gains.make(**meta["controller"])
-    traj = retarget.trajectory_from_plan(load_plan(source.file))
-    cycle = traj.cycle_steps(float(env.dt))
-    ref = retarget.retarget(traj, cycle + mpc_options.horizon + 3, float(env.dt), model_kin,
-                            meta.get("reference_start_step", 0))
-    tgt = tracking.targets(ref, model_kin)
+    tgt = expert_targets(cfg, index, meta.get("reference_start_step", 0))
     resets = jax.jit(jax.vmap(env.reset))
 
     th.set_num_threads(learner_cfg.run.torch_threads)
