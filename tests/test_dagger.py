@@ -11,7 +11,8 @@ import pytest
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl.bc import Demos
-from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder, jax_policy, policy_action
+from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder
+from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
 
 def _expert(s):
@@ -151,7 +152,7 @@ def test_the_expert_of_a_policy_demonstration_labels_against_the_policys_whole_r
     import jax
 
     from cheetah_jax.brax_bridge import demos, tracking
-    from cheetah_jax.rl.dagger import expert_targets
+    from cheetah_jax.brax_bridge.demos import expert_targets
     from cheetah_jax.rl.evaluate import load_policy
 
     policy = Path(__file__).parents[1] / "results" / "warmstart" / "20261215T120015Z" / "best_ppo_scratch.zip"

@@ -321,20 +321,20 @@ def policy_reference(recorder: DemoRecorder, source: PlanSource, cfg: DemosConfi
     (module docstring); `origin["rollout"]` holds the policy's own return, speed and falls over the recorded steps."""
     from stable_baselines3 import PPO
 
-    from cheetah_jax.rl import dagger
     from cheetah_jax.rl.evaluate import load_policy
+    from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
     model, stats = load_policy(source.policy)
     if not isinstance(model, PPO):
         raise ConfigError(f"[[plan]] '{source.name}': policy '{source.policy}' is a {type(model).__name__} policy; "
-                          "a reference rollout runs a PPO MlpPolicy (cheetah_jax.rl.dagger.jax_policy)")
+                          "a reference rollout runs a PPO MlpPolicy (cheetah_jax.rl.jax_policy)")
     if stats is None:
         raise ConfigError(f"[[plan]] '{source.name}': policy '{source.policy}' has no VecNormalize statistics "
                           f"beside it ({Path(source.policy).with_suffix('.pkl')})")
     samples = recorder.steps + recorder.lookahead
-    rollout = tracking.make_policy_rollout(recorder.env, dagger.policy_action, samples)
+    rollout = tracking.make_policy_rollout(recorder.env, policy_action, samples)
     start = jax.tree.map(lambda a: a[0], recorder.initial_states())  # the first episode's seeded reset
-    out = jax.tree.map(np.asarray, rollout(dagger.jax_policy(model, stats), start))
+    out = jax.tree.map(np.asarray, rollout(jax_policy(model, stats), start))
     recorded = slice(0, recorder.steps + 1)
     ref = retarget.reference_from_states(out.qpos[recorded], out.qvel[recorded], recorder.dt, recorder.model)
     ahead = retarget.reference_from_states(out.qpos, out.qvel, recorder.dt, recorder.model)
@@ -521,3 +521,22 @@ def run(cfg: DemosConfig, config_path: str) -> list[dict]:
                                           "rows": rows, "provenance": started})
     atomic_write_text(out_dir / "quality.md", quality_table(rows))
     return rows
+
+
+def expert_targets(cfg, index: int, start_step: int = 0):
+    """The targets DAgger's expert (:mod:`cheetah_jax.rl.dagger`) labels against for ``cfg.plans[index]``, as its
+    demonstration was recorded: a plan's first cycle from ``start_step`` and a horizon past it (a periodic plan
+    repeats, so one cycle holds every phase), or a policy's whole rollout with the MPC's look-ahead (:func:`policy_reference`: the same rollout, from the
+    same reset; it does not repeat, so the expert's phase search sees all of it)."""
+    from cheetah_jax.plan import load_plan
+
+    source, mpc_options = cfg.plans[index], cfg.mpc_for(index)
+    model_kin = tracking.load_model(cfg.demos.env)
+    if source.policy:
+        recorder = DemoRecorder(cfg.demos.steps, cfg.demos.seed, 1, cfg.demos.start, cfg.demos.env, "mpc",
+                                mpc_options)
+        return tracking.targets(policy_reference(recorder, source, cfg).ahead, model_kin)
+    dt = float(tracking.make_env(cfg.demos.env).dt)
+    traj = retarget.trajectory_from_plan(load_plan(source.file))
+    ref = retarget.retarget(traj, traj.cycle_steps(dt) + mpc_options.horizon + 3, dt, model_kin, start_step)
+    return tracking.targets(ref, model_kin)

@@ -187,7 +187,7 @@ def make_open_loop(env):
 
 def make_policy_rollout(env, policy, steps: int):
     """jit(rollout(params, state0) -> Rollout of `steps` steps) of an observation policy ``policy(params, obs) ->
-    action`` in closed loop (e.g. a trained RL policy, `cheetah_jax.rl.dagger.policy_action`)."""
+    action`` in closed loop (e.g. a trained RL policy, `cheetah_jax.rl.jax_policy.policy_action`)."""
 
     def rollout(params, state0) -> Rollout:
         return _scan_actions(env, state0, jnp.arange(steps), lambda state, _: policy(params, state.obs))

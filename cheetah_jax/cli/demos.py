@@ -26,7 +26,7 @@ def main(args: argparse.Namespace) -> int:
 
         if cfg.dagger is None:
             raise ConfigError(f"{args.config} has no [dagger] section: add one (see configs/demos_v5.toml)")
-        rounds = dagger.run(cfg, args.config)
+        rounds = dagger.run(cfg, args.config, demos.expert_targets)
         print(f"DAgger: {len(rounds)} rounds, best clone return {max(r.mean_return for r in rounds):.1f}")
         return 0
     rows = demos.run(cfg, args.config)

@@ -13,13 +13,12 @@ where it has no data, and the errors compound (Ross et al. 2011). DAgger aggrega
 The expert label a*(s) is the MPC's first action re-planned from the learner's own state s, over the reference
 window at the phase the state is nearest to (``mpc.nearest_phase``: the clone keeps no clock, so neither may the
 expert), with the MPC options the demonstration was recorded with, against the demonstration's own reference
-(:func:`expert_targets`: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The learner's
+(``demos.expert_targets``: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The learner's
 episodes start from the env's random resets (seeds ``seed + 1000 i + e``), as the evaluation's (seed
 ``eval_seed``) and RL's do.
 
-The learner runs inside the jitted labeller as a JAX port of the SB3 policy's deterministic action:
-``a = clip(W_L tanh(... tanh(W_1 z + b_1) ...) + b_L, -1, 1)`` on the VecNormalize input
-``z = clip((s - mu) / sqrt(var + eps), -c, c)`` (:func:`jax_policy`; a test checks it against ``model.predict``).
+The learner runs inside the jitted labeller as a JAX port of the SB3 policy's deterministic action
+(:mod:`cheetah_jax.rl.jax_policy`).
 
 Outputs, in the demonstration's folder: ``policy.zip`` + ``policy.pkl`` (the best clone and its VecNormalize,
 loadable by SB3 and ``cheetah-jax evaluate``), ``dagger.json`` (per round: data size, labels, the clone's returns,
@@ -42,6 +41,7 @@ import numpy as np
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl.bc import BCConfig, Demos
+from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
 POLICY_FILE, STATS_FILE, LOG_FILE, DATA_FILE = "policy.zip", "policy.pkl", "dagger.json", "dagger.npz"
 
@@ -124,31 +124,6 @@ def dagger_loop(data: Demos, options: DaggerOptions, goal: float, fit: Callable,
 
 
 # ------------------------------------------------------------------------------------------------ the pieces
-def jax_policy(model, stats) -> dict:
-    """The parameters of an SB3 PPO MlpPolicy and its VecNormalize statistics, for :func:`policy_action`."""
-    import jax.numpy as jnp
-    import torch as th
-
-    layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, th.nn.Linear)]
-    layers.append(model.policy.action_net)
-    params = {"w": [jnp.asarray(m.weight.detach().numpy()) for m in layers],
-              "b": [jnp.asarray(m.bias.detach().numpy()) for m in layers],
-              "mean": jnp.asarray(stats.obs_rms.mean, jnp.float32),
-              "scale": jnp.asarray(1.0 / np.sqrt(stats.obs_rms.var + stats.epsilon), jnp.float32),
-              "clip": jnp.float32(stats.clip_obs)}
-    return params
-
-
-def policy_action(params: dict, obs):
-    """The deterministic action of the policy :func:`jax_policy` read (module docstring), in JAX."""
-    import jax.numpy as jnp
-
-    x = jnp.clip((obs - params["mean"]) * params["scale"], -params["clip"], params["clip"])
-    for w, b in zip(params["w"][:-1], params["b"][:-1]):
-        x = jnp.tanh(x @ w.T + b)
-    return jnp.clip(x @ params["w"][-1].T + params["b"][-1], -1.0, 1.0)
-
-
 def demo_folder(demos_output: str, name: str, env_name: str) -> Path:
     """The demonstration's folder, checked: it holds ``demo.npz`` and ``demo.json`` recorded in ``env_name`` by the
     MPC tracker (its labels must come from the same expert)."""
@@ -166,29 +141,11 @@ def demo_folder(demos_output: str, name: str, env_name: str) -> Path:
     return folder
 
 
-def expert_targets(cfg, index: int, start_step: int = 0):
-    """The targets the expert labels against for ``cfg.plans[index]``, as its demonstration was recorded: a plan's
-    first cycle from ``start_step`` and a horizon past it (a periodic plan repeats, so one cycle holds every phase),
-    or a policy's whole rollout with the MPC's look-ahead (``demos.policy_reference``: the same rollout, from the
-    same reset; it does not repeat, so the expert's phase search sees all of it)."""
-    from cheetah_jax.brax_bridge import demos, retarget, tracking
-    from cheetah_jax.plan import load_plan
-
-    source, mpc_options = cfg.plans[index], cfg.mpc_for(index)
-    model_kin = tracking.load_model(cfg.demos.env)
-    if source.policy:
-        recorder = demos.DemoRecorder(cfg.demos.steps, cfg.demos.seed, 1, cfg.demos.start, cfg.demos.env, "mpc",
-                                      mpc_options)
-        return tracking.targets(demos.policy_reference(recorder, source, cfg).ahead, model_kin)
-    dt = float(tracking.make_env(cfg.demos.env).dt)
-    traj = retarget.trajectory_from_plan(load_plan(source.file))
-    ref = retarget.retarget(traj, traj.cycle_steps(dt) + mpc_options.horizon + 3, dt, model_kin, start_step)
-    return tracking.targets(ref, model_kin)
-
-
-def run(cfg, config_path: str) -> list[Round]:
+def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     """DAgger for ``cfg.dagger`` (a :class:`cheetah_jax.brax_bridge.demos.DemosConfig` with a ``[dagger]`` table):
-    the demonstration's plan, gains and MPC options from the demos config, the learner from ``train_config``."""
+    the demonstration's plan, gains and MPC options from the demos config, the learner from ``train_config``.
+    ``expert_targets(cfg, index, start_step)`` gives the targets the expert labels against
+    (:func:`cheetah_jax.brax_bridge.demos.expert_targets`)."""
     import jax
     import jax.numpy as jnp
     import torch as th
