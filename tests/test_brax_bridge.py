@@ -342,6 +342,13 @@ def test_a_periodic_plan_repeats_at_whole_env_steps_only():
     assert single.period_steps(DT) == 0
 
 
+def test_a_cycle_of_a_whole_number_of_env_steps_has_all_of_them():
+    # 0.3 // 0.05 and 0.6 // 0.05 are 5.0 and 11.0 in floating point: the fast gaits' and the gait table's periods
+    for period, steps in ((0.3, 6), (0.6, 12), (0.5, 10), (0.52, 10)):
+        assert hand_made_bound(period=period).cycle_steps(DT) == steps, period
+    assert dataclasses.replace(hand_made_bound(), periodic=False).cycle_steps(DT) == 1
+
+
 def test_the_mpc_follows_the_clock_unless_told_to_read_the_phase_off_the_state():
     assert mpc.MPCOptions().phase == "clock"
     root = Path(__file__).parents[1]

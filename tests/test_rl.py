@@ -187,7 +187,7 @@ PLAN_FILE = Path(__file__).parent / "data" / "periodic_v1.2_plan.json"  # a peri
 def test_the_pose_term_pays_one_on_the_reference_and_its_weight_vanishes():
     cfg = imitation.ImitateConfig(plan=str(PLAN_FILE), weight=0.5, decay_steps=8)
     poses = imitation.reference_poses(cfg.plan, "halfcheetah")
-    assert poses.shape == (11, imitation.POSE_SIZE)  # one cycle of the plan (0.55-0.6 s) at dt = 0.05 s
+    assert poses.shape == (12, imitation.POSE_SIZE)  # one cycle of the plan (0.6 s) at dt = 0.05 s
     on_reference = np.pad(poses[[3, 7]], ((0, 0), (0, 9)))
     off_reference = on_reference + np.r_[np.zeros(2), 0.3 * np.ones(6), np.zeros(9)]
     assert imitation.pose_reward(on_reference, poses, cfg.coordinate_weights) == pytest.approx([1.0, 1.0])

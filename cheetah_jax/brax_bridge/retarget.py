@@ -52,8 +52,9 @@ class PlanTrajectory:
         return float(self.body[-1, 0] - self.body[0, 0])
 
     def cycle_steps(self, dt: float) -> int:
-        """Env steps in one cycle (1 for a plan that does not repeat)."""
-        return max(1, int(self.duration // dt)) if self.periodic else 1
+        """Env steps in one cycle (1 for a plan that does not repeat): whole steps, a period within rounding of a
+        whole number of them counting as that many (0.3 s // 0.05 s is 5.0 in floating point, not 6)."""
+        return max(1, int(self.duration / dt + 1e-6)) if self.periodic else 1
 
     def period_steps(self, dt: float) -> int:
         """The period in env steps when the plan repeats with a whole number of them (its samples k and k + C
