@@ -11,6 +11,10 @@
   largest-area rectangle inside its reachable set that contains that foot's common box: the foot's own largest
   box about its stance point that still allows every foot position the common box allows (its kinematics rows
   relax the common box's), grown where the foot's own set is larger.
+* **Running box** (:func:`widest_box`, ``robot.box_height``): for each foot, the widest box of a given height
+  anywhere in its reachable set: the longest sweep the foot can make at one depth range under the body, which is
+  what a stance at speed needs (a stance foot sweeps speed x stance time). At 0.155 m on ``halfcheetah_v5`` these
+  are the boxes where the best PPO policy's 8 m/s gait stands its feet (``configs/gaits_running_box.toml``).
 * Boxes are searched on the cells: for each height h (cells) and each row span of h rows covering the core (the
   stance point's cell, or the common box's cells), the columns whose h cells are all reachable form runs; the run
   through the core is the widest box of that height. The box returned keeps one cell off the run's edges on each
@@ -92,6 +96,31 @@ def widest_boxes(reach: ReachableSet, core_lo, core_hi) -> dict[int, tuple[int, 
             break
         boxes[h] = best
     return boxes
+
+
+def widest_box(reach: ReachableSet, height: float):
+    """The running box (module docstring): ((width, height), centre) in m of the widest box at least ``height`` high
+    inside ``reach`` (the lowest of the widest, if several)."""
+    rows = int(np.ceil(height / reach.cell - 1e-9)) + 2  # _in_metres keeps one cell off each side
+    best = (0, 0, 0)  # width, first column, first row, in cells
+    for row in range(reach.cells.shape[1] - rows + 1):
+        width, left = _longest_run(reach.cells[:, row:row + rows].all(axis=1))
+        if width > best[0]:
+            best = (width, left, row)
+    if best[0] <= 2:
+        raise ConfigError(f"robot.box_height = {height} m: no box that high fits inside the foot's reachable set over "
+                          "its joint ranges; lower robot.box_height")
+    return _in_metres(reach, best[0], rows, best[1], best[2])
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(length, start) of the longest run of True in ``mask`` (the first of the longest; (0, 0) if none)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    if starts.size == 0:
+        return 0, 0
+    longest = int(np.argmax(stops - starts))
+    return int(stops[longest] - starts[longest]), int(starts[longest])
 
 
 def _leading(mask: np.ndarray) -> int:

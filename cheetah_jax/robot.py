@@ -15,7 +15,9 @@ massless point feet. So that plans fit the robot the RL part runs, the numbers c
   reachable set over the joint ranges that contains the common box (the largest of one size for both feet that
   holds each stance point); a size set per foot sits about that foot's own box's centre; with ``robot.box_size``
   set, that size sits about the common box's centres (the robot of the plans made before the boxes were per
-  foot). Then the actuators' force bound (:mod:`cheetah_jax.leg_limits`), a body speed bound of
+  foot); with ``robot.box_height`` set, each foot's widest box of that height in its reachable set instead (the
+  running box: the longest sweep a stance foot can make, :func:`cheetah_jax.leg_limits.widest_box`). Then the
+  actuators' force bound (:mod:`cheetah_jax.leg_limits`), a body speed bound of
   ``MJCF_BODY_SPEED`` and a foot speed bound of twice it (a swing foot moves with the body and sweeps back over
   the stride relative to it).
 * a derived box fills only a foot the config gives no size: ``robot.box_size`` when both feet get one size (the
@@ -64,6 +66,8 @@ def resolve_robot(cfg: RobotConfig) -> RobotConfig:
     else:
         common, own, force = mjcf_limits(xml, tuple(com), tuple(tuple(stance[f]) for f in FEET))
         boxes = common if cfg.box_size is not None else own
+        if cfg.box_height is not None:
+            boxes = running_boxes(xml, tuple(com), cfg.box_height)
         values |= {"max_force_body_weights": force / (geo.mass * geo.gravity),
                    "max_foot_speed": 2.0 * cfg.body_speed_bound}
     values |= {f"foot_center_{foot}": centre for foot, (_, centre) in boxes.items()}
@@ -74,7 +78,8 @@ def resolve_robot(cfg: RobotConfig) -> RobotConfig:
         values |= {f"box_size_{foot}": size for foot, size in unsized.items()}
     filled = {k: (v if getattr(cfg, k) is None else getattr(cfg, k)) for k, v in values.items()}
     filled = {k: tuple(float(x) for x in v) if isinstance(v, tuple) else float(v) for k, v in filled.items()}
-    return dataclasses.replace(cfg, **filled)
+    # the resolved robot holds the box's numbers, as for every derived value (box_height beside them would size it twice)
+    return dataclasses.replace(cfg, **filled, box_height=None)
 
 
 @functools.lru_cache(maxsize=4)
@@ -92,6 +97,19 @@ def mjcf_limits(xml: str, com_offset: tuple[float, float], stance: tuple[tuple[f
     force = max(leg_limits.force_capacity(xml, foot) for foot in reaches)
     return (as_tuples(leg_limits.inscribed_box(reaches, points)), as_tuples(leg_limits.per_foot_boxes(reaches, points)),
             force)
+
+
+@functools.lru_cache(maxsize=4)
+def running_boxes(xml: str, com_offset: tuple[float, float], height: float) -> dict:
+    """``robot.box_height``: each foot's widest box of that height in its reachable set, {foot: ((width, height),
+    centre)} (:func:`cheetah_jax.leg_limits.widest_box`)."""
+    from cheetah_jax import leg_limits
+
+    boxes = {}
+    for foot, reach in reachable_sets(xml, com_offset).items():
+        size, centre = leg_limits.widest_box(reach, height)
+        boxes[foot] = (tuple(map(float, size)), tuple(map(float, centre)))
+    return boxes
 
 
 @functools.lru_cache(maxsize=4)

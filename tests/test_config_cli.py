@@ -234,3 +234,39 @@ def test_the_inscribed_box_is_the_largest_of_one_size_that_fits_each_foot_and_ho
     assert own["hind"][0] == pytest.approx((0.6 - 2 * cell, 0.12 - 2 * cell))
     for foot, reach in reaches.items():
         assert reach.holds_box(own[foot][1], np.array(own[foot][0]) / 2), foot
+
+
+def test_the_running_box_is_the_widest_of_its_height_anywhere_in_the_reachable_set():
+    from cheetah_jax.leg_limits import ReachableSet, widest_box
+
+    cell = 0.01
+    cells = np.zeros((60, 40), bool)
+    cells[:, :12] = True  # an L: a 0.6 x 0.12 m band under a 0.1 x 0.4 m column
+    cells[:10, :] = True
+    reach = ReachableSet(cells, np.zeros(2), cell)
+    for height, width in ((0.10, 0.6), (0.2, 0.1), (0.38, 0.1)):  # the band while it is high enough, then the column
+        size, center = widest_box(reach, height)
+        assert size == pytest.approx((width - 2 * cell, height)), height  # one cell off the edges on each side
+        assert reach.holds_box(center, np.array(size) / 2), height
+    with pytest.raises(ConfigError, match="robot.box_height = 0.45 m: no box that high"):
+        widest_box(reach, 0.45)
+
+
+def test_robot_box_height_gives_each_foot_its_running_box_and_refuses_what_would_size_it_twice():
+    """On halfcheetah_v5 at 0.155 m: the boxes configs/gaits_running_box.toml sets by hand (where the best PPO
+    policy's 8 m/s gait stands its feet), wider than the largest-area boxes; one line for a box sized twice."""
+    from cheetah_jax.config.loading import load_toml
+
+    running = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_height=0.155"])).robot
+    largest = resolve_plan_config(load_plan_config(CONFIGS / "tiny.toml", MJCF_ROBOT)).robot
+    by_hand = load_toml(CONFIGS / "gaits_running_box.toml")["base"]["robot"]
+    for foot in ("front", "hind"):
+        assert running.box_size_of(foot) == pytest.approx(by_hand[f"box_size_{foot}"], abs=1e-3), foot
+        assert getattr(running, f"foot_center_{foot}") == pytest.approx(by_hand[f"foot_center_{foot}"], abs=1e-3)
+        assert running.box_size_of(foot)[0] > largest.box_size_of(foot)[0] + 0.1, foot
+    for extra, message in ((["robot.box_size=[0.3, 0.1]"], "both size the kinematic box"),
+                           (["robot.box_height=-0.1"], "robot.box_height = -0.1 is impossible")):
+        with pytest.raises(ConfigError, match=message):
+            load_plan_config(CONFIGS / "tiny.toml", [*MJCF_ROBOT, "robot.box_height=0.155", *extra])
+    with pytest.raises(ConfigError, match="needs robot.limits = 'mjcf'"):
+        load_plan_config(CONFIGS / "tiny.toml", ["robot.box_height=0.155"])

@@ -67,6 +67,9 @@ class RobotConfig:
     box_size: tuple[float, float] | None = None
     box_size_front: tuple[float, float] | None = None
     box_size_hind: tuple[float, float] | None = None
+    # limits = "mjcf": each foot's box the widest this high (m) anywhere in its reachable set (the running box, for
+    # fast gaits: the longest sweep of a stance foot; cheetah_jax.leg_limits.widest_box); None: the largest-area box
+    box_height: float | None = None
     stance_depth: float = 0.85  # stance point below the hip, as a fraction of the leg reach
     # Where the derived box and bounds come from (cheetah_jax.robot): "seed", the planning tasks' robot (a box of
     # box_fraction x the shorter leg reach centred on the stance points, 2 body weights, the seed's 5 m/s foot
@@ -107,6 +110,14 @@ class RobotConfig:
         if None not in (self.box_size, self.box_size_front, self.box_size_hind):
             raise ConfigError("robot.box_size is set but robot.box_size_front and robot.box_size_hind override it for "
                               "both feet: give box_size (both feet) or the per-foot sizes, not all three")
+        if self.box_height is not None:
+            require_positive(self.box_height, "robot.box_height")
+            if self.limits != "mjcf":
+                raise ConfigError("robot.box_height chooses a box inside the legs' reachable sets: it needs "
+                                  "robot.limits = 'mjcf'")
+            sized = [name for name in ("box_size", "box_size_front", "box_size_hind") if getattr(self, name)]
+            if sized:
+                raise ConfigError(f"robot.box_height and robot.{sized[0]} both size the kinematic box: give one")
         if not 0 < self.stance_depth < 1:
             raise ConfigError(f"robot.stance_depth = {self.stance_depth} must lie in (0, 1) (a fraction of the leg reach)")
         if min(self.box_fraction) <= 0:
