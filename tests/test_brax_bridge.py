@@ -217,6 +217,16 @@ def test_demo_from_a_planner_plan_file(tmp_path, recorder):
     saved["config"]["plan_mpc"] = [saved["config"]["mpc"] for _ in saved["config"]["plan_mpc"]]  # [mpc] a phase
     (out / "demo.json").write_text(json.dumps(saved))
     assert demos.finished_demo(cfg, cfg.plans[0]) is not None  # kept: a rerun resumes after it
+    text = (tmp_path / "demos.toml").read_text()
+    for change, kept in ((f'[[plan]]\nname = "q"\nfile = "{PLAN_FILE}"\n', True),  # another plan added: kept
+                         ('mpc = { w_pitch = 30.0 }\n', False),  # its own tracker changed: recorded again
+                         ):
+        (tmp_path / "changed.toml").write_text(text + change)
+        changed = demos.load_demos_config(tmp_path / "changed.toml")
+        assert (demos.finished_demo(changed, changed.plans[0]) is not None) == kept, change
+    (tmp_path / "changed.toml").write_text(text.replace(f"steps = {STEPS}", f"steps = {STEPS + 1}"))
+    changed = demos.load_demos_config(tmp_path / "changed.toml")
+    assert demos.finished_demo(changed, changed.plans[0]) is None  # the run's options changed: recorded again
 
 
 def test_demo_refuses_a_plan_that_fails_the_verifier(tmp_path, recorder):

@@ -467,16 +467,16 @@ def quality_table(rows: list[dict]) -> str:
 
 
 def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
-    """The metadata of ``source``'s demonstration if a run of this very config recorded it already (an interrupted
-    run then resumes at the next plan), else None."""
+    """The metadata of ``source``'s demonstration if a run with the same recipe for it recorded it already (an
+    interrupted run then resumes at the next plan, and a [[plan]] added to the config records only itself), else
+    None."""
     import json
 
     path = Path(cfg.demos.output) / source.name / "demo.json"
     if not path.is_file():
         return None
     meta = json.loads(path.read_text())
-    recording = {k: v for k, v in dataclasses.asdict(cfg).items() if k != "dagger"}  # [dagger] records nothing here
-    saved = {k: v for k, v in meta.get("config", {}).items() if k != "dagger"}
+    saved = dict(meta.get("config", {}))
     if "plans" in saved:  # completed with today's defaults: a demo saved before a [[plan]] key existed (policy)
         saved["plans"] = [{**dataclasses.asdict(PlanSource()), **p} for p in saved["plans"]]
     mpc_defaults = dataclasses.asdict(mpc.MPCOptions())  # and before an [mpc] key existed (phase, ...)
@@ -484,10 +484,23 @@ def finished_demo(cfg: DemosConfig, source: PlanSource) -> dict | None:
         saved["mpc"] = {**mpc_defaults, **saved["mpc"]}
     if "plan_mpc" in saved:
         saved["plan_mpc"] = [{**mpc_defaults, **o} for o in saved["plan_mpc"]]
-    same = json.loads(json.dumps(recording)) == saved
+    same = demo_recipe(json.loads(json.dumps(dataclasses.asdict(cfg))), source.name) == demo_recipe(saved, source.name)
     if same:
-        print(f"{source.name}: recorded already by this config ({path}), kept", flush=True)
+        print(f"{source.name}: recorded already with this recipe ({path}), kept", flush=True)
     return meta if same else None
+
+
+def demo_recipe(config: dict, name: str) -> dict | None:
+    """What the demonstration ``name`` of a demos config (as a dict) depends on: the run options, controller and
+    tuning, its own [[plan]] entry and the MPC options it is tracked with; not the other plans. None if the config
+    has no plan of that name."""
+    names = [plan["name"] for plan in config.get("plans", [])]
+    if name not in names:
+        return None
+    index = names.index(name)
+    tracker = config["plan_mpc"][index] if config.get("plan_mpc") else config.get("mpc")
+    return {"demos": config.get("demos"), "controller": config.get("controller"), "tuning": config.get("tuning"),
+            "plan": config["plans"][index], "mpc": tracker}
 
 
 def run(cfg: DemosConfig, config_path: str) -> list[dict]:
