@@ -218,32 +218,32 @@ def test_imitate_needs_an_existing_periodic_plan(tmp_path):
 def tiny_config(tmp_path, demo_paths, total, algo="ppo", condition="clone"):
     return TrainConfig(
         run=RunConfig(name=f"tiny_{algo}", algo=algo, total_timesteps=total, num_envs=2, max_episode_steps=50,
-                      out_dir=str(tmp_path), eval_every=256, eval_episodes=2, checkpoint_every=256,
+                      out_dir=str(tmp_path), eval_every=128, eval_episodes=2, checkpoint_every=128,
                       net_arch=(32, 32)),
         ppo=dataclasses.replace(TrainConfig().ppo, n_steps=64, batch_size=64, n_epochs=2),
         sac=dataclasses.replace(TrainConfig().sac, buffer_size=2000, learning_starts=64, batch_size=32,
                                 gradient_steps=1),
         warmstart=WarmStartConfig(condition=condition, demos=tuple(demo_paths), bc=bc.BCConfig(epochs=2),
-                                  imitate=imitation.ImitateConfig(plan=str(PLAN_FILE), decay_steps=600)),
+                                  imitate=imitation.ImitateConfig(plan=str(PLAN_FILE), decay_steps=300)),
     )
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_path, demo_paths, algo):
-    cfg = tiny_config(tmp_path, demo_paths, 512, algo)
+    cfg = tiny_config(tmp_path, demo_paths, 256, algo)
     progress = train(cfg)
     run_dir = cfg.run_dir
     assert run_dir.name == f"tiny_{algo}_clone_s0"
     for name in (POLICY_FILE, STATS_FILE, PROGRESS_FILE):
         assert (run_dir / name).is_file()
     saved = json.loads((run_dir / PROGRESS_FILE).read_text())
-    assert saved["timesteps"] >= 512 and saved["warm_start"]["held_out_steps"] == 120
+    assert saved["timesteps"] >= 256 and saved["warm_start"]["held_out_steps"] == 120
     assert progress["timesteps"] == saved["timesteps"]  # the study's final evaluation reads it from the return
-    assert [e["timesteps"] for e in progress["evaluations"]][:3] == [0, 256, 512]
+    assert [e["timesteps"] for e in progress["evaluations"]][:3] == [0, 128, 256]
 
-    resumed = train(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_timesteps=1024)))
+    resumed = train(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_timesteps=512)))
     assert resumed["evaluations"][:3] == progress["evaluations"][:3]
-    assert json.loads((run_dir / PROGRESS_FILE).read_text())["timesteps"] >= 1024
+    assert json.loads((run_dir / PROGRESS_FILE).read_text())["timesteps"] >= 512
 
     model, stats = load_policy(run_dir / POLICY_FILE)
     assert isinstance(model, PPO if algo == "ppo" else SAC) and not stats.training
@@ -273,15 +273,15 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
     """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer (with rlpd_paper's
     decaying share), and imitate's weight follows the step count: resuming reproduces the uninterrupted run's
     evaluations exactly."""
-    cfg = tiny_config(tmp_path / "reference", demo_paths, 768, algo, condition)
+    cfg = tiny_config(tmp_path / "reference", demo_paths, 384, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
-        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=512)))
+        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=256)))
     reference_progress = train(cfg)
     reference = _evaluations(reference_progress)
-    assert [row[0] for row in reference] == [0, 256, 512, 768]
+    assert [row[0] for row in reference] == [0, 128, 256, 384]
     stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
-    train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=512)))
+    train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=256)))
     assert _evaluations(train(stopped)) == reference
     model, _ = load_policy(stopped.run_dir / POLICY_FILE)  # the published policy loads without the demonstrations
     assert type(model) is (PPO if algo == "ppo" else SAC)
@@ -290,9 +290,9 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
         assert len(norms) == 2 and model.gradient_steps == cfg.warmstart.rlpd_paper.gradient_steps
         assert "held_out_action_mse_after" not in reference_progress["warm_start"]
         assert reference_progress["warm_start"]["demo_buffer"] == 600
-        # the share decays over 512 steps and is logged; an evaluation comes before its step's 2 transitions are added
+        # the share decays over 256 steps and is logged; an evaluation comes before its step's 2 transitions are added
         shares = [e["demo_share"] for e in reference_progress["evaluations"]]
-        assert shares == pytest.approx([0.5, 0.5 * (1 - 254 / 512), 0.5 * (1 - 510 / 512), 0.0])
+        assert shares == pytest.approx([0.5, 0.5 * (1 - 126 / 256), 0.5 * (1 - 254 / 256), 0.0])
 
 
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):
