@@ -161,7 +161,8 @@ def assert_steps_over_the_gap(plan):
 
 @pytest.mark.parametrize("solver, overrides", [
     ("enumerate", ("solver.enumerate.workers=1",)),
-    ("enumerate", ("solver.enumerate.backend='jax'", "solver.enumerate.batch=4")),
+    # batch 1: the fixed-contact program the relaxed planner's schedule search compiles for the gap (one program)
+    ("enumerate", ("solver.enumerate.backend='jax'", "solver.enumerate.batch=1")),
 ])
 def test_the_enumeration_over_contacts_and_regions_certifies_a_plan_that_steps_over_the_gap(solver, overrides,
                                                                                               stepping):
