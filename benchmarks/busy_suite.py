@@ -5,10 +5,10 @@
 No test's verdict may depend on how fast the machine is (issue #26): a solver in a test stops on iteration, node or
 evaluation limits, and any time limit is one that only a hang reaches. This script is the proof: it starts
 ``--burners`` processes that each keep one core busy (a tight NumPy loop), runs the fast suite as the README's test
-command does (``pytest -q -n 2 --dist loadscope``), and stops the burners, however the script ends (they die with it:
-:mod:`cheetah_jax.lifetime`). It records the suite's closing line, exit code, wall time and the load average
-before, during (the 1-minute average just before the suite ends) and after, in ``OUT/busy_suite.json``
-(written atomically) with the package versions and revision.
+command does (``pytest -q -n 2 --dist loadgroup --no-loadscope-reorder``), and stops the burners, however the script
+ends (they die with it: :mod:`cheetah_jax.lifetime`). It records the suite's closing line, exit code, wall time and
+the load average before, during (the 1-minute average just before the suite ends) and after, in
+``OUT/busy_suite.json`` (written atomically) with the package versions and revision.
 """
 
 from __future__ import annotations
@@ -42,8 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--burners", type=int, default=2, help="CPU-bound processes beside the suite (default 2)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "reliability")
-    parser.add_argument("pytest_args", nargs="*", default=["-q", "-n", "2", "--dist", "loadscope"],
-                        help="arguments for pytest (default: the README's, -q -n 2 --dist loadscope)")
+    parser.add_argument("pytest_args", nargs="*",
+                        default=["-q", "-n", "2", "--dist", "loadgroup", "--no-loadscope-reorder"],
+                        help="arguments for pytest (default: the README's, -q -n 2 --dist loadgroup "
+                             "--no-loadscope-reorder)")
     args = parser.parse_args(argv)
     if args.burners < 0:
         parser.error("--burners must be >= 0")

@@ -33,6 +33,37 @@ enable_compilation_cache()  # both xdist workers, and later runs, reuse what one
 # a second): the other worker and the commands the tests start (which read the cache, whatever they write) load them.
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
+#: Test modules that compile the same programs, each group run in order by one xdist worker (``--dist loadgroup``):
+#: a later module finds the programs in its process (or, for the commands it starts, in the cache) instead of
+#: compiling them beside the first one on the other worker. The stock Brax env at batch 1 and 2 (SB3's env check,
+#: the RL runs and their renders); the tiny task's fixed-contact interior point (its tests, the relaxed planner's
+#: schedule search, and the plans the determinism tests make in fresh processes).
+SHARED_PROGRAMS = {
+    "stock_brax": ("test_vecenv", "test_rl"),
+    "tiny_interior_point": ("test_fixed_contact", "test_relaxed", "test_determinism"),
+}
+#: The longest groups and modules, longest first: a free worker takes the next one in this order
+#: (``--no-loadscope-reorder``), so that no long one starts last while the other worker idles.
+LONGEST_FIRST = ("stock_brax", "tiny_interior_point", "test_brax_bridge", "test_seed_program", "test_interruption",
+                 "test_experiments", "test_schedule_search", "test_envs", "test_interior_point", "test_exact",
+                 "test_runner", "test_compilation")
+_GROUP_OF = {module: group for group, modules in SHARED_PROGRAMS.items() for module in modules}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test with its xdist group (its module's, or its shared-programs group) and put the longest
+    groups first, a group's modules in the order of :data:`SHARED_PROGRAMS`."""
+
+    def order(item):
+        module = item.module.__name__
+        group = _GROUP_OF.get(module, module)
+        within = SHARED_PROGRAMS[group].index(module) if group in SHARED_PROGRAMS else 0
+        return LONGEST_FIRST.index(group) if group in LONGEST_FIRST else len(LONGEST_FIRST), within
+
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_GROUP_OF.get(item.module.__name__, item.module.__name__)))
+    items.sort(key=order)  # stable: each module's tests keep their order
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 
