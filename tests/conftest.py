@@ -29,9 +29,6 @@ from cheetah_jax.compilation import enable_compilation_cache  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 enable_compilation_cache()  # both xdist workers, and later runs, reuse what one compiled
-# Every program into the cache, also the small ones of eager code (hundreds per process, each compiled in a tenth of
-# a second): the other worker and the commands the tests start (which read the cache, whatever they write) load them.
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 #: Test modules that compile the same programs, each group run in order by one xdist worker (``--dist loadgroup``):
 #: a later module finds the programs in its process (or, for the commands it starts, in the cache) instead of
