@@ -11,7 +11,7 @@ import pytest
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl.bc import Demos
-from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder
+from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder, recipe
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
 
@@ -31,10 +31,14 @@ def _demos(states: np.ndarray, actions: np.ndarray) -> Demos:
     return Demos(column, actions[:, None].astype(np.float32), np.zeros(len(states), np.float32), column, ends)
 
 
-def _fit(data: Demos) -> float:
+def _fit(data: Demos, previous=None) -> float:
     """Least-squares gain a = k s of the data's labels; the learner starts biased toward a worse gain."""
     s, a = data.obs[:, 0], data.actions[:, 0]
     return float((s @ a) / (s @ s)) + 0.3 / len(s)
+
+
+def _error(gain: float, data: Demos) -> float:
+    return float(np.mean((gain * data.obs[:, 0] - data.actions[:, 0]) ** 2))
 
 
 def test_the_dagger_loop_aggregates_learner_states_with_expert_labels_and_resumes():
@@ -52,7 +56,7 @@ def test_the_dagger_loop_aggregates_learner_states_with_expert_labels_and_resume
 
     options = DaggerOptions(demo="d", iterations=3)
     saved = []
-    rounds = dagger_loop(data, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label,
+    rounds = dagger_loop(data, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label, error=_error,
                          save=lambda d, r, p: saved.append((d, list(r))))
     assert len(rounds) == 4 and [r.labels for r in rounds] == [4, 4, 4, 0]  # the round limit, then a last clone
     final = saved[-1][0]
@@ -65,18 +69,77 @@ def test_the_dagger_loop_aggregates_learner_states_with_expert_labels_and_resume
     # the gains the rounds fitted approach the expert's as data accumulate
     gains = [_fit(saved[i][0]) for i in range(4)]
     assert abs(gains[-1] + 0.5) < abs(_fit(data) + 0.5)
+    # each round measures its clone's error on its data and on the labels of its own states, before refitting
+    assert rounds[0].train_mse == pytest.approx(_error(_fit(data), data))
+    assert rounds[0].own_mse == pytest.approx(_error(_fit(data), Demos(*(a[5:9] for a in final))))
+    assert rounds[-1].own_mse is None and rounds[-1].train_mse is not None
+    assert [len(r.label_returns) for r in rounds] == [1, 1, 1, 0]  # one labelled episode a round, its return
 
     # resumed after its second round, the loop continues from the saved data and rounds, to the same end
     data_2, rounds_2 = saved[1]
     visited.clear()
-    resumed = dagger_loop(data_2, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label,
+    resumed = dagger_loop(data_2, options, goal=0.0, fit=_fit, evaluate=evaluate, label=label, error=_error,
                           rounds=[Round(**{k: getattr(r, k) for k in ("iteration", "data_steps", "returns", "labels")})
                                   for r in rounds_2])
     assert [r.iteration for r in resumed] == [0, 1, 2, 3] and resumed[-1].data_steps == rounds[-1].data_steps
 
     # a goal met stops at once, with no labels spent
-    early = dagger_loop(data, options, goal=-1e9, fit=_fit, evaluate=evaluate, label=label)
+    early = dagger_loop(data, options, goal=-1e9, fit=_fit, evaluate=evaluate, label=label, error=_error)
     assert len(early) == 1 and early[0].labels == 0
+
+
+def test_a_warm_dagger_loop_hands_each_round_the_last_clone_and_a_resumed_one_its_saved_clone():
+    fits = []
+
+    def fit(data, previous):
+        fits.append(previous)
+        return len(fits)  # the policy: which fit made it
+
+    def label(policy, iteration):
+        states = np.ones(3)
+        return _demos(states, states), 0
+
+    options = DaggerOptions(demo="d", iterations=2, warm=True)
+    dagger_loop(_demos(np.ones(2), np.ones(2)), options, goal=1e9, fit=fit, evaluate=lambda p: ([0.0], 1),
+                label=label, error=lambda p, d: 0.0)
+    assert fits == [None, 1, 2]
+    fits.clear()
+    dagger_loop(_demos(np.ones(2), np.ones(2)), options, goal=1e9, fit=fit, evaluate=lambda p: ([0.0], 1),
+                label=label, error=lambda p, d: 0.0, rounds=[Round(0, 2, [0.0], labels=3)], policy="saved")
+    assert fits == ["saved", 1]
+
+
+def test_the_expert_share_of_the_labelled_steps_decays_by_round_and_bad_options_are_named():
+    assert [DaggerOptions(demo="d", beta=1.0, beta_decay=0.5).beta_of(i) for i in range(3)] == [1.0, 0.5, 0.25]
+    assert DaggerOptions(demo="d", beta=0.3).beta_of(5) == 0.3  # no decay by default
+    with pytest.raises(ConfigError, match="dagger.beta_decay = 0.0"):
+        DaggerOptions(demo="d", beta_decay=0.0).validate()
+    with pytest.raises(ConfigError, match="dagger.beta_decay = 1.5"):
+        DaggerOptions(demo="d", beta_decay=1.5).validate()
+    with pytest.raises(ConfigError, match="dagger.subfolder = 'a/b'"):
+        DaggerOptions(demo="d", subfolder="a/b").validate()
+    with pytest.raises(ConfigError, match="dagger.steps = 0"):
+        DaggerOptions(demo="d", steps=0).validate()
+
+
+def test_a_run_logged_before_an_option_existed_resumes_under_its_default_but_not_under_another_value():
+    import dataclasses
+
+    now = dataclasses.asdict(DaggerOptions(demo="d"))
+    logged = {k: v for k, v in now.items() if k not in ("beta_decay", "warm", "subfolder")}
+    assert recipe(logged) == recipe(now)
+    assert recipe(logged) != recipe(dataclasses.asdict(DaggerOptions(demo="d", warm=True)))
+    assert recipe(now) == recipe({**now, "iterations": 99, "target": 0.5})  # when to stop may change
+
+
+def test_the_check_cuts_the_aggregated_data_at_a_round_and_averages_rewards_by_window():
+    from cheetah_jax.rl.dagger_check import prefix, window_means
+
+    data = _demos(np.arange(10.0), np.arange(10.0))
+    first = prefix(data, 4)
+    assert first.obs[:, 0].tolist() == [0, 1, 2, 3] and first.ends.tolist() == [False, False, False, True]
+    rewards = np.array([[1.0, 1.0, 3.0, 3.0, 9.0], [3.0, 3.0, 5.0, 5.0, 9.0]])
+    assert window_means(rewards, 2) == [2.0, 4.0]  # the incomplete last window is left out
 
 
 class _Box(gym.Env):

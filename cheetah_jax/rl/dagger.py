@@ -4,26 +4,35 @@ A clone fitted to the expert's demonstrations only sees the expert's states; its
 where it has no data, and the errors compound (Ross et al. 2011). DAgger aggregates:
 
     D_0 = the demonstrations (s, a*(s)) of the MPC tracker (``demo.npz``)
-    for i = 1, 2, ...:
-        pi_i  = behaviour clone on D_{i-1}                                   (``bc.clone_ppo``, fresh PPO policy)
+    for i = 0, 1, ...:
+        pi_i  = behaviour clone on D_i: a fresh PPO policy (``bc.clone_ppo``), or with ``warm`` pi_{i-1} cloned
+                on for ``bc.epochs`` more epochs, its normaliser kept from round 0
         R_i   = mean return of pi_i over ``eval_episodes`` episodes from the env's random starts
         stop when R_i >= target x R_demo (the demonstrations' mean return) or after ``iterations`` rounds
-        D_i   = D_{i-1} + {(s, a*(s)) : s visited by pi_i}                   (``mpc.make_mpc_labeller``)
+        D_i+1 = D_i + {(s, a*(s)) : s visited by pi_i, mixed with the expert}           (``mpc.make_mpc_labeller``)
 
-The expert label a*(s) is the MPC's first action re-planned from the learner's own state s, over the reference
-window at the phase the state is nearest to (``mpc.nearest_phase``: the clone keeps no clock, so neither may the
-expert), with the MPC options the demonstration was recorded with, against the demonstration's own reference
-(``demos.expert_targets``: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The learner's
-episodes start from the env's random resets (seeds ``seed + 1000 i + e``), as the evaluation's (seed
+The labelled episodes execute the expert's own action with probability beta_i = ``beta`` x ``beta_decay`` ** i
+at each step, the learner's otherwise (Ross et al.'s mixture: beta = 1, beta_decay = 0.5 gives beta_i = 0.5^i).
+The expert label a*(s) is the MPC's first action re-planned from the state s, over the reference window at the
+phase the state is nearest to (``mpc.nearest_phase``: the clone keeps no clock, so neither may the expert), with
+the MPC options the demonstration was recorded with, against the demonstration's own reference
+(``demos.expert_targets``: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The
+learner's episodes start from the env's random resets (seeds ``seed + 1000 i + e``), as the evaluation's (seed
 ``eval_seed``) and RL's do.
 
 The learner runs inside the jitted labeller as a JAX port of the SB3 policy's deterministic action
 (:mod:`cheetah_jax.rl.jax_policy`).
 
-Outputs, in the demonstration's folder: ``policy.zip`` + ``policy.pkl`` (the best clone and its VecNormalize,
-loadable by SB3 and ``cheetah-jax evaluate``), ``dagger.json`` (per round: data size, labels, the clone's returns,
-wall time and simulator steps: labelling costs ``samples x horizon x iterations + 1`` env steps per label,
-evaluation one per step) and ``dagger.npz`` (the aggregated data). Both are written after every round, so a run
+Every round also measures the clone's fit (``dagger.json``): the action mean squared error of pi_i on its training
+data D_i (``train_mse``) and on the labels of its own states, before it is refitted on them (``own_mse``: the error
+DAgger corrects), and the returns of the labelled episodes as executed (``label_returns``: the expert's own returns
+from random starts where beta_i = 1).
+
+Outputs, in the demonstration's folder (or its ``subfolder``): ``policy.zip`` + ``policy.pkl`` (the best clone and
+its VecNormalize, loadable by SB3 and ``cheetah-jax evaluate``), ``dagger.json`` (per round: data size, labels, the
+clone's returns and errors, wall time and simulator steps: labelling costs ``samples x horizon x iterations + 1``
+env steps per label, evaluation one per step) and ``dagger.npz`` (the aggregated data); with ``warm``, also
+``last_clone.zip`` + ``.pkl`` (the clone the next round continues). All are written after every round, so a run
 that stops resumes at its next round (``dagger.json``'s options must match, but for ``iterations`` and ``target``:
 a run that stopped at its round limit continues when the limit is raised).
 """
@@ -40,20 +49,24 @@ from typing import Callable
 import numpy as np
 
 from cheetah_jax.config import ConfigError
-from cheetah_jax.rl.bc import BCConfig, Demos
+from cheetah_jax.rl.bc import BCConfig, Demos, segments
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
-POLICY_FILE, STATS_FILE, LOG_FILE, DATA_FILE = "policy.zip", "policy.pkl", "dagger.json", "dagger.npz"
+POLICY_FILE, LOG_FILE, DATA_FILE = "policy.zip", "dagger.json", "dagger.npz"  # the policy's VecNormalize: policy.pkl
+LAST_CLONE_FILE = "last_clone.zip"  # with warm: the clone the next round continues (its VecNormalize beside it)
 
 
 @dataclasses.dataclass(frozen=True)
 class DaggerOptions:
     demo: str = ""  # the demonstration (a [[plan]] name of the demos config) to copy; its folder gets the policy
+    subfolder: str = ""  # the run's files go to the demonstration's folder / subfolder ("": the folder itself)
     train_config: str = "configs/train_ppo.toml"  # the learner's algorithm (PPO), network and normaliser
     iterations: int = 4  # labelling rounds at most
     episodes: int = 4  # learner episodes labelled per round (vmapped)
     steps: int = 250  # steps of each labelled episode
-    beta: float = 0.0  # probability that a labelled step executes the expert's action instead of the learner's
+    beta: float = 0.0  # round 0's probability that a labelled step executes the expert's action, not the learner's
+    beta_decay: float = 1.0  # round i's probability is beta x beta_decay ** i (1: the same every round)
+    warm: bool = False  # true: each round continues the previous round's clone; false: a fresh clone each round
     eval_episodes: int = 10  # closed-loop episodes of each clone, from the env's random starts
     eval_steps: int = 1000  # steps of each evaluation episode (the env's episode length)
     eval_seed: int = 12345  # the evaluation envs' seed (the same for every round)
@@ -64,13 +77,22 @@ class DaggerOptions:
     def validate(self) -> None:
         if not self.demo:
             raise ConfigError("dagger.demo is empty: name the [[plan]] whose demonstration to copy")
+        if "/" in self.subfolder or self.subfolder in (".", ".."):
+            raise ConfigError(f"dagger.subfolder = '{self.subfolder}': one folder name inside the demonstration's "
+                              "folder (or '' for the folder itself)")
         for name in ("iterations", "episodes", "steps", "eval_episodes", "eval_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"dagger.{name} = {getattr(self, name)} is impossible: it must be >= 1")
         if not 0.0 <= self.beta <= 1.0:
             raise ConfigError(f"dagger.beta = {self.beta}: a probability in [0, 1]")
+        if not 0.0 < self.beta_decay <= 1.0:
+            raise ConfigError(f"dagger.beta_decay = {self.beta_decay}: a factor per round in (0, 1]")
         if not 0.0 < self.target:
             raise ConfigError(f"dagger.target = {self.target}: a share of the demonstrations' return, > 0")
+
+    def beta_of(self, iteration: int) -> float:
+        """The expert's share of the executed steps in round ``iteration``'s labelled episodes."""
+        return self.beta * self.beta_decay**iteration
 
 
 # ------------------------------------------------------------------------------------------------ the loop
@@ -85,6 +107,9 @@ class Round:
     label_sim_steps: int = 0  # simulator steps the labelling took
     eval_sim_steps: int = 0
     wall_s: float = 0.0
+    train_mse: float | None = None  # the clone's action error on its training data
+    own_mse: float | None = None  # ... on the labels of its own states, before refitting (None in the last round)
+    label_returns: list[float] = dataclasses.field(default_factory=list)  # the labelled episodes' returns, executed
 
     @property
     def mean_return(self) -> float:
@@ -96,23 +121,32 @@ def aggregate(data: Demos, new: Demos) -> Demos:
     return Demos(*(np.concatenate([a, b]) for a, b in zip(data, new)))
 
 
+def segment_returns(data: Demos) -> list[float]:
+    """The summed rewards of every segment (episode) of ``data``."""
+    return [float(np.sum(data.rewards[start:stop])) for start, stop in segments(data.ends)]
+
+
 def dagger_loop(data: Demos, options: DaggerOptions, goal: float, fit: Callable, evaluate: Callable, label: Callable,
-                rounds: list[Round] | None = None, save: Callable | None = None) -> list[Round]:
-    """The loop of the module docstring around three functions: ``fit(data) -> policy``, ``evaluate(policy) ->
-    (returns, simulator steps)``, ``label(policy, iteration) -> (Demos of learner states with expert labels,
-    simulator steps)``; ``rounds`` already finished (a resumed run) are kept and ``data`` must include their labels;
-    ``save(data, rounds, policy)`` is called after every round. Stops at ``goal`` or after ``options.iterations``
-    labelling rounds (so at most iterations + 1 clones)."""
+                error: Callable, rounds: list[Round] | None = None, save: Callable | None = None,
+                policy=None) -> list[Round]:
+    """The loop of the module docstring around four functions: ``fit(data, previous) -> policy`` (``previous``: the
+    last round's policy, None at first), ``evaluate(policy) -> (returns, simulator steps)``, ``label(policy,
+    iteration) -> (Demos of learner states with expert labels, simulator steps)``, ``error(policy, data) -> action
+    MSE``; ``rounds`` already finished (a resumed run) are kept, ``data`` must include their labels and ``policy`` is
+    their last clone (or None); ``save(data, rounds, policy)`` is called after every round. Stops at ``goal`` or
+    after ``options.iterations`` labelling rounds (so at most iterations + 1 clones)."""
     rounds = list(rounds or [])
     while True:
         iteration = len(rounds)
         started = time.perf_counter()
-        policy = fit(data)
+        policy = fit(data, policy)
         returns, eval_steps = evaluate(policy)
         done = float(np.mean(returns)) >= goal or iteration >= options.iterations
-        report = Round(iteration, len(data.rewards), [float(r) for r in returns], eval_sim_steps=int(eval_steps))
+        report = Round(iteration, len(data.rewards), [float(r) for r in returns], eval_sim_steps=int(eval_steps),
+                       train_mse=float(error(policy, data)))
         if not done:
             new, label_steps = label(policy, iteration)
+            report.own_mse, report.label_returns = float(error(policy, new)), segment_returns(new)
             data = aggregate(data, new)
             report.labels, report.label_sim_steps = len(new.rewards), int(label_steps)
         report.wall_s = time.perf_counter() - started
@@ -141,83 +175,171 @@ def demo_folder(demos_output: str, name: str, env_name: str) -> Path:
     return folder
 
 
+@dataclasses.dataclass(frozen=True)
+class Expert:
+    """The MPC that recorded a demonstration, with the gains and targets it labels against (:func:`load_expert`)."""
+
+    env: object  # the Brax env it plans and records in
+    mpc: object  # its cheetah_jax.brax_bridge.mpc.MPCOptions
+    gains: object  # tracking.Gains
+    targets: object  # tracking.Targets
+    torso_height: float
+
+    @property
+    def sim_steps_per_label(self) -> int:
+        return self.mpc.samples * self.mpc.horizon * self.mpc.iterations + 1
+
+
+def load_expert(cfg, index: int, meta: dict, expert_targets: Callable) -> Expert:
+    """The expert of ``cfg.plans[index]``'s demonstration (its ``demo.json`` is ``meta``)."""
+    from cheetah_jax.brax_bridge import tracking
+
+    gains = cfg.controller.gains() if meta.get("controller") is None else tracking.Gains.make(**meta["controller"])
+    return Expert(tracking.make_env(cfg.demos.env), cfg.mpc_for(index), gains,
+                  expert_targets(cfg, index, meta.get("reference_start_step", 0)),
+                  tracking.load_model(cfg.demos.env).torso_height)
+
+
+def prng_keys(seeds: list[int]):
+    import jax
+    import jax.numpy as jnp
+
+    return jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+
+
+def make_labeller(expert: Expert, steps: int) -> Callable:
+    """``labels(params, starts, mpc_seeds, beta) -> mpc.Labels`` (numpy, (episodes, steps, ...)): ``steps`` steps of
+    the learner ``params`` (:func:`jax_policy`) from each start state, labelled by the expert, episode e's MPC noise
+    drawn from PRNG seed ``mpc_seeds[e]``."""
+    import jax
+
+    from cheetah_jax.brax_bridge import mpc
+
+    one = mpc.make_mpc_labeller(expert.env, expert.mpc, steps, expert.torso_height, policy_action)
+    batched = jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None, None)))
+
+    def labels(params, starts, mpc_seeds: list[int], beta: float):
+        out = batched(expert.gains, expert.targets, starts, prng_keys(mpc_seeds), params, beta)
+        return jax.tree.map(np.asarray, out)
+
+    return labels
+
+
+def labelled_demos(out) -> Demos:
+    """A labeller's episodes (:func:`make_labeller`) as transitions with the expert's labels as actions, each
+    episode its own segment."""
+    ends = np.zeros(out.rewards.shape, bool)
+    ends[:, -1] = True
+    return Demos(*(a.reshape((-1,) + a.shape[2:]).astype(np.float32) for a in
+                   (out.obs, out.labels, out.rewards, out.next_obs)), ends.ravel())
+
+
+def make_evaluator(env, steps: int, episodes: int, seed: int) -> Callable:
+    """``rewards(params) -> (episodes, steps)``: the deterministic learner's closed-loop rewards from the env's
+    random starts (``episodes`` resets split from PRNG seed ``seed``)."""
+    import jax
+
+    from cheetah_jax.brax_bridge import tracking
+
+    closed_loop = tracking.make_policy_rollout(env, policy_action, steps)
+    run_all = jax.jit(jax.vmap(lambda params, state: closed_loop(params, state).rewards, in_axes=(None, 0)))
+    starts = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), episodes))
+    return lambda params: np.asarray(run_all(params, starts))
+
+
+def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: Path) -> Callable:
+    """``fit(data, previous=None) -> (model, stats)``: a PPO policy of ``learner_cfg`` behaviour-cloned on
+    ``data``, fresh with its VecNormalize set from ``data``, or ``previous`` cloned on with its statistics kept."""
+    import torch as th
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from cheetah_jax.rl import bc, train
+    from cheetah_jax.rl.vecenv import BraxVecEnv
+
+    th.set_num_threads(learner_cfg.run.torch_threads)
+    probe_env = BraxVecEnv(learner_cfg.run.num_envs, env_name=env_name)  # its spaces; it never steps
+
+    def fit(data: Demos, previous=None):
+        set_random_seed(bc_options.seed)
+        if previous is None:
+            norm = learner_cfg.normalize
+            stats = VecNormalize(probe_env, norm_obs=norm.obs, norm_reward=norm.reward, clip_obs=norm.clip_obs,
+                                 gamma=learner_cfg.ppo.gamma)
+            model = train.make_model(learner_cfg, stats, tensorboard_dir)
+            bc.init_normalization(stats, data, bc_options.var_floor)
+        else:
+            model, stats = previous
+        bc.clone_ppo(model, stats, data, bc_options)
+        stats.training = False
+        return model, stats
+
+    return fit
+
+
+def action_error(policy, data: Demos) -> float:
+    """The deterministic action's mean squared error against ``data``'s actions (the expert's labels)."""
+    from cheetah_jax.rl import bc
+
+    return bc.action_error(*policy, data)
+
+
+def load_learner(options: DaggerOptions, env_name: str):
+    from cheetah_jax.rl import train
+
+    learner_cfg = train.load_train_config(options.train_config, [f"run.env='{env_name}'"])
+    if learner_cfg.run.algo != "ppo":
+        raise ConfigError(f"dagger.train_config = '{options.train_config}' trains {learner_cfg.run.algo}: "
+                          "the DAgger learner is a PPO policy (run.algo = 'ppo')")
+    return learner_cfg
+
+
+def run_folder(cfg) -> Path:
+    """Where ``cfg.dagger``'s run writes: the checked demonstration folder, or its ``subfolder``."""
+    folder = demo_folder(cfg.demos.output, cfg.dagger.demo, cfg.demos.env)
+    return folder / cfg.dagger.subfolder if cfg.dagger.subfolder else folder
+
+
 def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     """DAgger for ``cfg.dagger`` (a :class:`cheetah_jax.brax_bridge.demos.DemosConfig` with a ``[dagger]`` table):
     the demonstration's plan, gains and MPC options from the demos config, the learner from ``train_config``.
     ``expert_targets(cfg, index, start_step)`` gives the targets the expert labels against
     (:func:`cheetah_jax.brax_bridge.demos.expert_targets`)."""
     import jax
-    import jax.numpy as jnp
-    import torch as th
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    from cheetah_jax.brax_bridge import mpc, tracking
     from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-    from cheetah_jax.rl import bc, train
-    from cheetah_jax.rl.vecenv import BraxVecEnv
+    from cheetah_jax.rl.evaluate import load_policy
 
     options: DaggerOptions = cfg.dagger
-    folder = demo_folder(cfg.demos.output, options.demo, cfg.demos.env)
-    index = [p.name for p in cfg.plans].index(options.demo)
-    mpc_options = cfg.mpc_for(index)
-    meta = json.loads((folder / "demo.json").read_text())
+    demo = demo_folder(cfg.demos.output, options.demo, cfg.demos.env)
+    folder = run_folder(cfg)
+    folder.mkdir(exist_ok=True)
+    meta = json.loads((demo / "demo.json").read_text())
     goal = options.target * float(meta["return"])
-    learner_cfg = train.load_train_config(options.train_config, [f"run.env='{cfg.demos.env}'"])
-    if learner_cfg.run.algo != "ppo":
-        raise ConfigError(f"dagger.train_config = '{options.train_config}' trains {learner_cfg.run.algo}: "
-                          "the DAgger learner is a PPO policy (run.algo = 'ppo')")
-
-    env = tracking.make_env(cfg.demos.env)
-    model_kin = tracking.load_model(cfg.demos.env)
-    gains = cfg.controller.gains() if meta.get("controller") is None else tracking.Gains.make(**meta["controller"])
-    tgt = expert_targets(cfg, index, meta.get("reference_start_step", 0))
-    resets = jax.jit(jax.vmap(env.reset))
-
-    th.set_num_threads(learner_cfg.run.torch_threads)
-    probe_env = BraxVecEnv(learner_cfg.run.num_envs, env_name=cfg.demos.env)  # its spaces; it never steps
-
-    def fit(data: Demos):
-        set_random_seed(options.bc.seed)
-        stats = VecNormalize(probe_env, norm_obs=learner_cfg.normalize.obs, norm_reward=learner_cfg.normalize.reward,
-                             clip_obs=learner_cfg.normalize.clip_obs, gamma=learner_cfg.ppo.gamma)
-        model = train.make_model(learner_cfg, stats, folder / "dagger_tb")
-        bc.init_normalization(stats, data, options.bc.var_floor)
-        bc.clone_ppo(model, stats, data, options.bc)
-        stats.training = False
-        return model, stats
-
-    labeller = jax.jit(jax.vmap(mpc.make_mpc_labeller(env, mpc_options, options.steps, model_kin.torso_height,
-                                                      policy_action), in_axes=(None, None, 0, 0, None, None)))
-
-    closed_loop = tracking.make_policy_rollout(env, policy_action, options.eval_steps)
-    evaluate_all = jax.jit(jax.vmap(lambda params, state: closed_loop(params, state).rewards, in_axes=(None, 0)))
-    eval_keys = jax.random.split(jax.random.PRNGKey(options.eval_seed), options.eval_episodes)
+    learner_cfg = load_learner(options, cfg.demos.env)
+    expert = load_expert(cfg, [p.name for p in cfg.plans].index(options.demo), meta, expert_targets)
+    resets = jax.jit(jax.vmap(expert.env.reset))
+    fit = make_fit(learner_cfg, options.bc, cfg.demos.env, folder / "dagger_tb")
+    labeller = make_labeller(expert, options.steps)
+    rewards_of = make_evaluator(expert.env, options.eval_steps, options.eval_episodes, options.eval_seed)
 
     def evaluate(policy):
-        params = jax_policy(*policy)
-        rewards = np.asarray(evaluate_all(params, resets(eval_keys)))
+        rewards = rewards_of(jax_policy(*policy))
         return rewards.sum(axis=1), rewards.size
 
     def label(policy, iteration: int):
-        params = jax_policy(*policy)
         seeds = [options.seed + 1000 * iteration + e for e in range(options.episodes)]
-        starts = resets(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
-        keys = jnp.stack([jax.random.PRNGKey(mpc_options.seed + 7919 + s) for s in seeds])
-        out = jax.tree.map(np.asarray, labeller(gains, tgt, starts, keys, params, options.beta))
-        ends = np.zeros(out.rewards.shape, bool)
-        ends[:, -1] = True
-        new = Demos(*(a.reshape((-1,) + a.shape[2:]).astype(np.float32) for a in
-                      (out.obs, out.labels, out.rewards, out.next_obs)), ends.ravel())
-        per_label = mpc_options.samples * mpc_options.horizon * mpc_options.iterations + 1
-        return new, new.rewards.size * per_label
+        out = labeller(jax_policy(*policy), resets(prng_keys(seeds)), [expert.mpc.seed + 7919 + s for s in seeds],
+                       options.beta_of(iteration))
+        new = labelled_demos(out)
+        return new, new.rewards.size * expert.sim_steps_per_label
 
     log = {"config_file": config_path, "options": dataclasses.asdict(options), "demo_return": float(meta["return"]),
-           "goal": goal, "mpc": dataclasses.asdict(mpc_options), "provenance": provenance()}
-    rounds, data = [], _load(folder / "demo.npz")
+           "goal": goal, "mpc": dataclasses.asdict(expert.mpc), "provenance": provenance()}
+    rounds, data, last = [], _load(demo / "demo.npz"), None
     if (folder / LOG_FILE).is_file():
         previous = json.loads((folder / LOG_FILE).read_text())
-        if _recipe(previous["options"]) != _recipe(log["options"]) or previous["mpc"] != log["mpc"]:
+        if recipe(previous["options"]) != recipe(log["options"]) or previous["mpc"] != log["mpc"]:
             raise ConfigError(f"{folder / LOG_FILE} holds a DAgger run with other options: delete it and "
                               f"{DATA_FILE} to start again")
         rounds = [Round(**{k: v for k, v in r.items() if k != "mean_return"}) for r in previous["rounds"]]
@@ -228,34 +350,53 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
             rounds.pop()  # it stopped at the round limit, now raised: label the last clone's states after all
         log["provenance"] = previous["provenance"]
         data = _load(folder / DATA_FILE)
+        if options.warm and rounds:
+            last = load_policy(folder / LAST_CLONE_FILE)
     best = {"return": max((r.mean_return for r in rounds), default=-np.inf)}  # the committed policy's
 
     def save(data: Demos, done: list[Round], policy) -> None:
-        import io
-
         model, stats = policy
-        last = done[-1]
-        print(f"DAgger round {last.iteration}: {last.data_steps} steps -> clone returns {last.mean_return:.1f} "
-              f"(min {min(last.returns):.1f}; goal {goal:.1f}), +{last.labels} labels, {last.wall_s:.0f} s", flush=True)
-        if last.mean_return > best["return"]:
-            best["return"] = last.mean_return
-            buffer = io.BytesIO()
-            model.save(buffer)
-            atomic_write_bytes(folder / POLICY_FILE, buffer.getvalue())
-            atomic_write_bytes(folder / STATS_FILE, pickle.dumps(stats))
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **data._asdict())
-        atomic_write_bytes(folder / DATA_FILE, buffer.getvalue())
+        latest = done[-1]
+        print(f"DAgger round {latest.iteration}: {latest.data_steps} steps -> clone returns {latest.mean_return:.1f} "
+              f"(min {min(latest.returns):.1f}; goal {goal:.1f}; action MSE {latest.train_mse:.4f} on its data, "
+              f"{latest.own_mse} on its own states), +{latest.labels} labels, {latest.wall_s:.0f} s", flush=True)
+        if latest.mean_return > best["return"]:
+            best["return"] = latest.mean_return
+            _save_policy(folder / POLICY_FILE, policy, atomic_write_bytes)
+        if options.warm:
+            _save_policy(folder / LAST_CLONE_FILE, policy, atomic_write_bytes)
+        _save_data(folder / DATA_FILE, data, atomic_write_bytes)
         write_json(folder / LOG_FILE, {**log, "rounds": [{**dataclasses.asdict(r), "mean_return": r.mean_return}
                                                           for r in done],
                                        "best_return": best["return"], "policy": str(folder / POLICY_FILE)})
 
-    return dagger_loop(data, options, goal, fit, evaluate, label, rounds, save)
+    return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last)
 
 
-def _recipe(options: dict) -> dict:
-    """The options that make the data and clones (a resumed run must share them): all but when to stop."""
-    return {k: v for k, v in options.items() if k not in ("iterations", "target")}
+def _save_policy(path: Path, policy, write: Callable) -> None:
+    """An SB3 model as ``path`` (.zip) with its VecNormalize beside it (.pkl), as ``cheetah-jax evaluate`` loads."""
+    import io
+
+    model, stats = policy
+    buffer = io.BytesIO()
+    model.save(buffer)
+    write(path, buffer.getvalue())
+    write(path.with_suffix(".pkl"), pickle.dumps(stats))
+
+
+def _save_data(path: Path, data: Demos, write: Callable) -> None:
+    import io
+
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **data._asdict())
+    write(path, buffer.getvalue())
+
+
+def recipe(options: dict) -> dict:
+    """The options that make the data and clones (a resumed run must share them): all but when to stop. A run logged
+    before an option existed ran with its default."""
+    defaults = dataclasses.asdict(DaggerOptions())
+    return {k: v for k, v in {**defaults, **options}.items() if k not in ("iterations", "target")}
 
 
 def _load(path: Path) -> Demos:
