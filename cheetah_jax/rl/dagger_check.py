@@ -16,9 +16,10 @@ check that stops resumes at the first one missing):
    against any one draw cannot go below; the clone's MSE against the first draw is reported beside it.
 3. ``best_clone``: the best clone's evaluation rewards, mean per window of ``WINDOW`` steps: where in the episode
    it falls behind.
-4. ``expert``: the expert itself from the evaluation's random starts (seed ``eval_seed``; the labeller with
-   beta = 1, so the expert's action is executed) for ``eval_steps`` steps: its returns, and per window. No clone of
-   it can return more.
+4. ``expert``: the expert itself from the first ``EXPERT_EPISODES`` of the evaluation's random starts (seed
+   ``eval_seed``; the labeller with beta = 1, so the expert's action is executed) for ``eval_steps`` steps: its
+   returns, and per window. No clone of it can return more. (At 641 simulator steps a label, 4 episodes cost
+   2.6 M steps.)
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ CHECK_FILE = "dagger_check.json"
 HOLDOUT = 0.2  # share of every segment held out of the second fit
 NOISE_EPISODES = 2  # learner episodes labelled twice for the label noise
 WINDOW = 100  # steps per window of the per-window rewards
+EXPERT_EPISODES = 4  # evaluation starts the expert itself is rolled out from
 
 
 def prefix(data: Demos, steps: int) -> Demos:
@@ -131,8 +133,9 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
                                "label_mean_square": float(np.mean(first.actions ** 2)),
                                "best_clone_mse": dagger.action_error(best, first)})
     if "expert" not in check:
-        starts = resets(jax.random.split(jax.random.PRNGKey(options.eval_seed), options.eval_episodes))
-        seeds = [expert.mpc.seed + 7919 + options.eval_seed + e for e in range(options.eval_episodes)]
+        episodes = min(EXPERT_EPISODES, options.eval_episodes)
+        starts = resets(jax.random.split(jax.random.PRNGKey(options.eval_seed), options.eval_episodes)[:episodes])
+        seeds = [expert.mpc.seed + 7919 + options.eval_seed + e for e in range(episodes)]
         out = dagger.make_labeller(expert, options.eval_steps)(params, starts, seeds, 1.0)
         record("expert", {**summary(out.rewards.sum(axis=1)), "window": WINDOW,
                           "window_mean_reward": window_means(out.rewards, WINDOW),
