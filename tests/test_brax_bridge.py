@@ -179,6 +179,12 @@ def test_the_mpc_labeller_labels_the_states_the_learner_drives_to(recorder, refe
     assert np.all((out.phase >= 1) & (out.phase <= len(tgt.qpos) - options.horizon))
     expert = jax.tree.map(np.asarray, label(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 1.0))
     np.testing.assert_allclose(expert.actions, expert.labels)
+    # averaged labels (several re-plans a state): the learner still drives to the same states, labelled otherwise
+    averaged = mpc.make_mpc_labeller(recorder.env, options, 5, MODEL.torso_height,
+                                     lambda gain, obs: jnp.tanh(gain * obs[3:9]), draws=3)
+    mean = jax.tree.map(np.asarray, averaged(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 0.0))
+    np.testing.assert_allclose(mean.obs, out.obs, atol=1e-5)
+    assert np.all(np.abs(mean.labels) <= 1.0) and np.abs(mean.labels - out.labels).max() > 1e-3
 
 
 def test_demos_config_errors_name_the_key(tmp_path):

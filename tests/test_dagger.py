@@ -120,15 +120,33 @@ def test_the_expert_share_of_the_labelled_steps_decays_by_round_and_bad_options_
         DaggerOptions(demo="d", subfolder="a/b").validate()
     with pytest.raises(ConfigError, match="dagger.steps = 0"):
         DaggerOptions(demo="d", steps=0).validate()
+    with pytest.raises(ConfigError, match="dagger.label_draws = 0"):
+        DaggerOptions(demo="d", label_draws=0).validate()
+
+
+def test_averaged_labels_are_the_mean_of_independent_draws_with_a_share_of_their_variance():
+    import jax
+
+    from cheetah_jax.brax_bridge.mpc import mean_of_draws
+
+    def draw(key):  # a noisy label: one MPC re-plan stands for a draw of N(0.3, 1)
+        return 0.3 + jax.random.normal(key, (2000,))
+
+    key = jax.random.PRNGKey(0)
+    mean = np.asarray(mean_of_draws(draw, key, 4))
+    by_hand = np.mean([np.asarray(draw(k)) for k in jax.random.split(key, 4)], axis=0)
+    np.testing.assert_allclose(mean, by_hand, rtol=1e-5, atol=1e-6)
+    assert mean.mean() == pytest.approx(0.3, abs=0.05) and mean.var() == pytest.approx(1 / 4, rel=0.15)
 
 
 def test_a_run_logged_before_an_option_existed_resumes_under_its_default_but_not_under_another_value():
     import dataclasses
 
     now = dataclasses.asdict(DaggerOptions(demo="d"))
-    logged = {k: v for k, v in now.items() if k not in ("beta_decay", "warm", "subfolder")}
+    logged = {k: v for k, v in now.items() if k not in ("beta_decay", "warm", "subfolder", "label_draws")}
     assert recipe(logged) == recipe(now)
     assert recipe(logged) != recipe(dataclasses.asdict(DaggerOptions(demo="d", warm=True)))
+    assert recipe(logged) != recipe(dataclasses.asdict(DaggerOptions(demo="d", label_draws=4)))
     assert recipe(now) == recipe({**now, "iterations": 99, "target": 0.5})  # when to stop may change
 
 

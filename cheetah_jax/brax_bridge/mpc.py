@@ -277,18 +277,32 @@ class Labels(NamedTuple):
     phase: jax.Array  # (T,) the reference step the MPC's window started at
 
 
-def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner):
+def mean_of_draws(refine, key, draws: int):
+    """The mean of ``draws`` independent results ``refine(key_d)``, their keys split from ``key``."""
+    return jnp.mean(jax.vmap(refine)(jax.random.split(key, draws)), axis=0)
+
+
+def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner, draws: int = 1):
     """jit(label(gains, targets, state0, key, params, beta) -> Labels of `steps` steps): DAgger's expert.
 
     From ``state0`` the learner ``learner(params, obs) -> action`` drives the env; at every visited state the MPC
     re-plans (``update``, ``options.iterations`` times) over the reference window that starts at the state's
     :func:`nearest_phase` (the learner keeps no clock, so the expert reads the phase off the state) and its first
-    action is the label. With probability ``beta`` a step executes the label instead (DAgger's mixture). The
-    residual plan is shifted by one step after each, as in the tracker. ``targets`` needs at least
-    ``options.horizon + 2`` rows; the phase is searched among all but the last ``horizon + 1``."""
+    action is the label. With ``draws`` > 1 the re-plan is made that many times from the same state and warm plan
+    with independent noise, and the plans are averaged (:func:`mean_of_draws`): a sampling MPC's label is a random
+    variable, and the mean of d draws has 1/d of its variance (at d times the simulation). With probability
+    ``beta`` a step executes the label instead (DAgger's mixture). The residual plan is shifted by one step after
+    each, as in the tracker. ``targets`` needs at least ``options.horizon + 2`` rows; the phase is searched among
+    all but the last ``horizon + 1``."""
     act, update = make_planner(env, options, torso_height)
     H = options.horizon
     dt = float(env.dt)
+
+    def refine(gains, state, window, plan, key):
+        for _ in range(options.iterations):
+            key, sub = jax.random.split(key)
+            plan, _ = update(gains, state, window, plan, sub)
+        return plan, key
 
     def label(gains: Gains, tgt: Targets, state0, key, params, beta) -> Labels:
         candidates = tgt.qpos.shape[0] - H - 1
@@ -298,9 +312,11 @@ def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float,
             ps = state.pipeline_state
             k = nearest_phase(tgt, ps.q, ps.qd, jnp.arange(candidates), dt)
             window = _window(tgt, k, H)
-            for _ in range(options.iterations):
+            if draws == 1:
+                plan, key = refine(gains, state, window, plan, key)
+            else:
                 key, sub = jax.random.split(key)
-                plan, _ = update(gains, state, window, plan, sub)
+                plan = mean_of_draws(lambda d: refine(gains, state, window, plan, d)[0], sub, draws)
             key, coin = jax.random.split(key)
             expert = act(gains, state, jax.tree.map(lambda a: a[0], window), plan[0])
             executed = jnp.where(jax.random.bernoulli(coin, beta), expert, learner(params, state.obs))

@@ -13,7 +13,8 @@ where it has no data, and the errors compound (Ross et al. 2011). DAgger aggrega
 
 The labelled episodes execute the expert's own action with probability beta_i = ``beta`` x ``beta_decay`` ** i
 at each step, the learner's otherwise (Ross et al.'s mixture: beta = 1, beta_decay = 0.5 gives beta_i = 0.5^i).
-The expert label a*(s) is the MPC's first action re-planned from the state s, over the reference window at the
+The expert label a*(s) is the MPC's first action re-planned from the state s (with ``label_draws`` > 1, the mean of
+that many re-plans with independent noise: the sampling MPC's labels are noisy), over the reference window at the
 phase the state is nearest to (``mpc.nearest_phase``: the clone keeps no clock, so neither may the expert), with
 the MPC options the demonstration was recorded with, against the demonstration's own reference
 (``demos.expert_targets``: a plan's cycle, or the whole rollout of the policy a demonstration tracked). The
@@ -30,9 +31,9 @@ from random starts where beta_i = 1).
 
 Outputs, in the demonstration's folder (or its ``subfolder``): ``policy.zip`` + ``policy.pkl`` (the best clone and
 its VecNormalize, loadable by SB3 and ``cheetah-jax evaluate``), ``dagger.json`` (per round: data size, labels, the
-clone's returns and errors, wall time and simulator steps: labelling costs ``samples x horizon x iterations + 1``
-env steps per label, evaluation one per step) and ``dagger.npz`` (the aggregated data); with ``warm``, also
-``last_clone.zip`` + ``.pkl`` (the clone the next round continues). All are written after every round, so a run
+clone's returns and errors, wall time and simulator steps: labelling costs ``label_draws x samples x horizon x
+iterations + 1`` env steps per label, evaluation one per step) and ``dagger.npz`` (the aggregated data); with
+``warm``, also ``last_clone.zip`` + ``.pkl`` (the clone the next round continues). All are written after every round, so a run
 that stops resumes at its next round (``dagger.json``'s options must match, but for ``iterations`` and ``target``:
 a run that stopped at its round limit continues when the limit is raised).
 """
@@ -66,6 +67,7 @@ class DaggerOptions:
     steps: int = 250  # steps of each labelled episode
     beta: float = 0.0  # round 0's probability that a labelled step executes the expert's action, not the learner's
     beta_decay: float = 1.0  # round i's probability is beta x beta_decay ** i (1: the same every round)
+    label_draws: int = 1  # MPC re-plans averaged into each label, each with its own noise (1: one, as recorded)
     warm: bool = False  # true: each round continues the previous round's clone; false: a fresh clone each round
     eval_episodes: int = 10  # closed-loop episodes of each clone, from the env's random starts
     eval_steps: int = 1000  # steps of each evaluation episode (the env's episode length)
@@ -80,7 +82,7 @@ class DaggerOptions:
         if "/" in self.subfolder or self.subfolder in (".", ".."):
             raise ConfigError(f"dagger.subfolder = '{self.subfolder}': one folder name inside the demonstration's "
                               "folder (or '' for the folder itself)")
-        for name in ("iterations", "episodes", "steps", "eval_episodes", "eval_steps"):
+        for name in ("iterations", "episodes", "steps", "label_draws", "eval_episodes", "eval_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"dagger.{name} = {getattr(self, name)} is impossible: it must be >= 1")
         if not 0.0 <= self.beta <= 1.0:
@@ -184,20 +186,22 @@ class Expert:
     gains: object  # tracking.Gains
     targets: object  # tracking.Targets
     torso_height: float
+    draws: int = 1  # MPC re-plans averaged into each label (mpc.make_mpc_labeller)
 
     @property
     def sim_steps_per_label(self) -> int:
-        return self.mpc.samples * self.mpc.horizon * self.mpc.iterations + 1
+        return self.draws * self.mpc.samples * self.mpc.horizon * self.mpc.iterations + 1
 
 
 def load_expert(cfg, index: int, meta: dict, expert_targets: Callable) -> Expert:
-    """The expert of ``cfg.plans[index]``'s demonstration (its ``demo.json`` is ``meta``)."""
+    """The expert of ``cfg.plans[index]``'s demonstration (its ``demo.json`` is ``meta``), averaging
+    ``cfg.dagger.label_draws`` re-plans into each label."""
     from cheetah_jax.brax_bridge import tracking
 
     gains = cfg.controller.gains() if meta.get("controller") is None else tracking.Gains.make(**meta["controller"])
     return Expert(tracking.make_env(cfg.demos.env), cfg.mpc_for(index), gains,
                   expert_targets(cfg, index, meta.get("reference_start_step", 0)),
-                  tracking.load_model(cfg.demos.env).torso_height)
+                  tracking.load_model(cfg.demos.env).torso_height, cfg.dagger.label_draws)
 
 
 def prng_keys(seeds: list[int]):
@@ -215,7 +219,7 @@ def make_labeller(expert: Expert, steps: int) -> Callable:
 
     from cheetah_jax.brax_bridge import mpc
 
-    one = mpc.make_mpc_labeller(expert.env, expert.mpc, steps, expert.torso_height, policy_action)
+    one = mpc.make_mpc_labeller(expert.env, expert.mpc, steps, expert.torso_height, policy_action, expert.draws)
     batched = jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None, None)))
 
     def labels(params, starts, mpc_seeds: list[int], beta: float):

@@ -125,11 +125,12 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
         draws = [labeller(params, resets(dagger.prng_keys(seeds)), [offset + s for s in seeds], 0.0)
                  for offset in (expert.mpc.seed + 7919, expert.mpc.seed + 104_729)]
         first, second = (dagger.labelled_demos(d) for d in draws)
-        between = float(np.mean((first.actions - second.actions) ** 2))
+        squared = (first.actions - second.actions) ** 2
+        between = float(np.mean(squared))
         record("label_noise", {"episodes": NOISE_EPISODES, "steps": options.steps,
                                "same_states": bool(np.array_equal(first.obs, second.obs)),
                                "mse_between_draws": between, "floor": between / 2,
-                               "per_action_floor": (np.mean((first.actions - second.actions) ** 2, axis=0) / 2).tolist(),
+                               "per_action_floor": (np.mean(squared, axis=0) / 2).tolist(),
                                "label_mean_square": float(np.mean(first.actions ** 2)),
                                "best_clone_mse": dagger.action_error(best, first)})
     if "expert" not in check:
