@@ -10,6 +10,8 @@ check that stops resumes at the first one missing):
    is refitted on them); and a second clone fitted on the same data less the last ``HOLDOUT`` of every segment
    (``bc.split_holdout``), with its MSE on those held-out steps. A high training error is underfitting; held-out
    well above training is overfitting; own-states well above held-out is the distribution shift DAgger corrects.
+   (A run's own ``dagger.json`` holds its clones' training and own-state errors too, also for ``warm`` clones,
+   which these fresh refits are not.)
 2. ``label_noise``: the best clone driving ``NOISE_EPISODES`` episodes of ``steps`` steps, labelled twice with
    different MPC noise seeds. With beta = 0 the learner alone acts, so both draws label the very same states: for
    independent draws a, b of one label, E|a - b|^2 = 2 Var(a), so half their MSE is the floor that a clone's MSE
