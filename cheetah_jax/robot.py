@@ -65,9 +65,10 @@ def resolve_robot(cfg: RobotConfig) -> RobotConfig:
         values |= {k: v for k, v in SEED_BOUNDS.items() if k != "max_body_speed"}
     else:
         common, own, force = mjcf_limits(xml, tuple(com), tuple(tuple(stance[f]) for f in FEET))
-        boxes = common if cfg.box_size is not None else own
         if cfg.box_height is not None:
             boxes = running_boxes(xml, tuple(com), cfg.box_height)
+        else:
+            boxes = common if cfg.box_size is not None else own
         values |= {"max_force_body_weights": force / (geo.mass * geo.gravity),
                    "max_foot_speed": 2.0 * cfg.body_speed_bound}
     values |= {f"foot_center_{foot}": centre for foot, (_, centre) in boxes.items()}
@@ -90,13 +91,9 @@ def mjcf_limits(xml: str, com_offset: tuple[float, float], stance: tuple[tuple[f
 
     reaches = reachable_sets(xml, com_offset)
     points = dict(zip(FEET, map(np.asarray, stance)))
-
-    def as_tuples(boxes):
-        return {foot: (tuple(map(float, size)), tuple(map(float, centre))) for foot, (size, centre) in boxes.items()}
-
     force = max(leg_limits.force_capacity(xml, foot) for foot in reaches)
-    return (as_tuples(leg_limits.inscribed_box(reaches, points)), as_tuples(leg_limits.per_foot_boxes(reaches, points)),
-            force)
+    return (_as_tuples(leg_limits.inscribed_box(reaches, points)),
+            _as_tuples(leg_limits.per_foot_boxes(reaches, points)), force)
 
 
 @functools.lru_cache(maxsize=4)
@@ -105,11 +102,13 @@ def running_boxes(xml: str, com_offset: tuple[float, float], height: float) -> d
     centre)} (:func:`cheetah_jax.leg_limits.widest_box`)."""
     from cheetah_jax import leg_limits
 
-    boxes = {}
-    for foot, reach in reachable_sets(xml, com_offset).items():
-        size, centre = leg_limits.widest_box(reach, height)
-        boxes[foot] = (tuple(map(float, size)), tuple(map(float, centre)))
-    return boxes
+    return _as_tuples({foot: leg_limits.widest_box(reach, height)
+                       for foot, reach in reachable_sets(xml, com_offset).items()})
+
+
+def _as_tuples(boxes: dict) -> dict:
+    """{foot: ((width, height), centre)} as tuples of floats (hashable, and as the config stores them)."""
+    return {foot: (tuple(map(float, size)), tuple(map(float, centre))) for foot, (size, centre) in boxes.items()}
 
 
 @functools.lru_cache(maxsize=4)
