@@ -340,7 +340,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
 
     log = {"config_file": config_path, "options": dataclasses.asdict(options), "demo_return": float(meta["return"]),
            "goal": goal, "mpc": dataclasses.asdict(expert.mpc), "provenance": provenance()}
-    rounds, data, last = [], _load(demo / "demo.npz"), None
+    rounds, data, last = [], load_data(demo / "demo.npz"), None
     if (folder / LOG_FILE).is_file():
         previous = json.loads((folder / LOG_FILE).read_text())
         if recipe(previous["options"]) != recipe(log["options"]) or previous["mpc"] != log["mpc"]:
@@ -353,7 +353,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
                 return rounds
             rounds.pop()  # it stopped at the round limit, now raised: label the last clone's states after all
         log["provenance"] = previous["provenance"]
-        data = _load(folder / DATA_FILE)
+        data = load_data(folder / DATA_FILE)
         if options.warm and rounds:
             last = load_policy(folder / LAST_CLONE_FILE)
     best = {"return": max((r.mean_return for r in rounds), default=-np.inf)}  # the committed policy's
@@ -403,7 +403,8 @@ def recipe(options: dict) -> dict:
     return {k: v for k, v in {**defaults, **options}.items() if k not in ("iterations", "target")}
 
 
-def _load(path: Path) -> Demos:
+def load_data(path: Path) -> Demos:
+    """A run's aggregated data (``dagger.npz``, as saved) or a demonstration file (``demo.npz``)."""
     from cheetah_jax.rl.bc import load_demos
 
     if path.name == DATA_FILE:

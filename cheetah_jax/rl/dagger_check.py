@@ -113,9 +113,8 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
     if "fits" not in check:
         fit = dagger.make_fit(dagger.load_learner(options, cfg.demos.env), options.bc, cfg.demos.env,
                               folder / "dagger_tb")
-        with np.load(folder / dagger.DATA_FILE) as saved:
-            data = Demos(*(saved[f] for f in Demos._fields))
-        record("fits", fit_errors(data, log["rounds"], fit, dagger.action_error))
+        record("fits", fit_errors(dagger.load_data(folder / dagger.DATA_FILE), log["rounds"], fit,
+                                  dagger.action_error))
     if "best_clone" not in check:
         rewards = dagger.make_evaluator(expert.env, options.eval_steps, options.eval_episodes, options.eval_seed)(
             params)
