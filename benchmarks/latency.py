@@ -7,6 +7,11 @@ programs, the second finds what the first left. Per process: its wall time, the 
 records (:mod:`cheetah_jax.phases`: imports, problem build, tracing and lowering, compile or cache load,
 iterations, search, verification, writing, other), how each program was obtained (traced or loaded), the cost
 and the verifier's verdict, and the load average before and after (a number from a busy machine says so).
+With ``server = true`` two more processes follow, served by a planning server started on the same cache
+(``cheetah-jax serve``, :mod:`cheetah_jax.cli.server`): process 3 is the server's first command of the variant (it
+loads the saved programs, or for the relaxed planner runs its first solve in a child), process 4 finds them in the
+server's memory. Their wall time is the client's whole command; the local processes run with
+``CHEETAH_JAX_SERVER=off``.
 Written to ``results/latency/<run id>/``: ``latency.json`` and ``table.md``.
 
     python benchmarks/latency.py configs/bench_latency.toml
@@ -15,20 +20,25 @@ Written to ``results/latency/<run id>/``: ``latency.json`` and ``table.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from cheetah_jax.cli.server import SERVER_VARIABLE, code_key, listening
 from cheetah_jax.compilation import CACHE_VARIABLE
 from cheetah_jax.config import ConfigError, load_flat_config
 from cheetah_jax.io import atomic_write_text, new_recorded_run, write_json
 from cheetah_jax.phases import PHASES
 
-KEYS = {"config": str, "sets": list, "solvers": list, "schedule": str, "time_limit": float, "out": str}
+KEYS = {"config": str, "sets": list, "solvers": list, "schedule": str, "time_limit": float, "out": str,
+        "server": bool}
+SERVER_START_S = 300.0  # the longest wait for a planning server to listen (its imports), a bound for a hang only
 
 #: A variant's name and the command-line arguments that choose it (``{schedule}`` from the config).
 VARIANTS = {
@@ -59,15 +69,16 @@ def command(bench: dict, variant: str, out_dir: Path) -> list[str]:
     return [sys.executable, "-m", "cheetah_jax.cli", "plan", bench["config"], *chosen, *sets, "--out", str(out_dir)]
 
 
-def one_process(bench: dict, variant: str, run_dir: Path, cache: str, process: int) -> dict:
-    """Run one ``plan`` process on the cache folder ``cache``; read what its plan file says about its time."""
+def one_process(bench: dict, variant: str, run_dir: Path, cache: str, process: int, served: bool = False) -> dict:
+    """Run one ``plan`` process on the cache folder ``cache`` (``served``: a planning server there runs it);
+    read what its plan file says about its time."""
     out_dir = run_dir / "plans" / f"{variant}_{process}"
-    env = dict(os.environ, **{CACHE_VARIABLE: cache})
+    env = dict(os.environ, **{CACHE_VARIABLE: cache}, **({} if served else {SERVER_VARIABLE: "off"}))
     load_before = os.getloadavg()[0]
     started = time.perf_counter()
     done = subprocess.run(command(bench, variant, out_dir), env=env, capture_output=True, text=True)
     wall = time.perf_counter() - started
-    row = {"variant": variant, "process": process, "wall_s": wall, "exit_code": done.returncode,
+    row = {"variant": variant, "process": process, "served": served, "wall_s": wall, "exit_code": done.returncode,
            "load_before": load_before, "load_after": os.getloadavg()[0]}
     plan_file = out_dir / "plan.json"
     if not plan_file.is_file():
@@ -82,11 +93,32 @@ def one_process(bench: dict, variant: str, run_dir: Path, cache: str, process: i
                                for source in ("traced", "loaded", "in process")}}
 
 
+@contextlib.contextmanager
+def planning_server(cache: str):
+    """A ``cheetah-jax serve`` process on the cache folder ``cache`` while the block runs, stopped by Ctrl-C after."""
+    env = dict(os.environ, **{CACHE_VARIABLE: cache})
+    path = Path(cache) / "server" / f"{code_key()}.sock"
+    process = subprocess.Popen([sys.executable, "-m", "cheetah_jax.cli", "serve", "--idle", "3600"], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        started = time.monotonic()
+        while not listening(path):
+            if process.poll() is not None or time.monotonic() - started > SERVER_START_S:
+                raise RuntimeError(f"the planning server did not listen at {path}")
+            time.sleep(0.1)
+        yield
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=60)
+
+
 def markdown(bench: dict, rows: list[dict]) -> str:
     shown = [p for p in PHASES if any(p in r.get("phases_s", {}) for r in rows)]
     lines = [f"Task: `{bench['config']}` with {', '.join(f'`{s}`' for s in bench['sets']) or 'no changes'}; "
              f"time limit {bench['time_limit']:g} s; a fresh cache folder, so process 1 meets an empty cache and "
-             "process 2 what process 1 left.", "",
+             "process 2 what process 1 left" + ("; processes 3 and 4 are served by a planning server started on "
+                                                  "that cache (`cheetah-jax serve`)" if bench["server"] else "")
+             + ".", "",
              "| solver | process | wall (s) | " + " | ".join(shown) + " | traced / loaded | status | cost | load |",
              "|---|---|---|" + "---|" * len(shown) + "---|---|---|---|"]
     for r in rows:
@@ -94,7 +126,8 @@ def markdown(bench: dict, rows: list[dict]) -> str:
         cells = " | ".join(f"{totals[p]:.2f}" if p in totals else "-" for p in shown)
         programs = r.get("programs", {})
         cost = "-" if r.get("objective") is None else f"{r['objective']:.6f}"
-        lines.append(f"| {r['variant']} | {r['process']} | {r['wall_s']:.2f} | {cells} | "
+        process = f"{r['process']} (served)" if r.get("served") else str(r["process"])
+        lines.append(f"| {r['variant']} | {process} | {r['wall_s']:.2f} | {cells} | "
                      f"{programs.get('traced', 0)} / {programs.get('loaded', 0)} | {r.get('status', r.get('error'))} | "
                      f"{cost} | {r['load_before']:.1f}-{r['load_after']:.1f} |")
     return "\n".join(lines) + "\n"
@@ -117,6 +150,12 @@ def main(argv=None) -> int:
                 rows.append(one_process(bench, variant, run_dir, cache, process))
                 print(f"latency: {rows[-1]}", flush=True)
                 write_json(run_dir / "latency.json", rows)  # each process as it finishes
+            if bench["server"]:
+                with planning_server(cache):
+                    for process in (3, 4):
+                        rows.append(one_process(bench, variant, run_dir, cache, process, served=True))
+                        print(f"latency: {rows[-1]}", flush=True)
+                        write_json(run_dir / "latency.json", rows)
     atomic_write_text(run_dir / "table.md", markdown(bench, rows))
     print(f"wrote {run_dir}")
     return 0

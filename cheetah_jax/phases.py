@@ -69,15 +69,18 @@ def reset() -> None:
 
 
 def process_age() -> float | None:
-    """Seconds since this process started (Linux's /proc), None where that cannot be read."""
-    try:
-        ticks = int(open("/proc/self/stat").read().rpartition(")")[2].split()[19])
-        boot = next(int(line.split()[1]) for line in open("/proc/stat") if line.startswith("btime"))
-    except (OSError, ValueError, IndexError, StopIteration):
-        return None
+    """Seconds since this process started, from Linux's /proc (10 ms resolution); None where that cannot be read.
+
+    Both the process's start (``/proc/self/stat``) and the clock (``/proc/uptime``) count from boot, so the age
+    is exact to their resolution; the boot time of ``/proc/stat`` is whole seconds and would add up to 1 s."""
     import os
 
-    return time.time() - (boot + ticks / os.sysconf("SC_CLK_TCK"))
+    try:
+        ticks = int(open("/proc/self/stat").read().rpartition(")")[2].split()[19])
+        uptime = float(open("/proc/uptime").read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(uptime - ticks / os.sysconf("SC_CLK_TCK"), 0.0)
 
 
 def mark() -> tuple[int, int]:

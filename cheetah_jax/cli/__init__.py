@@ -5,15 +5,18 @@ imported only when its verb runs, so ``cheetah-jax verify`` never loads PyTorch.
 argparse. Config errors (unknown keys, wrong types, impossible values, missing files) print one line and exit
 with code 2; Ctrl-C (SIGINT) prints one line, ``interrupted: resume with ...`` for a verb that can resume, and
 exits with code 130. JAX's persistent compilation cache is on for every verb (:mod:`cheetah_jax.compilation`).
+While ``cheetah-jax serve`` runs, ``plan`` and ``verify`` run in that process instead (:mod:`cheetah_jax.cli.server`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from cheetah_jax import phases
+from cheetah_jax.cli import server
 from cheetah_jax.compilation import enable_compilation_cache
 from cheetah_jax.config import ConfigError
 from cheetah_jax.io import log_progress
@@ -26,6 +29,7 @@ VERBS: dict[str, str] = {
     "demos": "turn plans into Brax demonstrations",
     "train": "train an SB3 policy in Brax, from scratch or warm-started from demos",
     "evaluate": "evaluate a trained policy (return, speed, rendering)",
+    "serve": "keep JAX and the compiled programs in one process that runs later plan and verify commands",
 }
 
 
@@ -40,6 +44,7 @@ examples:
   cheetah-jax verify results/plans/translate/relaxed/plan.json  re-check that plan against the constraints
   cheetah-jax run configs/compare.toml --quick                 relaxed against exact plans on two tiny tasks
   cheetah-jax train configs/train_sac.toml                     train a policy in Brax
+  cheetah-jax serve &                                          later plan commands skip JAX's start-up
 
 'cheetah-jax VERB --help' lists a verb's options. Configs are TOML files in configs/; a wrong key or value is
 reported in one line with exit code 2."""
@@ -60,11 +65,27 @@ def build_parser(verb: str | None = None) -> tuple[argparse.ArgumentParser, obje
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``cheetah-jax`` command: ``argv`` (default the process's own), sent to a planning server of this code
+    when one listens and the verb is one it serves (:mod:`cheetah_jax.cli.server`), else run here."""
+    if argv is None:  # a command of its own: its start so far was Python's and our imports
+        argv = sys.argv[1:]
+        if next((a for a in argv if not a.startswith("-")), None) in server.SERVED_VERBS:
+            code = server.forward(argv)
+            if code is not None:
+                return code
+        return run_command(argv, imports_s=phases.process_age())
+    return run_command(argv)
+
+
+def run_command(argv: list[str], imports_s: float | None = None, served: bool = False) -> int:
+    """Run the command ``argv`` in this process; ``imports_s``: the seconds its process spent starting (recorded as
+    the ``imports`` phase), ``served``: a planning server runs it for a client (recorded as an event)."""
     phases.reset()  # a command's record starts here (a test may call several in one process)
-    age = phases.process_age()
-    if age is not None and argv is None:  # a command of its own: its start so far was Python's and our imports
-        phases.record("imports", age, "Python's start and the command line's modules")
-    argv = sys.argv[1:] if argv is None else argv
+    if imports_s is not None:
+        phases.record("imports", imports_s, "Python's start and the command line's modules"
+                      + (" (the client's; a planning server ran the command)" if served else ""))
+    if served:
+        phases.event("served", pid=os.getpid())
     verb = next((a for a in argv if not a.startswith("-")), None)
     parser, module = build_parser(verb if verb in VERBS else None)
     args = parser.parse_args(argv)
