@@ -38,7 +38,7 @@ from cheetah_jax.phases import PHASES
 
 KEYS = {"config": str, "sets": list, "solvers": list, "schedule": str, "time_limit": float, "out": str,
         "server": bool}
-SERVER_START_S = 300.0  # the longest wait for a planning server to listen (its imports), a bound for a hang only
+SERVER_START_S = 120.0  # the longest wait for a planning server to listen (its imports), a bound for a hang only
 
 #: A variant's name and the command-line arguments that choose it (``{schedule}`` from the config).
 VARIANTS = {

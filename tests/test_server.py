@@ -87,7 +87,8 @@ def test_the_key_follows_the_code_and_the_settings(tmp_path, monkeypatch):
     monkeypatch.setattr(server, "PACKAGE", tmp_path)
     first = server.code_key()
     monkeypatch.setenv("CHEETAH_JAX_SERVER", "on")
-    assert server.code_key() == first  # whether to use a server is not a setting of the computation
+    monkeypatch.setenv("CHEETAH_JAX_CACHE", str(tmp_path))
+    assert server.code_key() == first  # where the server is and whether to use it are no settings of the computation
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_parallel_codegen_split_count=1")
     flagged = server.code_key()
     assert flagged != first

@@ -10,7 +10,8 @@ in the client's working directory, writes the same files, and the client exits w
 
 **Which server.** The socket is ``<cache folder>/server/<key>.sock`` (:func:`socket_path`, the folder of
 :func:`cheetah_jax.compilation.cache_dir`). The key (:func:`code_key`) hashes the package's files, the Python
-executable and every ``JAX_*``, ``XLA_*`` and ``CHEETAH_JAX_*`` environment variable, so a client whose code or
+executable and every ``JAX_*``, ``XLA_*`` and ``CHEETAH_JAX_*`` environment variable (but the cache folder's, which
+the socket's place already says, and ``CHEETAH_JAX_SERVER``), so a client whose code or
 settings differ from the server's never reaches it (it runs the command itself), and a server left over from an
 edit simply idles out. ``CHEETAH_JAX_SERVER=off`` keeps a command in its own process.
 
@@ -36,6 +37,8 @@ import traceback
 from pathlib import Path
 from typing import Callable
 
+from cheetah_jax.compilation import CACHE_VARIABLE
+
 SERVED_VERBS = ("plan", "verify")  # short commands that pay the per-process cost; long runs keep their own
 SERVER_VARIABLE = "CHEETAH_JAX_SERVER"  # "off": never send a command to a server
 SETTINGS_PREFIXES = ("JAX_", "XLA_", "CHEETAH_JAX_")  # environment variables that change what a command computes
@@ -49,14 +52,15 @@ class ServerError(RuntimeError):
 
 def code_key() -> str:
     """What a server must share with a client to run its commands: a hash of the package's files (contents), the
-    Python executable and the JAX / XLA / cheetah-jax environment variables."""
+    Python executable and the JAX / XLA / cheetah-jax environment variables (but the two that only say where the
+    server is and whether to use it)."""
     digest = hashlib.sha256(f"{sys.executable}\n{sys.version}\n".encode())
     for path in sorted(PACKAGE.rglob("*")):
         if path.is_file() and "__pycache__" not in path.parts:
             digest.update(f"{path.relative_to(PACKAGE)}\n".encode())
             digest.update(path.read_bytes())
     for name in sorted(os.environ):
-        if name.startswith(SETTINGS_PREFIXES) and name != SERVER_VARIABLE:
+        if name.startswith(SETTINGS_PREFIXES) and name not in (SERVER_VARIABLE, CACHE_VARIABLE):
             digest.update(f"{name}={os.environ[name]}\n".encode())
     return digest.hexdigest()[:12]
 
