@@ -166,7 +166,7 @@ def test_a_jax_enumeration_past_its_time_limit_skips_and_says_so(monkeypatch):
     monkeypatch.setattr(fc, "solve_schedules", lambda *a, **k: (time.sleep(1.5), real(*a, **k))[1])
     plan = run_solver(load_plan_config(CONFIGS / "tiny.toml", [
         "solver.name='enumerate'", "solver.enumerate.backend='jax'", "solver.enumerate.batch=8",
-        "solver.time_limit=1.0"]))
+        "solver.enumerate.workers=1", "solver.time_limit=1.0"]))
     table = plan.solver.details["table"]
     assert plan.status in ("time_limit", "no_solution") and "time limit of 1 s hit" in plan.solver.message
     assert sum(row["status"] == "skipped (time limit)" for row in table) >= 8  # the second batch never started

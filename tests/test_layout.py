@@ -15,7 +15,7 @@ EXPERIMENTS = ROOT / "experiments"
 # package below cheetah_jax; the longest entry that prefixes a module decides its layer.
 LAYERS = [
     {"config"},
-    {"io", "compilation", "lifetime", "phases"},
+    {"io", "compilation", "lifetime", "phases", "threads"},
     {"terrain", "mjcf"},
     {"kinematics"},  # the legs of the MJCF: forward and inverse kinematics
     {"leg_limits"},  # what the legs reach and push: the "mjcf" robot limits

@@ -155,6 +155,17 @@ def test_same_seed_gives_identical_plan(tiny, planned, inner):
         np.testing.assert_array_equal(a, b)
 
 
+def test_threads_change_the_time_not_the_plan(tiny, planned):
+    """The homotopy's starts and the search's solves on one thread give the plan of the default (one per core) to
+    the last bit, through the same schedules in the same order."""
+    cfg, problem = tiny
+    alone, report = search.plan(problem, dataclasses.replace(cfg.solver.relaxed, threads=1), seed=0)
+    best, default = planned("newton")
+    for a, b in zip(best.variables, alone.variables):
+        np.testing.assert_array_equal(a, b)
+    assert [r["schedule"] for r in report["schedules"]] == [r["schedule"] for r in default["schedules"]]
+
+
 @pytest.mark.slow
 def test_batched_equals_one_at_a_time(tiny):
     # vmap and a sequential map compile to different XLA programs, so their last bits differ; starts whose

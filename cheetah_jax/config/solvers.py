@@ -57,7 +57,7 @@ class EnumerateOptions:
     """Enumeration of every contact sequence (:mod:`cheetah_jax.solvers.enumerate`), one Ipopt NLP each."""
 
     backend: Literal["ipopt", "jax"] = "ipopt"  # Ipopt per sequence in worker processes, or our JAX interior point
-    workers: int = 0  # Ipopt worker processes, 0 = os.cpu_count()
+    workers: int = 0  # Ipopt worker processes, or JAX batches solved at once on threads; 0 = one per core
     batch: int = 64  # JAX: sequences per compiled batch (the time limit is checked between batches)
     max_sequences: int = 4096  # refuse (with a clear message) above this many sequences, i.e. 4^6
     max_iter: int = 3000  # Ipopt (or interior-point) iterations per sequence
@@ -125,6 +125,8 @@ class RelaxedOptions:
     # (pushed inside the move's bounds) instead of the schedule's initial guess
     search_stones: int = 1  # schedule search on foothold terrain: stone choices solved per contact schedule until
     # one certifies, the relaxation's region bits first, then the nearest (program.nearest_stones.stone_choices)
+    threads: int = 0  # newton: homotopy starts and the search's fixed-contact NLPs solved at once, one per thread
+    # (cheetah_jax.threads); 0 = one per core. The plans do not depend on it
 
     def validate(self) -> None:
         for name in ("starts", "penalty_stages", "outer_per_stage", "inner_iters", "polish_outer",
@@ -141,7 +143,7 @@ class RelaxedOptions:
         if self.tau_end > self.tau_start:
             raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
         for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips",
-                     "search_stall_window", "search_restarts"):
+                     "search_stall_window", "search_restarts", "threads"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from cheetah_jax import phases, program
+from cheetah_jax import phases, program, threads
 from cheetah_jax.lifetime import end_with_parent
 from cheetah_jax.solvers import nlp
 from cheetah_jax.solvers.diagnose import infeasibility_message
@@ -90,7 +90,7 @@ def _solve_with_ipopt(problem, options, schedules, tol, deadline):
 
     count = len(schedules)
     program.variable_bounds(problem)  # a problem whose numbers overflow fails here, not in every worker's start-up
-    workers = min(options.enumerate.workers or os.cpu_count() or 1, count)
+    workers = min(threads.resolve(options.enumerate.workers), count)
     rows: list[dict[str, Any] | None] = [None] * count
     solutions: dict[int, np.ndarray] = {}
     context = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
@@ -126,7 +126,8 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
     with jax.enable_x64(True), tqdm(total=len(schedules), desc="enumerate (jax)", unit="seq", leave=False) as bar:
         fcp = fc.fixed_contact_program(problem)
         run = fc.solve_until(fcp, problem, schedules, deadline, chunk=options.enumerate.batch,
-                             progress=lambda done, total: bar.update(done - bar.n))
+                             progress=lambda done, total: bar.update(done - bar.n),
+                             threads=threads.resolve(options.enumerate.workers))
     solved, started = sum(1 for _ in run.rows()), time.perf_counter()
     for index, result, i in run.rows():
         converged = bool(result.status[i] == OptimStatus.CONVERGED)

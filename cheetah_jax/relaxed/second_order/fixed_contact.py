@@ -20,6 +20,7 @@ call (one schedule after another inside it: see :func:`batch_solver`).
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from typing import Sequence
 
@@ -35,6 +36,7 @@ from cheetah_jax.optim.solution import OptimStatus, Solution
 from cheetah_jax.program import Problem
 from cheetah_jax.relaxed.second_order import staged
 from cheetah_jax.relaxed.second_order.staged import FixedParams, StagedProgram
+from cheetah_jax.threads import map_calls
 from cheetah_jax.verify import DEFAULT_TOL, Verification, verify_variables
 
 #: Interior-point options for these NLPs: Ipopt's defaults but mu_init = 1 (Ipopt: 0.1). Measured on
@@ -201,10 +203,10 @@ def compiled_batch_solver(fcp: StagedProgram, chunk: int, options: IpOptions) ->
 
 def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], schedules, deadline: float,
                 chunk: int = 64, options: IpOptions = FIXED_CONTACT_OPTIONS, progress=None, x0=None,
-                phase: str = "iterations", bounds=None) -> ChunkedSolve:
-    """Solve ``schedules`` (of one task, or one task each) in compiled batches of ``chunk``, from ``x0`` (B, n)
-    or the initial guesses; no batch starts after ``deadline`` (``time.time()``). The solves' seconds are
-    recorded as ``phase`` (:mod:`cheetah_jax.phases`).
+                phase: str = "iterations", bounds=None, threads: int = 1) -> ChunkedSolve:
+    """Solve ``schedules`` (of one task, or one task each) in compiled batches of ``chunk``, up to ``threads``
+    batches at once (:mod:`cheetah_jax.threads`), from ``x0`` (B, n) or the initial guesses; no batch starts after
+    ``deadline`` (``time.time()``). The solves' seconds are recorded as ``phase`` (:mod:`cheetah_jax.phases`).
 
     A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
     is kept to within one batch's time. ``progress(done, total)`` is called after each batch. ``bounds``: as
@@ -216,19 +218,23 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
     chunk = max(1, min(chunk, len(schedules)))
     compiled, compile_time = compiled_batch_solver(fcp, chunk, options)
-    results: list[FixedContactResult | None] = []
-    started = time.perf_counter()
-    for first in range(0, len(schedules), chunk):
+    done, lock = {"schedules": 0}, threading.Lock()
+
+    def solve_batch(first: int) -> FixedContactResult | None:
         if time.time() > deadline:
-            results.append(None)
-            continue
+            return None
         # The last batch is filled up with copies of the last schedule: one compiled size for every batch.
         rows = np.minimum(np.arange(first, first + chunk), len(schedules) - 1)
         result = solve_schedules(fcp, [tasks[i] for i in rows], schedules[rows], compiled, options, x0[rows],
                                  [bounds[i] for i in rows])
-        results.append(_first(result, min(chunk, len(schedules) - first)))
         if progress is not None:
-            progress(min(first + chunk, len(schedules)), len(schedules))
+            with lock:
+                done["schedules"] += min(chunk, len(schedules) - first)
+                progress(done["schedules"], len(schedules))
+        return _first(result, min(chunk, len(schedules) - first))
+
+    started = time.perf_counter()
+    results = map_calls(solve_batch, range(0, len(schedules), chunk), threads)
     solve_time = time.perf_counter() - started
     phases.record(phase, solve_time, f"{len(schedules)} fixed-contact NLPs")
     return ChunkedSolve(chunk, results, compile_time, solve_time)

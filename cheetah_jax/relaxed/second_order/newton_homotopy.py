@@ -14,9 +14,9 @@ point's inertia correction handles that (as Ipopt does for the Ipopt peer, :mod:
 
 Each stage starts from the previous stage's point and multipliers, the barrier parameter restarted at
 ``warm_mu`` (the next stage's problem differs, a barrier near zero would stall at the old optimum's active
-set). A stage is one compiled call over the batch of starts (one after another inside it, which is fastest
-on a CPU); the host loop between stages checks the deadline, so a homotopy the time limit cuts still hands its
-latest point to the schedule search (:mod:`cheetah_jax.relaxed.second_order.schedule_search`).
+set). A stage is one compiled call per start, ``threads`` of them at once (:mod:`cheetah_jax.threads`; the starts
+are independent); the host loop between stages checks the deadline, so a homotopy the time limit cuts still hands
+its latest point to the schedule search (:mod:`cheetah_jax.relaxed.second_order.schedule_search`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cheetah_jax import phases
+from cheetah_jax import phases, threads
 from cheetah_jax.compilation import compile_once
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.second_order import interior_point
@@ -36,6 +36,7 @@ from cheetah_jax.optim.second_order.interior_point import IpOptions
 from cheetah_jax.program import Problem
 from cheetah_jax.relaxed.second_order import staged
 from cheetah_jax.relaxed.second_order.staged import RelaxedParams, StagedProgram
+from cheetah_jax.threads import map_calls
 
 
 def stage_values(options: RelaxedOptions) -> list[tuple[float, float, float]]:
@@ -99,15 +100,20 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
     state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x0),) + np.shape(leaf)), cold)
     one = jnp.asarray(1.0)
     compiled, compile_time = compile_once(
-        ("newton_homotopy", problem.structure, sp.kind, ip, len(x0)), stage_solver(sp, ip),
-        (numbers, x, state, one, one, one, lower, upper),
-        f"the relaxed interior point for {problem.n_phases} x {problem.knots_per_phase} knots, batch {len(x0)}")
+        ("newton_homotopy", problem.structure, sp.kind, ip, 1), stage_solver(sp, ip),
+        (numbers, x[:1], _start(state, 0), one, one, one, lower, upper),
+        f"the relaxed interior point for {problem.n_phases} x {problem.knots_per_phase} knots")
+    workers = threads.resolve(options.threads)
     non_integrality, iterations, status, started = [], [], [], time.perf_counter()
     for weight, tau, tolerance in stage_values(options):
         if time.time() > deadline:
             break
-        sol = jax.block_until_ready(compiled(numbers, x, state, jnp.asarray(weight), jnp.asarray(tau),
-                                             jnp.asarray(tolerance), lower, upper))
+        values = (jnp.asarray(weight), jnp.asarray(tau), jnp.asarray(tolerance))
+
+        def solve_start(i, x=x, state=state):
+            return jax.block_until_ready(compiled(numbers, x[i:i + 1], _start(state, i), *values, lower, upper))
+
+        sol = jax.tree.map(lambda *parts: jnp.concatenate(parts), *map_calls(solve_start, range(len(x0)), workers))
         x, state = sol.value, warm_state(sol.state, options.warm_mu)
         c = _contacts(sp, np.asarray(x))
         non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
@@ -123,6 +129,11 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
 
     return HomotopyRun(x, _contacts(sp, x), gradient, rows(non_integrality), rows(iterations), rows(status),
                        stages_run=len(status), compile_time_s=compile_time, solve_time_s=solve_time)
+
+
+def _start(state, i: int):
+    """Start ``i``'s interior-point state, as a batch of one."""
+    return jax.tree.map(lambda leaf: leaf[i:i + 1], state)
 
 
 def _contacts(sp: StagedProgram, x: np.ndarray) -> np.ndarray:

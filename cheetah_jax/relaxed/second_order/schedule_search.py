@@ -64,7 +64,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from cheetah_jax import phases, program
+from cheetah_jax import phases, program, threads
 from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.solution import OptimStatus
 from cheetah_jax.program import Problem
@@ -188,8 +188,8 @@ class BatchSolver(Protocol):
 
 @dataclasses.dataclass
 class FixedContactSolves:
-    """The fixed-contact interior point on one task's schedules, one schedule per compiled call, every plan
-    verified at ``tol``; keeps the seconds spent compiling, solving and verifying."""
+    """The fixed-contact interior point on one task's schedules, one schedule per compiled call (``threads`` of
+    them at once), every plan verified at ``tol``; keeps the seconds spent compiling, solving and verifying."""
 
     problem: Problem
     options: RelaxedOptions
@@ -230,7 +230,8 @@ class FixedContactSolves:
 
     def _solve(self, fixed, ip, batch, pending, footholds, x0, deadline, out) -> None:
         run = fixed_contact.solve_until(fixed, self.problem, footholds, deadline, chunk=1, options=ip, x0=x0,
-                                        phase="search", bounds=[self.bounds] * len(footholds))
+                                        phase="search", bounds=[self.bounds] * len(footholds),
+                                        threads=threads.resolve(self.options.threads))
         self.compile_time_s += run.compile_time_s
         self.solve_time_s += run.solve_time_s
         started = time.perf_counter()
