@@ -17,9 +17,6 @@ import sys
 
 from cheetah_jax import phases
 from cheetah_jax.cli import server
-from cheetah_jax.compilation import enable_compilation_cache
-from cheetah_jax.config import ConfigError
-from cheetah_jax.io import log_progress
 
 VERBS: dict[str, str] = {
     "plan": "solve one planning config and write DIR/plan.json",
@@ -92,6 +89,10 @@ def run_command(argv: list[str], imports_s: float | None = None, served: bool = 
     if args.verb is None:
         parser.print_help()
         return 2
+    from cheetah_jax.compilation import enable_compilation_cache  # here, not above: a client of a planning server
+    from cheetah_jax.config import ConfigError  # imports no more than it needs to send its command line
+    from cheetah_jax.io import log_progress
+
     with phases.phase("imports", "JAX"):
         enable_compilation_cache()
     log_progress()
