@@ -67,12 +67,24 @@ def test_a_served_command_prints_writes_and_exits_as_a_local_one(short_cache, tm
         assert wrong.returncode == cli(["plan", "configs/no_such_config.toml"], local).returncode == 2
         assert wrong.stderr.count("\n") == 1 and wrong.stderr.startswith("error:")
         assert cli(["plan", "--no-such-option"], env).returncode == 2  # argparse's exit, not the server's end
+        for garbage in (b"not json\n", b'{"argv": ["plan"], "cwd": "/no/such/folder"}\n',
+                        b'{"argv": ["train"], "cwd": "/"}\n'):  # refused with one error line, the server still up
+            assert [line.get("exit") for line in _raw_request(path, garbage)] == [None, 2]
         assert server.listening(path)
     finally:
         process.send_signal(signal.SIGINT)
         log = process.communicate(timeout=60)[0]
     assert not path.exists(), "the server left its socket behind"
     assert "plan configs/tiny.toml" in log and "-> exit 0" in log and "-> exit 2" in log
+
+
+def _raw_request(path: Path, line: bytes) -> list[dict]:
+    """What the server answers to ``line``, sent as a client would."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as connection:
+        connection.connect(str(path))
+        connection.sendall(line)
+        with connection.makefile("r", encoding="utf-8") as answer:
+            return [json.loads(reply) for reply in answer]
 
 
 def _key(env: dict) -> str:

@@ -140,23 +140,35 @@ def _logging_to(stream):
             handler.setStream(old)
 
 
+def _request(stream) -> tuple[list[str], str, float | None]:
+    """A client's command line, working directory and age, read from its one JSON line."""
+    try:
+        request = json.loads(stream.readline())
+        return [str(a) for a in request["argv"]], str(request["cwd"]), request.get("client_s")
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"the planning server cannot read this request ({exc!r}): send one JSON line with "
+                         "'argv' and 'cwd'") from exc
+
+
 def handle(connection: socket.socket, run: Callable[..., int]) -> tuple[list[str], int]:
     """Run one client's command with ``run(argv, imports_s=...)`` (:func:`cheetah_jax.cli.run_command`); its argv and exit
     code (-1: the client went away before it ended)."""
     stream = connection.makefile("rw", encoding="utf-8")
-    request = json.loads(stream.readline() or "{}")
-    argv = [str(a) for a in request.get("argv", [])]
     out, err = _ToClient(stream, "out"), _ToClient(stream, "err")
-    here = os.getcwd()
+    here, argv = os.getcwd(), []
     try:
-        if not argv or argv[0] not in SERVED_VERBS:
-            err.write(f"error: the planning server runs only {list(SERVED_VERBS)}, not {argv[:1]}\n")
+        try:
+            argv, cwd, client_s = _request(stream)
+            if not argv or argv[0] not in SERVED_VERBS:
+                raise ValueError(f"the planning server runs only {list(SERVED_VERBS)}, not {argv[:1]}")
+            os.chdir(cwd)
+        except (ValueError, OSError) as exc:
+            err.write(f"error: {exc}\n")
             code = 2
         else:
-            os.chdir(request["cwd"])
             with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), _logging_to(err):
                 try:
-                    code = run(argv, imports_s=request.get("client_s"), served=True)
+                    code = run(argv, imports_s=client_s, served=True)
                 except SystemExit as exc:  # argparse: --help, or a wrong option
                     code = exc.code if isinstance(exc.code, int) else 2
                 except (BrokenPipeError, ConnectionError):
