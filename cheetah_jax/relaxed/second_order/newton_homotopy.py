@@ -36,7 +36,6 @@ from cheetah_jax.optim.second_order.interior_point import IpOptions
 from cheetah_jax.program import Problem
 from cheetah_jax.relaxed.second_order import staged
 from cheetah_jax.relaxed.second_order.staged import RelaxedParams, StagedProgram
-from cheetah_jax.threads import map_calls
 
 
 def stage_values(options: RelaxedOptions) -> list[tuple[float, float, float]]:
@@ -113,7 +112,8 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
         def solve_start(i, x=x, state=state):
             return jax.block_until_ready(compiled(numbers, x[i:i + 1], _start(state, i), *values, lower, upper))
 
-        sol = jax.tree.map(lambda *parts: jnp.concatenate(parts), *map_calls(solve_start, range(len(x0)), workers))
+        per_start = threads.map_calls(solve_start, range(len(x0)), workers)
+        sol = jax.tree.map(lambda *parts: jnp.concatenate(parts), *per_start)
         x, state = sol.value, warm_state(sol.state, options.warm_mu)
         c = _contacts(sp, np.asarray(x))
         non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
