@@ -127,6 +127,27 @@ def test_scholtes_continuation_certifies(tiny):
     assert report["stages_run"] == options.penalty_stages
 
 
+def test_a_start_finds_a_schedule_when_a_rounding_of_it_is_new():
+    same, leaning, other = np.array([[0.9, 0.005]]), np.array([[0.9, 0.05]]), np.array([[0.2, 0.9]])
+    # roundings [c >= 1/2] and [c > 0.01]: `leaning` rounds like `same` at 1/2 but leans on its second foot
+    assert newton_homotopy.finds_new(np.stack([same, same, leaning, other, leaning]), set()) == [
+        True, False, True, True, False]
+    assert [list(g) for g in newton_homotopy.start_groups(5, 2)] == [[0, 1], [2, 3], [4]]
+    assert [list(g) for g in newton_homotopy.start_groups(3, 0)] == [[0, 1, 2]]
+
+
+def test_starts_stop_once_one_finds_nothing_new_and_the_plan_is_that_of_the_starts_run(tiny):
+    cfg, problem = tiny
+    grouped = dataclasses.replace(cfg.solver.relaxed, starts=6, start_group=1)
+    best, report = search.plan(problem, grouped, seed=0)
+    k = report["starts_run"]
+    assert 2 <= k < 6 and len(report["homotopy_iterations"]) == k  # the tiny task's starts repeat early
+    every = dataclasses.replace(cfg.solver.relaxed, starts=k, start_group=0)
+    same_best, same = search.plan(problem, every, seed=0)
+    assert same["starts_run"] == k and same["homotopy_iterations"] == report["homotopy_iterations"]
+    assert same["schedules"] == report["schedules"] and same_best.objective == best.objective
+
+
 def test_a_looser_tolerance_on_the_early_homotopy_stages_saves_their_iterations(tiny):
     cfg, problem = tiny
     relaxed = staged.relaxed_program(problem, cfg.solver.relaxed.continuation)

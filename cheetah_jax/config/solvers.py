@@ -78,9 +78,12 @@ class RelaxedOptions:
     # adam: augmented-Lagrangian stages and polish (first order)
     continuation: Literal["penalty", "scholtes"] = "penalty"  # newton: the penalty on c (1 - c) alone, or with
     # Scholtes rows (contact x gap, (1 - contact) x force, contact x foot speed^2 <= tau, tau shrinking)
-    starts: int = 4  # multi-start initial guesses solved as one batch; the best certified plan wins. 4, not 8:
+    starts: int = 4  # multi-start initial guesses (at most: see start_group); the best certified plan wins. 4, not 8:
     # the schedule search's restarts cover other basins; with 4 (and with 2) starts every one of the quality
     # benchmark's seeded tasks stays within 1 % of the enumeration's best (results/relaxed/README.md)
+    start_group: int = 2  # newton: the starts run in groups of this many, the next group only while every start so
+    # far has found a rounding no earlier start had (cheetah_jax.relaxed.second_order.newton_homotopy); 0 = every
+    # start. Start i is the same whatever `starts` is, so a run that stops after k starts plans as starts = k
     vmap_width: int = 0  # 0: vmap the whole batch; w > 0: lax.map over chunks of w vmapped solves
     start_noise: float = 0.1  # size of the seeded perturbation of each extra start (fraction of each bound range)
     penalty_start: float = 0.1  # homotopy weight on sum c (1 - c) at the first stage
@@ -143,7 +146,7 @@ class RelaxedOptions:
         if self.tau_end > self.tau_start:
             raise ConfigError("solver.relaxed.tau_end must be <= solver.relaxed.tau_start (the bound shrinks)")
         for name in ("start_noise", "complementarity", "sqp_steps", "newton_steps", "vmap_width", "search_flips",
-                     "search_stall_window", "search_restarts", "threads"):
+                     "search_stall_window", "search_restarts", "threads", "start_group"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"solver.relaxed.{name} = {getattr(self, name)} must be >= 0")
 

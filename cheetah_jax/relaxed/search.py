@@ -135,6 +135,7 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
         "verify_time_s": found.verify_time_s,
         "cut": homotopy.stages_run < options.penalty_stages or found.cut,
         "stages_run": homotopy.stages_run,
+        "starts_run": len(homotopy.x),
         "homotopy_iterations": homotopy.iterations.sum(axis=0).astype(int).tolist(),
         "final_non_integrality": (homotopy.non_integrality[-1].tolist() if homotopy.stages_run else None),
         "roundings": sorted({program.sequence_label(c >= 0.5) for c in homotopy.contacts}),

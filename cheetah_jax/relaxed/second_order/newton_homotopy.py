@@ -17,6 +17,15 @@ Each stage starts from the previous stage's point and multipliers, the barrier p
 set). A stage is one compiled call per start, ``threads`` of them at once (:mod:`cheetah_jax.threads`; the starts
 are independent); the host loop between stages checks the deadline, so a homotopy the time limit cuts still hands
 its latest point to the schedule search (:mod:`cheetah_jax.relaxed.second_order.schedule_search`).
+
+**Starts only while they find new schedules.** The starts run in groups of ``start_group``, every stage of one
+group before the next group begins. A start *finds* a schedule when one of its roundings
+(:func:`~cheetah_jax.relaxed.second_order.schedule_search.roundings`) is none of an earlier start's; once a group
+holds a start that finds nothing, the later groups are not run: the starts have begun to land in the same basins.
+On ``configs/translate.toml`` all four starts round to ``H..F``, so the first pair is all that runs. The rule
+reads only the starts' results, in start order, so the plan does not depend on ``threads``; and start ``i`` is
+the same whatever ``starts`` is (:mod:`cheetah_jax.relaxed.multistart`), so a run that stops after ``k`` starts
+returns the plan of ``starts = k``.
 """
 
 from __future__ import annotations
@@ -34,7 +43,7 @@ from cheetah_jax.config import RelaxedOptions
 from cheetah_jax.optim.second_order import interior_point
 from cheetah_jax.optim.second_order.interior_point import IpOptions
 from cheetah_jax.program import Problem
-from cheetah_jax.relaxed.second_order import staged
+from cheetah_jax.relaxed.second_order import schedule_search, staged
 from cheetah_jax.relaxed.second_order.staged import RelaxedParams, StagedProgram
 
 
@@ -88,22 +97,84 @@ def warm_state(state, mu: float):
     return state._replace(mu=jnp.maximum(state.mu, mu))
 
 
+def start_groups(n_starts: int, group: int) -> list[range]:
+    """The starts' groups in order: ``group`` starts each (the last may be shorter); 0 puts every start in one."""
+    size = n_starts if group == 0 else group
+    return [range(first, min(first + size, n_starts)) for first in range(0, n_starts, size)]
+
+
+def finds_new(contacts: np.ndarray, seen: set[bytes]) -> list[bool]:
+    """Whether each start (contacts (B, *shape), in start order) has a rounding no earlier start had; ``seen``
+    holds the earlier starts' roundings and is updated."""
+    found = []
+    for c in contacts:
+        keys = {schedule_search.canonical(r) for r in schedule_search.roundings(c)}
+        found.append(not keys <= seen)
+        seen |= keys
+    return found
+
+
 def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: float = np.inf) -> HomotopyRun:
-    """All stages from the stage-ordered starts ``x0`` (B, n); no stage starts after ``deadline`` (time.time())."""
+    """Every stage from the stage-ordered starts ``x0`` (B, n), group by group while the starts find new schedules
+    (module docstring); no stage starts after ``deadline`` (time.time()). The run's arrays hold the starts run."""
     sp = staged.relaxed_program(problem, options.continuation)
     ip = stage_options(options)
     numbers = staged.numeric(problem)
     lower, upper = sp.bounds(problem)  # host arrays: the start is prepared without compiling
     cold = interior_point.cold_start(sp.nlp, ip, (lower, upper))
-    x = np.asarray(x0)
-    state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x0),) + np.shape(leaf)), cold)
     one = jnp.asarray(1.0)
+    cold_one = jax.tree.map(lambda leaf: np.asarray(leaf)[None], cold)
     compiled, compile_time = compile_once(
         ("newton_homotopy", problem.structure, sp.kind, ip, 1), stage_solver(sp, ip),
-        (numbers, x[:1], _start(state, 0), one, one, one, lower, upper),
+        (numbers, np.asarray(x0)[:1], cold_one, one, one, one, lower, upper),
         f"the relaxed interior point for {problem.n_phases} x {problem.knots_per_phase} knots")
     workers = threads.resolve(options.threads)
-    non_integrality, iterations, status, started = [], [], [], time.perf_counter()
+    groups, seen, started = [], set(), time.perf_counter()
+    for members in start_groups(len(x0), options.start_group):
+        group = _run_group(sp, compiled, numbers, np.asarray(x0)[members.start:members.stop], cold, options,
+                           lower, upper, workers, deadline)
+        if not group.stages_run:
+            break
+        groups.append(group)
+        if group.stages_run < options.penalty_stages or not all(finds_new(_contacts(sp, group.x), seen)):
+            break
+    solve_time = time.perf_counter() - started
+    starts_run = sum(len(g.x) for g in groups)
+    stages_run = min((g.stages_run for g in groups), default=0)
+    phases.record("iterations", solve_time, f"homotopy, {stages_run} stages x {starts_run} of {len(x0)} starts")
+    if not groups:  # the deadline came before the first stage: the starts themselves go to the search
+        x = np.asarray(x0)
+        state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x),) + np.shape(leaf)), cold)
+        gradient = staged.contact_gradient(sp, numbers, x, state.y, state.lam)
+        empty = np.zeros((0, len(x)))
+        return HomotopyRun(x, _contacts(sp, x), gradient, empty, empty, empty, 0, compile_time, solve_time)
+    gradient = np.concatenate([staged.contact_gradient(sp, numbers, g.x, g.y, g.lam) for g in groups])
+    x = np.concatenate([g.x for g in groups])
+
+    def rows(field):
+        return np.concatenate([getattr(g, field)[:stages_run] for g in groups], axis=1)
+
+    return HomotopyRun(x, _contacts(sp, x), gradient, rows("non_integrality"), rows("iterations"), rows("status"),
+                       stages_run=stages_run, compile_time_s=compile_time, solve_time_s=solve_time)
+
+
+class _Group(NamedTuple):
+    """One group of starts after the stages it ran: its points and multipliers, and per stage its record."""
+
+    x: np.ndarray  # (G, n)
+    y: np.ndarray
+    lam: np.ndarray
+    non_integrality: np.ndarray  # (stages run, G)
+    iterations: np.ndarray
+    status: np.ndarray
+    stages_run: int
+
+
+def _run_group(sp: StagedProgram, compiled, numbers, x: np.ndarray, cold, options: RelaxedOptions, lower, upper,
+               workers: int, deadline: float) -> _Group:
+    """Every stage for the starts ``x`` (G, n), each stage's starts ``workers`` at a time, until ``deadline``."""
+    state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x),) + np.shape(leaf)), cold)
+    non_integrality, iterations, status = [], [], []
     for weight, tau, tolerance in stage_values(options):
         if time.time() > deadline:
             break
@@ -112,23 +183,16 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
         def solve_start(i, x=x, state=state):
             return jax.block_until_ready(compiled(numbers, x[i:i + 1], _start(state, i), *values, lower, upper))
 
-        per_start = threads.map_calls(solve_start, range(len(x0)), workers)
+        per_start = threads.map_calls(solve_start, range(len(x)), workers)
         sol = jax.tree.map(lambda *parts: jnp.concatenate(parts), *per_start)
-        x, state = sol.value, warm_state(sol.state, options.warm_mu)
-        c = _contacts(sp, np.asarray(x))
+        x, state = np.asarray(sol.value), warm_state(sol.state, options.warm_mu)
+        c = _contacts(sp, x)
         non_integrality.append(np.sum(c * (1 - c), axis=(1, 2)))
         iterations.append(np.asarray(sol.stats.iterations))
         status.append(np.asarray(sol.status))
-    solve_time = time.perf_counter() - started
-    phases.record("iterations", solve_time, f"homotopy, {len(status)} stages x {len(x0)} starts")
-    gradient = staged.contact_gradient(sp, numbers, x, state.y, state.lam)
-    x = np.asarray(x)
-
-    def rows(values):
-        return np.stack(values) if values else np.zeros((0, len(x0)))
-
-    return HomotopyRun(x, _contacts(sp, x), gradient, rows(non_integrality), rows(iterations), rows(status),
-                       stages_run=len(status), compile_time_s=compile_time, solve_time_s=solve_time)
+    rows = lambda values: np.stack(values) if values else np.zeros((0, len(x)))  # noqa: E731
+    return _Group(x, np.asarray(state.y), np.asarray(state.lam), rows(non_integrality), rows(iterations),
+                  rows(status), len(status))
 
 
 def _start(state, i: int):

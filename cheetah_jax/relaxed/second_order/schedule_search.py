@@ -113,6 +113,12 @@ STOPPED_EARLY = OptimStatus.LOCALLY_INFEASIBLE.name.lower()
 LEANING = 0.01
 
 
+def roundings(relaxed_contacts: np.ndarray) -> list[np.ndarray]:
+    """A start's two roundings: ``[c >= 1/2]`` and the stances it leans on, ``[c > LEANING]``."""
+    c = np.asarray(relaxed_contacts, float)
+    return [(c >= 0.5).astype(float), (c > LEANING).astype(float)]
+
+
 def ranked(schedules: list[np.ndarray], centre: np.ndarray, gradient: np.ndarray,
            exclude: frozenset | set | dict = frozenset()) -> list[np.ndarray]:
     """The distinct ``schedules`` not in ``exclude`` (by :func:`canonical` key), cheapest predicted change
@@ -136,7 +142,7 @@ def candidates(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndar
     shifts = shifts_are_gaits(problem)
     scored: dict[bytes, tuple[float, np.ndarray]] = {}
     for c, g in zip(relaxed, gradient):
-        for rounded in ((c >= 0.5).astype(float), (c > LEANING).astype(float)):
+        for rounded in roundings(c):
             for shifted in cyclic_shifts(rounded) if shifts else ():
                 key = canonical(shifted)
                 if key not in exclude and key not in scored:
