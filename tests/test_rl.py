@@ -330,6 +330,64 @@ def test_progress_without_its_checkpoint_is_a_config_error_that_says_how_to_reru
         train(cfg)
 
 
+def _dagger_run(folder: Path, demo_paths, net_arch=(32, 32)) -> Path:
+    """A DAgger run's folder as `cheetah-jax demos --dagger` leaves it: a cloned PPO policy with its VecNormalize, and
+    the aggregated data (here the demonstrations themselves, as labels)."""
+    from cheetah_jax.rl import dagger
+
+    folder.mkdir(parents=True)
+    env = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
+    clone = PPO("MlpPolicy", env, seed=1, device="cpu", policy_kwargs=dict(net_arch=list(net_arch)))
+    data = bc.load_demos(demo_paths)
+    bc.init_normalization(env, data, 1e-2)
+    bc.clone_ppo(clone, env, data, bc.BCConfig(epochs=2, critic=False))
+    dagger._save_policy(folder / dagger.POLICY_FILE, (clone, env), lambda path, blob: path.write_bytes(blob))
+    dagger._save_data(folder / dagger.DATA_FILE, data, lambda path, blob: path.write_bytes(blob))
+    return folder
+
+
+@pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "clone")])
+def test_a_warm_start_from_a_dagger_run_adopts_its_clone_or_clones_on_its_labels(tmp_path, demo_paths, algo,
+                                                                                   condition):
+    from cheetah_jax.rl import dagger
+    from cheetah_jax.rl.train import make_model, warm_start
+
+    run = _dagger_run(tmp_path / "demo" / "dagger", demo_paths)
+    cfg = tiny_config(tmp_path, demo_paths, 128, algo, condition)
+    cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, dagger=str(run)))
+    env = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
+    model = make_model(cfg, env, tmp_path / "tb")
+    info = warm_start(cfg, model, env, list(demo_paths), dagger.clone_of_run(run, cfg.run.env))
+    assert info["dagger"] == str(run) and info["labelled_steps"] == 600
+    obs = bc.load_demos(demo_paths).obs[:50]
+    if algo == "ppo":  # the very policy of the run, its normaliser, PPO's own initial exploration
+        clone, stats = load_policy(run / "policy.zip")
+        ours, _ = model.predict(env.normalize_obs(obs), deterministic=True)
+        theirs, _ = clone.predict(stats.normalize_obs(obs), deterministic=True)
+        np.testing.assert_array_equal(ours, theirs)
+        assert th.allclose(model.policy.log_std, th.full_like(model.policy.log_std, cfg.ppo.log_std_init))
+        assert len(model.demo_term.actions) == 600  # DAPG's term clones on the run's labels
+    else:  # SAC's actor cloned on the labels, the replay buffer prefilled with the demonstrations
+        assert len(info["history"]["actor_mse"]) == cfg.warmstart.bc.epochs and info["replay_prefill"] == 600
+
+
+def test_a_warm_start_from_a_dagger_run_names_what_is_wrong(tmp_path, demo_paths):
+    cfg = tiny_config(tmp_path, demo_paths, 128, "ppo", "dapg")
+    with_run = lambda folder, **changes: dataclasses.replace(  # noqa: E731
+        cfg, warmstart=dataclasses.replace(cfg.warmstart, dagger=str(folder), **changes))
+    with pytest.raises(ConfigError, match="has no policy.zip, policy.pkl, dagger.npz"):
+        train(with_run(tmp_path / "nowhere"))
+    assert not cfg.run_dir.exists()
+    with pytest.raises(ConfigError, match="starts from no clone"):
+        load_section(TrainConfig, apply_overrides({}, ["warmstart.dagger='x'"]), "config")
+    wide = _dagger_run(tmp_path / "wide", demo_paths, net_arch=(64, 64))
+    with pytest.raises(ConfigError, match="differs from the learner's .*run.net_arch = \\[32, 32\\]"):
+        train(with_run(wide))
+    (wide / "demo.json").write_text(json.dumps({"env": {"name": "halfcheetah_v5"}}))
+    with pytest.raises(ConfigError, match="recorded in 'halfcheetah_v5', but run.env = 'halfcheetah'"):
+        train(with_run(wide))
+
+
 def test_missing_demos_is_a_config_error(tmp_path):
     cfg = tiny_config(tmp_path, [str(tmp_path / "none*.npz")], 128)
     with pytest.raises(ConfigError, match="matches no file"):

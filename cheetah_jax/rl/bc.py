@@ -28,6 +28,7 @@ with the raw demonstration transitions (SB3 normalises samples with ``VecNormali
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 from typing import NamedTuple
@@ -179,6 +180,22 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
     policy.log_std.requires_grad_(True)
     policy.set_training_mode(False)
     return history
+
+
+def adopt_ppo(model: PPO, vec_normalize: VecNormalize, clone: PPO, clone_stats: VecNormalize, log_std: float) -> None:
+    """Start ``model`` from an already cloned PPO policy (a DAgger run's): its weights and its VecNormalize
+    statistics, with ``log sigma`` set to ``log_std`` (PPO's initial exploration, not the clone's). Raises
+    ValueError when the two networks differ."""
+    theirs, ours = clone.policy.state_dict(), model.policy.state_dict()
+    shapes = {name: tuple(tensor.shape) for name, tensor in theirs.items()}
+    if shapes != {name: tuple(tensor.shape) for name, tensor in ours.items()}:
+        raise ValueError(f"the clone's network ({shapes.get('mlp_extractor.policy_net.0.weight')} first layer) "
+                         "differs from the learner's")
+    model.policy.load_state_dict(theirs)
+    with th.no_grad():
+        model.policy.log_std.fill_(log_std)
+    vec_normalize.obs_rms = copy.deepcopy(clone_stats.obs_rms)
+    vec_normalize.ret_rms = copy.deepcopy(clone_stats.ret_rms)
 
 
 def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:

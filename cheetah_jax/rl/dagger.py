@@ -396,6 +396,28 @@ def _save_data(path: Path, data: Demos, write: Callable) -> None:
     write(path, buffer.getvalue())
 
 
+def clone_of_run(folder: str | Path, env_name: str) -> tuple[Path, Demos]:
+    """A DAgger run's best clone (its ``policy.zip``, the VecNormalize ``policy.pkl`` beside it) and its aggregated
+    data (``dagger.npz``: the demonstration and every labelled state, the expert's label as the action), for a warm
+    start in ``env_name``; one-line errors for a folder without them or a demonstration of another env (its
+    ``demo.json``, in the folder or, for a run in a subfolder, the one above; a folder without one is taken as it
+    is)."""
+    folder = Path(folder)
+    missing = [name for name in (POLICY_FILE, Path(POLICY_FILE).with_suffix(".pkl").name, DATA_FILE)
+               if not (folder / name).is_file()]
+    if missing:
+        raise ConfigError(f"warmstart.dagger = '{folder}' has no {', '.join(missing)}: name the folder of a DAgger "
+                          "run (cheetah-jax demos CONFIG --dagger writes them)")
+    for meta in (folder / "demo.json", folder.parent / "demo.json"):
+        if meta.is_file():
+            recorded_in = json.loads(meta.read_text()).get("env", {}).get("name")
+            if recorded_in not in (None, env_name):
+                raise ConfigError(f"warmstart.dagger = '{folder}' copies a demonstration recorded in "
+                                  f"'{recorded_in}', but run.env = '{env_name}': warm-start from a run of the same env")
+            break
+    return folder / POLICY_FILE, load_data(folder / DATA_FILE)
+
+
 def recipe(options: dict) -> dict:
     """The options that make the data and clones (a resumed run must share them): all but when to stop. A run logged
     before an option existed ran with its default."""

@@ -14,6 +14,9 @@ The condition (``warmstart.condition``) is one of
                ``warmstart.rlpd_paper.demo_decay_steps`` (and ``rlpd``'s) lets that share decay to zero;
   ``imitate``  RL from scratch whose training reward adds a decaying term for following the plan's reference pose
                (``cheetah_jax.rl.imitation``): no demonstrations, no tracker, no clone.
+With ``warmstart.dagger`` (a DAgger run's folder, :mod:`cheetah_jax.rl.dagger`) the clone is that run's instead: PPO
+adopts its policy (weights, normaliser; ``log sigma`` at ``ppo.log_std_init``), DAPG's term and SAC's actor clone on its
+labelled states; the replay prefill and RLPD keep the demonstrations.
 Every cloning condition starts SAC without the random-action warm-up (``learning_starts = 0``); everything else
 (networks, entropy settings, update ratio, normalisation) is the same config for all conditions.
 
@@ -60,8 +63,8 @@ from tqdm import tqdm
 
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, load_toml
 from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-from cheetah_jax.rl import bc, demo_rl, imitation
-from cheetah_jax.rl.evaluate import evaluate_model
+from cheetah_jax.rl import bc, dagger, demo_rl, imitation
+from cheetah_jax.rl.evaluate import evaluate_model, load_policy
 from cheetah_jax.rl.envs import BRAX_ENVS
 from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
 
@@ -152,6 +155,10 @@ class WarmStartConfig:
     warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only steps after the clone (condition warmup)
     rlpd_paper: demo_rl.RLPDPaperConfig = demo_rl.RLPDPaperConfig()  # RLPD as published (condition rlpd_paper)
     imitate: imitation.ImitateConfig = imitation.ImitateConfig()  # the plan's pose term (condition imitate)
+    dagger: str = ""  # a DAgger run's folder (cheetah-jax demos CONFIG --dagger) to start from instead of a clone of
+    # the demonstrations: PPO adopts its policy.zip (weights and normaliser, log sigma at ppo.log_std_init) and DAPG's
+    # term clones on its labelled states (dagger.npz); SAC's actor is cloned on them. The replay prefill and RLPD
+    # keep the demonstrations (a labelled state's next state followed the executed action, not the label)
 
     @property
     def uses_demos(self) -> bool:
@@ -164,6 +171,9 @@ class WarmStartConfig:
         return self.uses_demos and self.condition != "rlpd_paper"
 
     def validate(self) -> None:
+        if self.dagger and not self.clones:
+            raise ConfigError(f"warmstart.dagger is set, but condition '{self.condition}' starts from no clone: use "
+                              "clone, dapg (PPO), warmup or rlpd (SAC), or leave warmstart.dagger empty")
         if self.condition == "imitate" and not self.imitate.plan:
             raise ConfigError("warmstart.condition = 'imitate' needs warmstart.imitate.plan: the periodic plan to "
                               "follow, e.g. 'results/demos/v5/plans/v2.50.json'")
@@ -255,16 +265,31 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
     return model
 
 
-def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str]) -> dict:
-    """Behaviour-clone ``model`` on the demonstrations in ``paths``, then set up what the condition adds;
-    returns what to record about it."""
+def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str],
+               dagger_run: tuple[Path, bc.Demos] | None = None) -> dict:
+    """Behaviour-clone ``model`` on the demonstrations in ``paths`` (or start it from ``dagger_run``, the clone and
+    labelled states of ``warmstart.dagger``: :func:`cheetah_jax.rl.dagger.clone_of_run`), then set up what the
+    condition adds; returns what to record about it."""
     demos = bc.load_demos(paths)
-    train_part, held_out = bc.split_holdout(demos, cfg.warmstart.bc.holdout)
+    labelled, info = demos, {}
+    if dagger_run is not None:
+        policy_file, labelled = dagger_run
+        info = {"dagger": cfg.warmstart.dagger, "labelled_steps": len(labelled.rewards)}
+    train_part, held_out = bc.split_holdout(labelled, cfg.warmstart.bc.holdout)
     bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
     error_before = bc.action_error(model, env, held_out)
-    clone = bc.clone_ppo if cfg.run.algo == "ppo" else bc.clone_sac
-    history = clone(model, env, train_part, cfg.warmstart.bc)
+    if dagger_run is not None and cfg.run.algo == "ppo":
+        try:
+            bc.adopt_ppo(model, env, *load_policy(policy_file), cfg.ppo.log_std_init)
+        except ValueError as error:
+            raise ConfigError(f"warmstart.dagger = '{cfg.warmstart.dagger}': {error} (run.net_arch = "
+                              f"{list(cfg.run.net_arch)}): train the DAgger run with this training config") from None
+        history = {"adopted": str(policy_file)}
+    else:
+        clone = bc.clone_ppo if cfg.run.algo == "ppo" else bc.clone_sac
+        history = clone(model, env, train_part, cfg.warmstart.bc)
     info = {
+        **info,
         "demos": paths,
         "train_steps": len(train_part.rewards),
         "held_out_steps": len(held_out.rewards),
@@ -275,7 +300,7 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
     if cfg.condition in ("clone", "warmup") and cfg.run.algo == "sac":
         info["replay_prefill"] = bc.add_transitions(model.replay_buffer, demos)
     elif cfg.condition == "dapg":
-        model.demo_term = demo_rl.DemoTerm.create(demos, cfg.warmstart.dapg, cfg.run.seed)
+        model.demo_term = demo_rl.DemoTerm.create(labelled, cfg.warmstart.dapg, cfg.run.seed)
     elif cfg.condition == "rlpd":
         info["demo_buffer"] = model.replay_buffer.set_demonstrations(demos)
         info["critic_pretraining"] = demo_rl.pretrain_critic(model, cfg.warmstart.rlpd)
@@ -439,6 +464,8 @@ def train(cfg: TrainConfig) -> dict:
     if (run_dir / PROGRESS_FILE).is_file() and not has_checkpoint(run_dir):
         raise ConfigError(f"{run_dir} has {PROGRESS_FILE} but no checkpoint ({CHECKPOINT_FILE} and {POLICY_FILE} "
                           f"are not kept in git): delete {run_dir} to rerun it from step 0")
+    fresh = not has_checkpoint(run_dir)
+    dagger_run = dagger.clone_of_run(cfg.warmstart.dagger, cfg.run.env) if cfg.warmstart.dagger and fresh else None
     run_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
@@ -452,7 +479,7 @@ def train(cfg: TrainConfig) -> dict:
     venv = VecMonitor(brax_env if imitate is None else imitate)
     tensorboard_dir = run_dir / "tensorboard"
 
-    if has_checkpoint(run_dir):
+    if not fresh:
         model, env, progress = load_checkpoint(cfg, venv, tensorboard_dir)
         if _without_budget(progress["config"]) != _without_budget(config_to_dict(cfg)):
             raise ConfigError(f"{run_dir} holds a run with another config: use another run.name or delete it")
@@ -470,7 +497,7 @@ def train(cfg: TrainConfig) -> dict:
                                       "demo_buffer": model.replay_buffer.set_demonstrations(bc.load_demos(paths))}
         elif cfg.warmstart.clones:
             started = time.perf_counter()
-            progress["warm_start"] = warm_start(cfg, model, env, paths)
+            progress["warm_start"] = warm_start(cfg, model, env, paths, dagger_run)
             progress["warm_start"]["wall_s"] = time.perf_counter() - started
             log.info("behaviour cloning: held-out action MSE %.4f -> %.4f",
                      progress["warm_start"]["held_out_action_mse_before"],
