@@ -185,6 +185,14 @@ def test_the_mpc_labeller_labels_the_states_the_learner_drives_to(recorder, refe
     mean = jax.tree.map(np.asarray, averaged(gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 0.0))
     np.testing.assert_allclose(mean.obs, out.obs, atol=1e-5)
     assert np.all(np.abs(mean.labels) <= 1.0) and np.abs(mean.labels - out.labels).max() > 1e-3
+    # labels re-planned from plain PD at every state (no plan carried): the same states, other labels
+    longer = mpc.MPCOptions(horizon=4, samples=8, replan=1)
+    carried, fresh = (jax.tree.map(np.asarray, mpc.make_mpc_labeller(
+        recorder.env, longer, 5, MODEL.torso_height, lambda gain, obs: jnp.tanh(gain * obs[3:9]), carry_plan=carry)(
+        gains, tgt, state0, jax.random.PRNGKey(0), 2.0, 0.0)) for carry in (True, False))
+    np.testing.assert_allclose(fresh.obs, carried.obs, atol=1e-5)
+    np.testing.assert_allclose(fresh.labels[0], carried.labels[0], atol=1e-6)  # the first step has no plan behind it
+    assert np.abs(fresh.labels[1:] - carried.labels[1:]).max() > 1e-3
 
 
 def test_demos_config_errors_name_the_key(tmp_path):

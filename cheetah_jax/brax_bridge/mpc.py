@@ -282,7 +282,8 @@ def mean_of_draws(refine, key, draws: int):
     return jnp.mean(jax.vmap(refine)(jax.random.split(key, draws)), axis=0)
 
 
-def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner, draws: int = 1):
+def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float, learner, draws: int = 1,
+                      carry_plan: bool = True):
     """jit(label(gains, targets, state0, key, params, beta) -> Labels of `steps` steps): DAgger's expert.
 
     From ``state0`` the learner ``learner(params, obs) -> action`` drives the env; at every visited state the MPC
@@ -292,7 +293,8 @@ def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float,
     with independent noise, and the plans are averaged (:func:`mean_of_draws`): a sampling MPC's label is a random
     variable, and the mean of d draws has 1/d of its variance (at d times the simulation). With probability
     ``beta`` a step executes the label instead (DAgger's mixture). The residual plan is shifted by one step after
-    each, as in the tracker. ``targets`` needs at least ``options.horizon + 2`` rows; the phase is searched among
+    each, as in the tracker; with ``carry_plan`` false every step re-plans from zero residuals (plain PD) instead, so
+    that the label depends on the state alone and not on the plan the steps before left. ``targets`` needs at least ``options.horizon + 2`` rows; the phase is searched among
     all but the last ``horizon + 1``."""
     act, update = make_planner(env, options, torso_height)
     H = options.horizon
@@ -321,7 +323,8 @@ def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float,
             expert = act(gains, state, jax.tree.map(lambda a: a[0], window), plan[0])
             executed = jnp.where(jax.random.bernoulli(coin, beta), expert, learner(params, state.obs))
             nxt = env.step(state, executed)
-            shifted = jnp.concatenate([plan[1:], jnp.zeros((1, 6), plan.dtype)])
+            shifted = (jnp.concatenate([plan[1:], jnp.zeros((1, 6), plan.dtype)]) if carry_plan
+                       else jnp.zeros_like(plan))
             return (nxt, shifted, key), Labels(state.obs, expert, executed, nxt.reward, nxt.obs, k)
 
         plan0 = jnp.zeros((H, 6), jnp.asarray(state0.obs).dtype)

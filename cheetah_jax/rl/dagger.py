@@ -68,6 +68,8 @@ class DaggerOptions:
     beta: float = 0.0  # round 0's probability that a labelled step executes the expert's action, not the learner's
     beta_decay: float = 1.0  # round i's probability is beta x beta_decay ** i (1: the same every round)
     label_draws: int = 1  # MPC re-plans averaged into each label, each with its own noise (1: one, as recorded)
+    carry_plan: bool = True  # the expert's residual plan carried from step to step, as the tracker does; false: every
+    # label re-planned from plain PD, a function of the state alone (the clone sees no plan)
     warm: bool = False  # true: each round continues the previous round's clone; false: a fresh clone each round
     eval_episodes: int = 10  # closed-loop episodes of each clone, from the env's random starts
     eval_steps: int = 1000  # steps of each evaluation episode (the env's episode length)
@@ -187,6 +189,7 @@ class Expert:
     targets: object  # tracking.Targets
     torso_height: float
     draws: int = 1  # MPC re-plans averaged into each label (mpc.make_mpc_labeller)
+    carry_plan: bool = True  # the residual plan carried from label to label (mpc.make_mpc_labeller)
 
     @property
     def sim_steps_per_label(self) -> int:
@@ -201,7 +204,7 @@ def load_expert(cfg, index: int, meta: dict, expert_targets: Callable) -> Expert
     gains = cfg.controller.gains() if meta.get("controller") is None else tracking.Gains.make(**meta["controller"])
     return Expert(tracking.make_env(cfg.demos.env), cfg.mpc_for(index), gains,
                   expert_targets(cfg, index, meta.get("reference_start_step", 0)),
-                  tracking.load_model(cfg.demos.env).torso_height, cfg.dagger.label_draws)
+                  tracking.load_model(cfg.demos.env).torso_height, cfg.dagger.label_draws, cfg.dagger.carry_plan)
 
 
 def prng_keys(seeds: list[int]):
@@ -219,7 +222,8 @@ def make_labeller(expert: Expert, steps: int) -> Callable:
 
     from cheetah_jax.brax_bridge import mpc
 
-    one = mpc.make_mpc_labeller(expert.env, expert.mpc, steps, expert.torso_height, policy_action, expert.draws)
+    one = mpc.make_mpc_labeller(expert.env, expert.mpc, steps, expert.torso_height, policy_action, expert.draws,
+                                expert.carry_plan)
     batched = jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None, None)))
 
     def labels(params, starts, mpc_seeds: list[int], beta: float):
