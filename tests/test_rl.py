@@ -333,7 +333,7 @@ def test_progress_without_its_checkpoint_is_a_config_error_that_says_how_to_reru
 def _dagger_run(folder: Path, demo_paths, net_arch=(32, 32)) -> Path:
     """A DAgger run's folder as `cheetah-jax demos --dagger` leaves it: a cloned PPO policy with its VecNormalize, and
     the aggregated data (here the demonstrations themselves, as labels)."""
-    from cheetah_jax.rl import dagger
+    from cheetah_jax.rl import dagger_run
 
     folder.mkdir(parents=True)
     env = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
@@ -341,15 +341,15 @@ def _dagger_run(folder: Path, demo_paths, net_arch=(32, 32)) -> Path:
     data = bc.load_demos(demo_paths)
     bc.init_normalization(env, data, 1e-2)
     bc.clone_ppo(clone, env, data, bc.BCConfig(epochs=2, critic=False))
-    dagger._save_policy(folder / dagger.POLICY_FILE, (clone, env), lambda path, blob: path.write_bytes(blob))
-    dagger._save_data(folder / dagger.DATA_FILE, data, lambda path, blob: path.write_bytes(blob))
+    dagger_run.save_policy(folder / dagger_run.POLICY_FILE, (clone, env), lambda path, blob: path.write_bytes(blob))
+    dagger_run.save_data(folder / dagger_run.DATA_FILE, data, lambda path, blob: path.write_bytes(blob))
     return folder
 
 
 @pytest.mark.parametrize("algo, condition", [("ppo", "dapg"), ("sac", "clone")])
 def test_a_warm_start_from_a_dagger_run_adopts_its_clone_or_clones_on_its_labels(tmp_path, demo_paths, algo,
                                                                                    condition):
-    from cheetah_jax.rl import dagger
+    from cheetah_jax.rl import dagger_run
     from cheetah_jax.rl.train import make_model, warm_start
 
     run = _dagger_run(tmp_path / "demo" / "dagger", demo_paths)
@@ -357,7 +357,7 @@ def test_a_warm_start_from_a_dagger_run_adopts_its_clone_or_clones_on_its_labels
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, dagger=str(run)))
     env = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
     model = make_model(cfg, env, tmp_path / "tb")
-    info = warm_start(cfg, model, env, list(demo_paths), dagger.clone_of_run(run, cfg.run.env))
+    info = warm_start(cfg, model, env, list(demo_paths), dagger_run.clone_of_run(run, cfg.run.env))
     assert info["dagger"] == str(run) and info["labelled_steps"] == 600
     obs = bc.load_demos(demo_paths).obs[:50]
     if algo == "ppo":  # the very policy of the run, its normaliser, PPO's own initial exploration

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import pickle
 import time
 from pathlib import Path
 from typing import Callable
@@ -51,10 +50,9 @@ import numpy as np
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl.bc import BCConfig, Demos, segments
+from cheetah_jax.rl.dagger_run import DATA_FILE, LAST_CLONE_FILE, LOG_FILE, POLICY_FILE, load_data, save_data, save_policy
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
-POLICY_FILE, LOG_FILE, DATA_FILE = "policy.zip", "dagger.json", "dagger.npz"  # the policy's VecNormalize: policy.pkl
-LAST_CLONE_FILE = "last_clone.zip"  # with warm: the clone the next round continues (its VecNormalize beside it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -370,10 +368,10 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
               f"{latest.own_mse} on its own states), +{latest.labels} labels, {latest.wall_s:.0f} s", flush=True)
         if latest.mean_return > best["return"]:
             best["return"] = latest.mean_return
-            _save_policy(folder / POLICY_FILE, policy, atomic_write_bytes)
+            save_policy(folder / POLICY_FILE, policy, atomic_write_bytes)
         if options.warm:
-            _save_policy(folder / LAST_CLONE_FILE, policy, atomic_write_bytes)
-        _save_data(folder / DATA_FILE, data, atomic_write_bytes)
+            save_policy(folder / LAST_CLONE_FILE, policy, atomic_write_bytes)
+        save_data(folder / DATA_FILE, data, atomic_write_bytes)
         write_json(folder / LOG_FILE, {**log, "rounds": [{**dataclasses.asdict(r), "mean_return": r.mean_return}
                                                           for r in done],
                                        "best_return": best["return"], "policy": str(folder / POLICY_FILE)})
@@ -381,59 +379,8 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last)
 
 
-def _save_policy(path: Path, policy, write: Callable) -> None:
-    """An SB3 model as ``path`` (.zip) with its VecNormalize beside it (.pkl), as ``cheetah-jax evaluate`` loads."""
-    import io
-
-    model, stats = policy
-    buffer = io.BytesIO()
-    model.save(buffer)
-    write(path, buffer.getvalue())
-    write(path.with_suffix(".pkl"), pickle.dumps(stats))
-
-
-def _save_data(path: Path, data: Demos, write: Callable) -> None:
-    import io
-
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **data._asdict())
-    write(path, buffer.getvalue())
-
-
-def clone_of_run(folder: str | Path, env_name: str) -> tuple[Path, Demos]:
-    """A DAgger run's best clone (its ``policy.zip``, the VecNormalize ``policy.pkl`` beside it) and its aggregated
-    data (``dagger.npz``: the demonstration and every labelled state, the expert's label as the action), for a warm
-    start in ``env_name``; one-line errors for a folder without them or a demonstration of another env (its
-    ``demo.json``, in the folder or, for a run in a subfolder, the one above; a folder without one is taken as it
-    is)."""
-    folder = Path(folder)
-    missing = [name for name in (POLICY_FILE, Path(POLICY_FILE).with_suffix(".pkl").name, DATA_FILE)
-               if not (folder / name).is_file()]
-    if missing:
-        raise ConfigError(f"warmstart.dagger = '{folder}' has no {', '.join(missing)}: name the folder of a DAgger "
-                          "run (cheetah-jax demos CONFIG --dagger writes them)")
-    for meta in (folder / "demo.json", folder.parent / "demo.json"):
-        if meta.is_file():
-            recorded_in = json.loads(meta.read_text()).get("env", {}).get("name")
-            if recorded_in not in (None, env_name):
-                raise ConfigError(f"warmstart.dagger = '{folder}' copies a demonstration recorded in "
-                                  f"'{recorded_in}', but run.env = '{env_name}': warm-start from a run of the same env")
-            break
-    return folder / POLICY_FILE, load_data(folder / DATA_FILE)
-
-
 def recipe(options: dict) -> dict:
     """The options that make the data and clones (a resumed run must share them): all but when to stop. A run logged
     before an option existed ran with its default."""
     defaults = dataclasses.asdict(DaggerOptions())
     return {k: v for k, v in {**defaults, **options}.items() if k not in ("iterations", "target")}
-
-
-def load_data(path: Path) -> Demos:
-    """A run's aggregated data (``dagger.npz``, as saved) or a demonstration file (``demo.npz``)."""
-    from cheetah_jax.rl.bc import load_demos
-
-    if path.name == DATA_FILE:
-        with np.load(path) as data:
-            return Demos(*(data[f] for f in Demos._fields))
-    return load_demos([path])

@@ -33,7 +33,7 @@ from typing import Callable
 import numpy as np
 
 from cheetah_jax.config import ConfigError
-from cheetah_jax.rl import dagger
+from cheetah_jax.rl import dagger, dagger_run
 from cheetah_jax.rl.bc import Demos, split_holdout
 
 CHECK_FILE = "dagger_check.json"
@@ -89,19 +89,19 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
 
     options: dagger.DaggerOptions = cfg.dagger
     folder = dagger.run_folder(cfg)
-    if not (folder / dagger.LOG_FILE).is_file() or not (folder / dagger.POLICY_FILE).is_file():
-        raise ConfigError(f"{folder} holds no DAgger run ({dagger.LOG_FILE}, {dagger.POLICY_FILE}): run it first "
+    if not (folder / dagger_run.LOG_FILE).is_file() or not (folder / dagger_run.POLICY_FILE).is_file():
+        raise ConfigError(f"{folder} holds no DAgger run ({dagger_run.LOG_FILE}, {dagger_run.POLICY_FILE}): run it first "
                           f"(cheetah-jax demos {config_path} --dagger)")
-    log = json.loads((folder / dagger.LOG_FILE).read_text())
+    log = json.loads((folder / dagger_run.LOG_FILE).read_text())
     if dagger.recipe(log["options"]) != dagger.recipe(dataclasses.asdict(options)):
-        raise ConfigError(f"{folder / dagger.LOG_FILE} was run with other [dagger] options than {config_path}'s")
+        raise ConfigError(f"{folder / dagger_run.LOG_FILE} was run with other [dagger] options than {config_path}'s")
     path = folder / CHECK_FILE
     check = json.loads(path.read_text()) if path.is_file() else {"config_file": config_path,
                                                                   "provenance": provenance()}
     demo = dagger.demo_folder(cfg.demos.output, options.demo, cfg.demos.env)
     meta = json.loads((demo / "demo.json").read_text())
     expert = dagger.load_expert(cfg, [p.name for p in cfg.plans].index(options.demo), meta, expert_targets)
-    best = load_policy(folder / dagger.POLICY_FILE)
+    best = load_policy(folder / dagger_run.POLICY_FILE)
     params = jax_policy(*best)
     resets = jax.jit(jax.vmap(expert.env.reset))
 
@@ -113,7 +113,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
     if "fits" not in check:
         fit = dagger.make_fit(dagger.load_learner(options, cfg.demos.env), options.bc, cfg.demos.env,
                               folder / "dagger_tb")
-        record("fits", fit_errors(dagger.load_data(folder / dagger.DATA_FILE), log["rounds"], fit,
+        record("fits", fit_errors(dagger_run.load_data(folder / dagger_run.DATA_FILE), log["rounds"], fit,
                                   dagger.action_error))
     if "best_clone" not in check:
         rewards = dagger.make_evaluator(expert.env, options.eval_steps, options.eval_episodes, options.eval_seed)(

@@ -63,7 +63,7 @@ from tqdm import tqdm
 
 from cheetah_jax.config import ConfigError, apply_overrides, config_to_dict, load_section, load_toml
 from cheetah_jax.io import atomic_write_bytes, provenance, write_json
-from cheetah_jax.rl import bc, dagger, demo_rl, imitation
+from cheetah_jax.rl import bc, dagger_run, demo_rl, imitation
 from cheetah_jax.rl.evaluate import evaluate_model, load_policy
 from cheetah_jax.rl.envs import BRAX_ENVS
 from cheetah_jax.rl.vecenv import ENV_NAME, BraxVecEnv
@@ -266,19 +266,19 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
 
 
 def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str],
-               dagger_run: tuple[Path, bc.Demos] | None = None) -> dict:
-    """Behaviour-clone ``model`` on the demonstrations in ``paths`` (or start it from ``dagger_run``, the clone and
-    labelled states of ``warmstart.dagger``: :func:`cheetah_jax.rl.dagger.clone_of_run`), then set up what the
+               from_dagger: tuple[Path, bc.Demos] | None = None) -> dict:
+    """Behaviour-clone ``model`` on the demonstrations in ``paths`` (or start it from ``from_dagger``, the clone and
+    labelled states of ``warmstart.dagger``: :func:`cheetah_jax.rl.dagger_run.clone_of_run`), then set up what the
     condition adds; returns what to record about it."""
     demos = bc.load_demos(paths)
     labelled, info = demos, {}
-    if dagger_run is not None:
-        policy_file, labelled = dagger_run
+    if from_dagger is not None:
+        policy_file, labelled = from_dagger
         info = {"dagger": cfg.warmstart.dagger, "labelled_steps": len(labelled.rewards)}
     train_part, held_out = bc.split_holdout(labelled, cfg.warmstart.bc.holdout)
     bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
     error_before = bc.action_error(model, env, held_out)
-    if dagger_run is not None and cfg.run.algo == "ppo":
+    if from_dagger is not None and cfg.run.algo == "ppo":
         try:
             bc.adopt_ppo(model, env, *load_policy(policy_file), cfg.ppo.log_std_init)
         except ValueError as error:
@@ -465,7 +465,7 @@ def train(cfg: TrainConfig) -> dict:
         raise ConfigError(f"{run_dir} has {PROGRESS_FILE} but no checkpoint ({CHECKPOINT_FILE} and {POLICY_FILE} "
                           f"are not kept in git): delete {run_dir} to rerun it from step 0")
     fresh = not has_checkpoint(run_dir)
-    dagger_run = dagger.clone_of_run(cfg.warmstart.dagger, cfg.run.env) if cfg.warmstart.dagger and fresh else None
+    from_dagger = dagger_run.clone_of_run(cfg.warmstart.dagger, cfg.run.env) if cfg.warmstart.dagger and fresh else None
     run_dir.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(cfg.run.torch_threads)
     set_random_seed(cfg.run.seed)
@@ -497,7 +497,7 @@ def train(cfg: TrainConfig) -> dict:
                                       "demo_buffer": model.replay_buffer.set_demonstrations(bc.load_demos(paths))}
         elif cfg.warmstart.clones:
             started = time.perf_counter()
-            progress["warm_start"] = warm_start(cfg, model, env, paths, dagger_run)
+            progress["warm_start"] = warm_start(cfg, model, env, paths, from_dagger)
             progress["warm_start"]["wall_s"] = time.perf_counter() - started
             log.info("behaviour cloning: held-out action MSE %.4f -> %.4f",
                      progress["warm_start"]["held_out_action_mse_before"],
