@@ -3,6 +3,7 @@ its goal or its round limit, resumes; the JAX port of the SB3 policy acts as SB3
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import gymnasium as gym
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from cheetah_jax.config import ConfigError
-from cheetah_jax.rl.bc import Demos
+from cheetah_jax.rl.bc import BCConfig, Demos
 from cheetah_jax.rl.dagger import DaggerOptions, Round, dagger_loop, demo_folder, recipe
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
 
@@ -186,6 +187,25 @@ def test_the_jax_port_of_the_policy_acts_as_sb3_predicts():
     got = np.asarray(policy_action(jax_policy(model, stats), obs))
     assert np.mean(np.abs(got) == 1.0) > 0.1
     np.testing.assert_allclose(got, np.clip(expected, -1, 1), atol=1e-5)
+
+
+def test_a_warm_clone_read_back_from_its_files_is_fitted_and_saved_again(tmp_path):
+    """A resumed warm run continues the clone of its last_clone.zip + .pkl: the VecNormalize read back has no env,
+    and saving it after the next fit must work (it once failed there, losing the round's labels)."""
+    from cheetah_jax.rl import dagger, dagger_run
+    from cheetah_jax.rl.evaluate import load_policy
+
+    learner = dagger.load_learner(dagger.DaggerOptions(demo="x"), "halfcheetah")
+    learner = dataclasses.replace(learner, run=dataclasses.replace(learner.run, num_envs=2, net_arch=(16, 16)))
+    fit = dagger.make_fit(learner, BCConfig(epochs=1, holdout=0.0, critic=False), "halfcheetah", tmp_path / "tb")
+    rng = np.random.default_rng(0)
+    obs, ends = rng.standard_normal((40, 17)).astype(np.float32), np.arange(40) == 39
+    data = Demos(obs, rng.uniform(-1, 1, (40, 6)).astype(np.float32), np.zeros(40, np.float32), obs, ends)
+    write = lambda path, blob: path.write_bytes(blob)  # noqa: E731
+    dagger_run.save_policy(tmp_path / "last_clone.zip", fit(data), write)
+    again = fit(data, load_policy(tmp_path / "last_clone.zip"))
+    dagger_run.save_policy(tmp_path / "last_clone.zip", again, write)
+    assert load_policy(tmp_path / "last_clone.zip")[1].obs_rms.mean.shape == (17,)
 
 
 def test_bad_dagger_input_is_named(tmp_path):

@@ -276,6 +276,8 @@ def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: 
             bc.init_normalization(stats, data, bc_options.var_floor)
         else:
             model, stats = previous
+            if stats.venv is None:  # read back from its .pkl (a resumed warm run): SB3 can pickle it again only
+                stats.set_venv(probe_env)  # once it has an env, so it gets the probe (which never steps)
         bc.clone_ppo(model, stats, data, bc_options)
         stats.training = False
         return model, stats
