@@ -145,7 +145,10 @@ def test_starts_stop_once_one_finds_nothing_new_and_the_plan_is_that_of_the_star
     every = dataclasses.replace(cfg.solver.relaxed, starts=k, start_group=0)
     same_best, same = search.plan(problem, every, seed=0)
     assert same["starts_run"] == k and same["homotopy_iterations"] == report["homotopy_iterations"]
-    assert same["schedules"] == report["schedules"] and same_best.objective == best.objective
+    untimed = lambda rows: [{k: v for k, v in row.items() if k != "done_s"} for row in rows]  # noqa: E731
+    assert untimed(same["schedules"]) == untimed(report["schedules"]) and same_best.objective == best.objective
+    # when the first certified plan and the returned one were found, in seconds of solving
+    assert 0 < report["first_certified_s"] <= report["best_found_s"] <= report["batch_time_s"] + 1e-9
 
 
 def test_a_looser_tolerance_on_the_early_homotopy_stages_saves_their_iterations(tiny):

@@ -72,6 +72,9 @@ def summarize(plan) -> str:
         contact = plan.variables.contact
         lines.append("contacts    front " + "".join(str(int(round(c))) for c in contact[:, 0])
                      + "  hind " + "".join(str(int(round(c))) for c in contact[:, 1]))
+    if solver.details.get("first_certified_s") is not None:  # the relaxed planner's search
+        lines.append(f"certified   first after {solver.details['first_certified_s']:.2f} s of solving, the plan "
+                     f"returned after {solver.details['best_found_s']:.2f} s")
     if "phases" in solver.details:
         lines.append(f"time spent  {phases.summary(solver.details['phases']['totals_s'])}")
     if solver.message:

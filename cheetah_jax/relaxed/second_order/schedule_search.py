@@ -264,8 +264,8 @@ class FixedContactSolves:
 
 @dataclasses.dataclass
 class SearchResult:
-    """Every schedule solved, in order: its row (schedule, round, move, status, cost, verdict), plan and
-    verification; the best certified row; whether every one-flip neighbour of that row's schedule was solved."""
+    """Every schedule solved, in order: its row (schedule, round, move, status, cost, verdict, ``done_s``: the
+    search's seconds, less compiling, when its batch ended), plan and verification; the best certified row; whether every one-flip neighbour of that row's schedule was solved."""
 
     rows: list[dict]
     plans: list[program.Variables]
@@ -284,6 +284,7 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
     around the best certified schedule, then up to ``search_restarts`` descents from other basins (see the
     module docstring); ``solve`` (default :class:`FixedContactSolves`) solves each batch."""
     solve = FixedContactSolves(problem, options, tol) if solve is None else solve
+    started = time.perf_counter()
     rows, schedules, plans, checks, prices, points = [], [], [], [], [], []
     solved: dict[bytes, int] = {}
     cut = False
@@ -298,9 +299,10 @@ def search(problem: Problem, relaxed_contacts: np.ndarray, gradient: np.ndarray,
             return []
         results = solve(np.asarray(batch), deadline, starts, early_stop=early_stop)
         cut = cut or len(results) < len(batch)
+        done_s = time.perf_counter() - started - getattr(solve, "compile_time_s", 0.0)  # compiling is not solving
         for schedule, result in zip(batch, results):
             solved[canonical(schedule)] = len(rows)
-            rows.append({"round": round_, "move": move, "restart": restart, **result.row})
+            rows.append({"round": round_, "move": move, "restart": restart, **result.row, "done_s": done_s})
             schedules.append(np.asarray(schedule, float))
             plans.append(result.plan)
             checks.append(result.check)
