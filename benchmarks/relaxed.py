@@ -20,7 +20,9 @@ Three parts, all on the same resolved configs and written to ``results/relaxed/<
    (``solver.enumerate.backend = "jax"``, limit ``quality_time_limit``), both in this process (each structure
    compiled once, its compile reported apart). Per task: the cost ratio relaxed / enumeration's best, both
    schedules and their Hamming distance, whether the relaxed schedule was shown a one-flip local optimum, the
-   fixed-contact solves and both times, every schedule's certified cost by enumeration, and how the search met
+   fixed-contact solves and both times (the planner's whole call, its compile, and its solving: the homotopy's and
+   the search's solves, without compiling or the first call's analysis of a new structure), every schedule's
+   certified cost by enumeration, and how the search met
    the best schedule (never solved, or solved with which verdict; the cheapest certified one-flip neighbour of
    the returned schedule). Per grid: the share within 1 %, above 5 %, and the worst ratio (issue 23's targets:
    within 1 % on at least 90 %, never above 5 %), the share within 1 % before the search's restarts, the mean
@@ -308,6 +310,7 @@ def quality(bench: dict, run_dir: Path) -> dict:
                     "homotopy_iterations": int(np.sum(report.get("homotopy_iterations", 0))),
                     "certified_solves": report.get("certified"),
                     "relaxed_time_s": relaxed_time, "relaxed_compile_s": report["compile_time_s"],
+                    "relaxed_solving_s": report.get("batch_time_s"),
                     "load_average": load,
                     **{k: known[k] for k in ("enumeration_schedule", "enumeration_time_s", "enumeration_compile_s",
                                              "enumeration_status", "sequences", "enumeration_costs",
@@ -420,12 +423,16 @@ def quality_markdown(result: dict) -> list[str]:
                      f"{g['above_5pct']} | "
                      f"{fmt(g['worst_ratio'], '.4f')} | {g['one_flip_optimal']} |")
     lines += ["", "| grid | kind | ratio | relaxed | best | flips apart | solves | relaxed (s) | compile (s) | "
-              "enumeration (s) | compile (s) | load |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "solving (s) | enumeration (s) | compile (s) | enumeration / solving | load |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["per_task"]:
+        solving = r.get("relaxed_solving_s")  # rows of runs before it was recorded have none
+        speedup = None if not solving else r["enumeration_time_s"] / solving
         lines.append(f"| {r['grid']} | {r['kind']} | {fmt(r['ratio'], '.4f')} | {fmt(r['relaxed_schedule'])} | "
                      f"{fmt(r['enumeration_schedule'])} | {fmt(r['flips_apart'])} | {r['solves']} | "
-                     f"{r['relaxed_time_s']:.1f} | {r['relaxed_compile_s']:.1f} | {r['enumeration_time_s']:.1f} | "
-                     f"{r['enumeration_compile_s']:.1f} | {r['load_average']:.1f} |")
+                     f"{r['relaxed_time_s']:.1f} | {r['relaxed_compile_s']:.1f} | {fmt(solving, '.2f')} | "
+                     f"{r['enumeration_time_s']:.1f} | {r['enumeration_compile_s']:.1f} | {fmt(speedup, '.1f')} | "
+                     f"{r['load_average']:.1f} |")
     return lines
 
 
