@@ -156,7 +156,8 @@ class WarmStartConfig:
     rlpd_paper: demo_rl.RLPDPaperConfig = demo_rl.RLPDPaperConfig()  # RLPD as published (condition rlpd_paper)
     imitate: imitation.ImitateConfig = imitation.ImitateConfig()  # the plan's pose term (condition imitate)
     dagger: str = ""  # a DAgger run's folder (cheetah-jax demos CONFIG --dagger) to start from instead of a clone of
-    # the demonstrations: PPO adopts its policy.zip (weights and normaliser, log sigma at ppo.log_std_init) and DAPG's
+    # the demonstrations: PPO adopts its policy.zip (weights and normaliser, log sigma at ppo.log_std_init; the value
+    # net as DAgger left it, untrained, since DAgger fits the actor alone) and DAPG's
     # term clones on its labelled states (dagger.npz); SAC's actor is cloned on them. The replay prefill and RLPD
     # keep the demonstrations (a labelled state's next state followed the executed action, not the label)
 
