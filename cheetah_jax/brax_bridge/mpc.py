@@ -294,8 +294,8 @@ def make_mpc_labeller(env, options: MPCOptions, steps: int, torso_height: float,
     variable, and the mean of d draws has 1/d of its variance (at d times the simulation). With probability
     ``beta`` a step executes the label instead (DAgger's mixture). The residual plan is shifted by one step after
     each, as in the tracker; with ``carry_plan`` false every step re-plans from zero residuals (plain PD) instead, so
-    that the label depends on the state alone and not on the plan the steps before left. ``targets`` needs at least ``options.horizon + 2`` rows; the phase is searched among
-    all but the last ``horizon + 1``."""
+    that the label depends on the state alone and not on the plan the steps before left. ``targets`` needs at least
+    ``options.horizon + 2`` rows; the phase is searched among all but the last ``horizon + 1``."""
     act, update = make_planner(env, options, torso_height)
     H = options.horizon
     dt = float(env.dt)

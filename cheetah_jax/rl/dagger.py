@@ -50,9 +50,9 @@ import numpy as np
 
 from cheetah_jax.config import ConfigError
 from cheetah_jax.rl.bc import BCConfig, Demos, segments
-from cheetah_jax.rl.dagger_run import DATA_FILE, LAST_CLONE_FILE, LOG_FILE, POLICY_FILE, load_data, save_data, save_policy
+from cheetah_jax.rl.dagger_run import (DATA_FILE, LAST_CLONE_FILE, LOG_FILE, POLICY_FILE, load_data, save_data,
+                                       save_policy)
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
-
 
 
 @dataclasses.dataclass(frozen=True)

@@ -90,8 +90,8 @@ def run(cfg, config_path: str, expert_targets: Callable) -> dict:
     options: dagger.DaggerOptions = cfg.dagger
     folder = dagger.run_folder(cfg)
     if not (folder / dagger_run.LOG_FILE).is_file() or not (folder / dagger_run.POLICY_FILE).is_file():
-        raise ConfigError(f"{folder} holds no DAgger run ({dagger_run.LOG_FILE}, {dagger_run.POLICY_FILE}): run it first "
-                          f"(cheetah-jax demos {config_path} --dagger)")
+        raise ConfigError(f"{folder} holds no DAgger run ({dagger_run.LOG_FILE}, {dagger_run.POLICY_FILE}): run it "
+                          f"first (cheetah-jax demos {config_path} --dagger)")
     log = json.loads((folder / dagger_run.LOG_FILE).read_text())
     if dagger.recipe(log["options"]) != dagger.recipe(dataclasses.asdict(options)):
         raise ConfigError(f"{folder / dagger_run.LOG_FILE} was run with other [dagger] options than {config_path}'s")

@@ -265,7 +265,8 @@ class FixedContactSolves:
 @dataclasses.dataclass
 class SearchResult:
     """Every schedule solved, in order: its row (schedule, round, move, status, cost, verdict, ``done_s``: the
-    search's seconds, less compiling, when its batch ended), plan and verification; the best certified row; whether every one-flip neighbour of that row's schedule was solved."""
+    search's seconds, less compiling, when its batch ended), plan and verification; the best certified row; whether
+    every one-flip neighbour of that row's schedule was solved."""
 
     rows: list[dict]
     plans: list[program.Variables]
