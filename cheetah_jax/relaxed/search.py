@@ -127,6 +127,7 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
     best = None if found.best is None else Certified(found.best, found.plans[found.best],
                                                         found.rows[found.best]["objective"],
                                                         found.checks[found.best])
+    first = next((row for row in found.rows if row["verified"]), None)
     report: dict[str, Any] = {
         "compile_time_s": homotopy.compile_time_s + found.compile_time_s,
         "batch_time_s": homotopy.solve_time_s + found.solve_time_s,
@@ -142,18 +143,12 @@ def plan_newton(problem: Problem, options: RelaxedOptions, seed: int, start: Var
         "schedules": found.rows,
         "certified": sum(r["verified"] for r in found.rows),
         # seconds of solving (homotopy, then the search) until the first certified plan and until the returned one
-        "first_certified_s": _solving_until(homotopy, found.rows, lambda r: r["verified"]),
-        "best_found_s": None if best is None else _solving_until(homotopy, found.rows[best.index:best.index + 1]),
+        "first_certified_s": None if first is None else homotopy.solve_time_s + first["done_s"],
+        "best_found_s": None if best is None else homotopy.solve_time_s + found.rows[best.index]["done_s"],
         "best_schedule": None if best is None else found.rows[best.index]["schedule"],
         "one_flip_optimal": found.one_flip_optimal,
     }
     return best, report
-
-
-def _solving_until(homotopy: newton_homotopy.HomotopyRun, rows: list[dict], chosen=lambda row: True) -> float | None:
-    """The homotopy's seconds plus the search's when the first of ``rows`` that ``chosen`` accepts was solved."""
-    done = [row["done_s"] for row in rows if chosen(row)]
-    return homotopy.solve_time_s + done[0] if done else None
 
 
 def plan_first_order(problem: Problem, options: RelaxedOptions, seed: int, start: Variables | None = None,

@@ -136,7 +136,7 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
         if not group.stages_run:
             break
         groups.append(group)
-        if group.stages_run < options.penalty_stages or not all(finds_new(_contacts(sp, group.x), seen)):
+        if group.stages_run < options.penalty_stages or not all(finds_new(group.contacts, seen)):
             break
     solve_time = time.perf_counter() - started
     starts_run = sum(len(g.x) for g in groups)
@@ -144,24 +144,27 @@ def run(problem: Problem, options: RelaxedOptions, x0: np.ndarray, deadline: flo
     phases.record("iterations", solve_time, f"homotopy, {stages_run} stages x {starts_run} of {len(x0)} starts")
     if not groups:  # the deadline came before the first stage: the starts themselves go to the search
         x = np.asarray(x0)
-        state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x),) + np.shape(leaf)), cold)
+        state = _cold_states(cold, len(x))
         gradient = staged.contact_gradient(sp, numbers, x, state.y, state.lam)
         empty = np.zeros((0, len(x)))
         return HomotopyRun(x, _contacts(sp, x), gradient, empty, empty, empty, 0, compile_time, solve_time)
     gradient = np.concatenate([staged.contact_gradient(sp, numbers, g.x, g.y, g.lam) for g in groups])
-    x = np.concatenate([g.x for g in groups])
+
+    def joined(field):
+        return np.concatenate([getattr(g, field) for g in groups])
 
     def rows(field):
         return np.concatenate([getattr(g, field)[:stages_run] for g in groups], axis=1)
 
-    return HomotopyRun(x, _contacts(sp, x), gradient, rows("non_integrality"), rows("iterations"), rows("status"),
-                       stages_run=stages_run, compile_time_s=compile_time, solve_time_s=solve_time)
+    return HomotopyRun(joined("x"), joined("contacts"), gradient, rows("non_integrality"), rows("iterations"),
+                       rows("status"), stages_run=stages_run, compile_time_s=compile_time, solve_time_s=solve_time)
 
 
 class _Group(NamedTuple):
     """One group of starts after the stages it ran: its points and multipliers, and per stage its record."""
 
     x: np.ndarray  # (G, n)
+    contacts: np.ndarray  # (G, *contact_shape) the relaxed contacts at x
     y: np.ndarray
     lam: np.ndarray
     non_integrality: np.ndarray  # (stages run, G)
@@ -173,7 +176,7 @@ class _Group(NamedTuple):
 def _run_group(sp: StagedProgram, compiled, numbers, x: np.ndarray, cold, options: RelaxedOptions, lower, upper,
                workers: int, deadline: float) -> _Group:
     """Every stage for the starts ``x`` (G, n), each stage's starts ``workers`` at a time, until ``deadline``."""
-    state = jax.tree.map(lambda leaf: np.broadcast_to(leaf, (len(x),) + np.shape(leaf)), cold)
+    state, c = _cold_states(cold, len(x)), _contacts(sp, x)
     non_integrality, iterations, status = [], [], []
     for weight, tau, tolerance in stage_values(options):
         if time.time() > deadline:
@@ -191,8 +194,13 @@ def _run_group(sp: StagedProgram, compiled, numbers, x: np.ndarray, cold, option
         iterations.append(np.asarray(sol.stats.iterations))
         status.append(np.asarray(sol.status))
     rows = lambda values: np.stack(values) if values else np.zeros((0, len(x)))  # noqa: E731
-    return _Group(x, np.asarray(state.y), np.asarray(state.lam), rows(non_integrality), rows(iterations),
+    return _Group(x, c, np.asarray(state.y), np.asarray(state.lam), rows(non_integrality), rows(iterations),
                   rows(status), len(status))
+
+
+def _cold_states(cold, count: int):
+    """The interior point's cold start for ``count`` starts, as a batch."""
+    return jax.tree.map(lambda leaf: np.broadcast_to(leaf, (count,) + np.shape(leaf)), cold)
 
 
 def _start(state, i: int):
