@@ -109,7 +109,7 @@ def enumerations():
     """The tiny grid's 16 sequences enumerated by both backends (JAX in batches of 8: two compiled calls)."""
     from cheetah_jax.solvers.run import run_solver
 
-    overrides = ["solver.name='enumerate'", "solver.enumerate.batch=8", "solver.enumerate.workers=2"]
+    overrides = ["solver.name='enumerate'", "solver.enumerate.batch=16", "solver.enumerate.workers=2"]
     return {backend: run_solver(load_plan_config(CONFIGS / "tiny.toml",
                                                  [*overrides, f"solver.enumerate.backend='{backend}'"]))
             for backend in ("ipopt", "jax")}
@@ -119,6 +119,7 @@ def test_jax_enumeration_certifies_what_ipopt_certifies_at_its_cost(enumerations
     ipopt, jax_plan = enumerations["ipopt"], enumerations["jax"]
     assert jax_plan.solver.verification.ok and jax_plan.status == "feasible"
     assert jax_plan.solver.compile_time_s is not None and jax_plan.solver.details["backend"] == "jax"
+    assert jax_plan.solver.details["batch"] == 8  # 16 schedules, batches of 16 asked: cut so both threads get one
     table = {row["sequence"]: row for row in jax_plan.solver.details["table"]}
     assert len(table) == 16 and not any(row["status"] == "skipped (time limit)" for row in table.values())
     for row in ipopt.solver.details["table"]:

@@ -207,6 +207,9 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
     """Solve ``schedules`` (of one task, or one task each) in compiled batches of ``chunk``, up to ``threads``
     batches at once (:mod:`cheetah_jax.threads`), from ``x0`` (B, n) or the initial guesses; no batch starts after
     ``deadline`` (``time.time()``). The solves' seconds are recorded as ``phase`` (:mod:`cheetah_jax.phases`).
+    A batch is cut to ``ceil(len(schedules) / threads)`` so that every thread gets one: a vmapped batch solves
+    no faster per schedule than single solves (64 schedules of a 3 x 6 task: 1.46 s in one batch of 64, 0.74-0.79 s
+    in batches of 1 to 32 on both cores).
 
     A batch runs to its end once started (its iteration limit ``options.max_iter`` bounds it), so the deadline
     is kept to within one batch's time. ``progress(done, total)`` is called after each batch. ``bounds``: as
@@ -216,7 +219,7 @@ def solve_until(fcp: StagedProgram, problems: Problem | Sequence[Problem], sched
     tasks = _per_schedule(problems, len(schedules))
     bounds = task_bounds(tasks) if bounds is None else bounds
     x0 = _initial_points(fcp, tasks, schedules) if x0 is None else x0
-    chunk = max(1, min(chunk, len(schedules)))
+    chunk = max(1, min(chunk, -(-len(schedules) // max(1, threads))))  # enough batches for every thread
     compiled, compile_time = compiled_batch_solver(fcp, chunk, options)
     done, lock = {"schedules": 0}, threading.Lock()
 
