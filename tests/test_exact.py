@@ -171,6 +171,21 @@ def test_status_maps():
     assert scip.relative_gap(1.0, -1.0) is None and scip.relative_gap(2.0, 2.0) == 0.0
 
 
+def test_each_scip_emphasis_sets_its_own_parameters():
+    import pyscipopt
+
+    def params(emphasis: str) -> dict:
+        model = pyscipopt.Model()
+        scip.configure(model, tiny().solver, ScipOptions(emphasis=emphasis), 10.0)
+        return model.getParams()
+
+    default, feasibility, aggressive = (params(e) for e in ("default", "feasibility", "aggressive_heuristics"))
+    assert feasibility != default and aggressive != default and feasibility != aggressive
+    assert default["limits/time"] == feasibility["limits/time"] == aggressive["limits/time"] == 10.0
+    with pytest.raises(ConfigError, match="emphasis"):
+        tiny("solver.scip.emphasis='fast'")
+
+
 @pytest.mark.parametrize("case", [dict(task="translate", distance=0.2), dict(task="stand", scheme="trapezoidal"),
                                   dict(task="translate", terrain="slope", angle_deg=10.0, distance=0.2)])
 def test_plans_solved_with_the_physical_bounds_lie_inside_the_tightened_ones(case, problem_factory):

@@ -25,6 +25,8 @@ class ScipOptions:
     final_knot_dominance: bool = True  # Euler, non-periodic: fix the final knot's unused forces and foot velocities
     partial_start: bool = True  # offer a rejected start's contact bits as a partial solution
     feasibility_tol: float = 1e-7  # SCIP numerics/feastol (the verifier checks 1e-5 on scaled rows)
+    emphasis: Literal["default", "feasibility", "aggressive_heuristics"] = "default"  # SCIP's search emphasis:
+    # "feasibility" (SCIP's emphasis setting: find any incumbent first), or its primal heuristics set to aggressive
     verbose: bool = False  # print SCIP's log
 
     def validate(self) -> None:

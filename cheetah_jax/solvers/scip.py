@@ -209,6 +209,10 @@ def configure(model: pyscipopt.Model, solver_cfg, options, time_limit: float) ->
     model.setParam("limits/nodes", solver_cfg.node_limit)
     model.setParam("randomization/randomseedshift", solver_cfg.seed)
     model.setParam("numerics/feastol", options.feasibility_tol)
+    if options.emphasis == "feasibility":
+        model.setEmphasis(pyscipopt.SCIP_PARAMEMPHASIS.FEASIBILITY)
+    elif options.emphasis == "aggressive_heuristics":
+        model.setHeuristics(pyscipopt.SCIP_PARAMSETTING.AGGRESSIVE)
     if not options.verbose:
         model.hideOutput()
 
