@@ -244,6 +244,34 @@ def test_critic_warmup_sac_keeps_the_actor_and_entropy_weight_until_its_step_the
     assert not th.equal(flat(model.actor), actor) and not th.equal(model.log_ent_coef.detach(), alpha)
 
 
+def test_value_warmup_ppo_trains_the_value_net_alone_until_its_step_then_learns_jointly(tmp_path):
+    """Condition ``warmup`` for PPO (cheetah_jax/rl/demo_rl.py): only the value net moves while the actor is frozen."""
+    import torch as th
+
+    from cheetah_jax.rl.demo_rl import CriticWarmupPPO
+
+    model = CriticWarmupPPO("MlpPolicy", "Pendulum-v1", n_steps=32, batch_size=16, n_epochs=2, seed=0, device="cpu",
+                            policy_kwargs=dict(net_arch=dict(pi=[16], vf=[16])))
+    model.actor_frozen_until = 64
+    policy = model.policy
+
+    def flat(*modules):
+        return th.cat([p.detach().flatten().clone() for m in modules for p in m.parameters()])
+
+    def actor_now():
+        return th.cat([flat(policy.mlp_extractor.policy_net, policy.action_net), policy.log_std.detach().clone()])
+
+    actor, value = actor_now(), flat(policy.mlp_extractor.value_net, policy.value_net)
+    model.learn(64)
+    assert th.equal(actor_now(), actor)
+    assert not th.equal(flat(policy.mlp_extractor.value_net, policy.value_net), value)
+    assert all(p.requires_grad for p in policy.parameters())  # unfrozen for what follows
+    model.save(tmp_path / "model.zip")
+    assert CriticWarmupPPO.load(tmp_path / "model.zip").actor_frozen_until == 64  # a resumed run keeps its warm-up
+    model.learn(32, reset_num_timesteps=False)
+    assert not th.equal(actor_now(), actor)
+
+
 @pytest.mark.slow  # rolls the committed PPO policy out in the stock env (compiles it)
 def test_the_expert_of_a_policy_demonstration_labels_against_the_policys_whole_rollout(tmp_path):
     """A demonstration that tracked a policy's rollout (no plan file) gets that rollout as the expert's reference:

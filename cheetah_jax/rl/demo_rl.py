@@ -51,6 +51,12 @@ the demonstration in the first updates (the study's early dip). So for the first
 actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
 Adam step sizes to 0 while ``num_timesteps <= actor_frozen_until`` (Adam moves a parameter by ``lr x m / (sqrt(v) +
 eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow.
+
+PPO, value warm-up (condition ``warmup``). A clone adopted from a DAgger run comes with an untrained value net, and
+PPO's first advantages from it are noise that moves the cloned actor as much as any signal. So for the first
+``steps`` env steps :class:`CriticWarmupPPO` trains the value net alone on the clone's own rollouts: the actor's
+parameters (``log sigma`` included) take no gradient in those updates (PPO's one Adam skips a parameter without
+one), then PPO's joint updates follow.
 """
 
 from __future__ import annotations
@@ -112,7 +118,8 @@ class RLPDPaperConfig:
 
 @dataclasses.dataclass(frozen=True)
 class WarmupConfig:
-    steps: int = 10_000  # env steps of critic-only updates (actor and entropy weight frozen) after the clone
+    steps: int = 10_000  # env steps of critic-only updates after the clone (SAC: actor and entropy weight frozen;
+    # PPO: the actor and log sigma frozen, the value net alone learning)
 
     def validate(self) -> None:
         if self.steps < 0:
@@ -280,6 +287,26 @@ def pretrain_critic(model: SAC, cfg: RLPDConfig) -> dict:
         polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
     model.policy.set_training_mode(False)
     return {"steps": cfg.critic_steps, "before": before, "after": demo_critic_fit(model, demos)}
+
+
+class CriticWarmupPPO(PPO):
+    """PPO whose actor stays frozen, the value net alone learning, until ``actor_frozen_until`` env steps (module
+    docstring)."""
+
+    actor_frozen_until: int = 0
+
+    def train(self) -> None:
+        if self.num_timesteps > self.actor_frozen_until:  # the updates after the first `steps` env steps
+            return super().train()
+        value = {id(p) for p in [*self.policy.value_net.parameters(), *self.policy.mlp_extractor.value_net.parameters()]}
+        actor = [p for p in self.policy.parameters() if id(p) not in value]
+        for parameter in actor:
+            parameter.requires_grad_(False)
+        try:
+            super().train()
+        finally:
+            for parameter in actor:
+                parameter.requires_grad_(True)
 
 
 class CriticWarmupSAC(SAC):

@@ -7,8 +7,9 @@ The condition (``warmstart.condition``) is one of
   ``dapg``     (PPO) the clone, then PPO with a decaying behaviour-cloning term (``cheetah_jax.rl.demo_rl.DAPG``);
   ``rlpd``     (SAC) the clone, critic pre-training on the demonstrations, then a fixed demonstration share of
                every batch (``cheetah_jax.rl.demo_rl.DemoMixReplayBuffer``);
-  ``warmup``   (SAC) the clone as ``clone``, then ``warmstart.warmup.steps`` env steps in which only the critics
-               learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``);
+  ``warmup``   the clone as ``clone``, then ``warmstart.warmup.steps`` env steps in which only the critics (SAC) or
+               the value net (PPO) learn on what the cloned actor collects (``cheetah_jax.rl.demo_rl.CriticWarmupSAC``,
+               ``CriticWarmupPPO``);
   ``rlpd_paper`` (SAC) RLPD as published: no clone and no pre-training, half of every batch from the
                demonstrations from the first step, LayerNorm critics, more updates per env step (``demo_rl``);
                ``warmstart.rlpd_paper.demo_decay_steps`` (and ``rlpd``'s) lets that share decay to zero;
@@ -72,7 +73,7 @@ log = logging.getLogger(__name__)
 
 #: The conditions and the algorithms each applies to.
 CONDITIONS = {"scratch": ("ppo", "sac"), "clone": ("ppo", "sac"), "dapg": ("ppo",), "rlpd": ("sac",),
-              "warmup": ("sac",), "rlpd_paper": ("sac",), "imitate": ("ppo", "sac")}
+              "warmup": ("ppo", "sac"), "rlpd_paper": ("sac",), "imitate": ("ppo", "sac")}
 Condition = Literal["scratch", "clone", "dapg", "rlpd", "warmup", "rlpd_paper", "imitate"]
 POLICY_FILE, STATS_FILE, PROGRESS_FILE, BUFFER_FILE = "policy.zip", "policy.pkl", "progress.json", "replay_buffer.pkl"
 CHECKPOINT_FILE = "checkpoint.pkl"
@@ -147,12 +148,13 @@ class SACConfig:
 
 @dataclasses.dataclass(frozen=True)
 class WarmStartConfig:
-    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd, warmup (SAC) | imitate: module docstring
+    condition: Condition = "scratch"  # scratch | clone | dapg (PPO) | rlpd (SAC) | warmup | imitate: module docstring
     demos: tuple[str, ...] = ("results/demos/*/demo.npz",)  # glob patterns of demonstration files
     bc: bc.BCConfig = bc.BCConfig()  # cloning settings (every condition but scratch)
     dapg: demo_rl.DAPGConfig = demo_rl.DAPGConfig()  # the decaying cloning term (condition dapg)
     rlpd: demo_rl.RLPDConfig = demo_rl.RLPDConfig()  # critic pre-training and demo share (condition rlpd)
-    warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only steps after the clone (condition warmup)
+    warmup: demo_rl.WarmupConfig = demo_rl.WarmupConfig()  # critic-only (SAC) or value-only (PPO) steps after the
+    # clone (condition warmup)
     rlpd_paper: demo_rl.RLPDPaperConfig = demo_rl.RLPDPaperConfig()  # RLPD as published (condition rlpd_paper)
     imitate: imitation.ImitateConfig = imitation.ImitateConfig()  # the plan's pose term (condition imitate)
     dagger: str = ""  # a DAgger run's folder (cheetah-jax demos CONFIG --dagger) to start from instead of a clone of
@@ -174,7 +176,7 @@ class WarmStartConfig:
     def validate(self) -> None:
         if self.dagger and not self.clones:
             raise ConfigError(f"warmstart.dagger is set, but condition '{self.condition}' starts from no clone: use "
-                              "clone, dapg (PPO), warmup or rlpd (SAC), or leave warmstart.dagger empty")
+                              "clone, warmup, dapg (PPO) or rlpd (SAC), or leave warmstart.dagger empty")
         if self.condition == "imitate" and not self.imitate.plan:
             raise ConfigError("warmstart.condition = 'imitate' needs warmstart.imitate.plan: the periodic plan to "
                               "follow, e.g. 'results/demos/v5/plans/v2.50.json'")
@@ -236,7 +238,7 @@ def demo_env(path: str | Path) -> str | None:
 # ------------------------------------------------------------------------------------------------ model
 def algorithm(cfg: TrainConfig) -> type[PPO] | type[SAC]:
     if cfg.run.algo == "ppo":
-        return demo_rl.DAPG if cfg.condition == "dapg" else PPO
+        return {"dapg": demo_rl.DAPG, "warmup": demo_rl.CriticWarmupPPO}.get(cfg.condition, PPO)
     return demo_rl.CriticWarmupSAC if cfg.condition == "warmup" else SAC
 
 
@@ -247,7 +249,10 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
         log_std_init = hyper.pop("log_std_init")
         policy_kwargs = dict(net_arch=dict(pi=list(cfg.run.net_arch), vf=list(cfg.run.net_arch)),
                              log_std_init=log_std_init)
-        return algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+        model = algorithm(cfg)("MlpPolicy", env, policy_kwargs=policy_kwargs, **hyper, **common)
+        if cfg.condition == "warmup":
+            model.actor_frozen_until = cfg.warmstart.warmup.steps
+        return model
     policy_kwargs = dict(net_arch=list(cfg.run.net_arch))
     hyper = dataclasses.asdict(cfg.sac)
     if cfg.warmstart.uses_demos:  # a clone acts well from the start; rlpd_paper has the demonstrations in every batch
