@@ -276,8 +276,8 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
     cfg = tiny_config(tmp_path / "reference", demo_paths, 384, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
-        rlpd=demo_rl.RLPDConfig(critic_steps=20), rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=256),
-        warmup=demo_rl.WarmupConfig(steps=400)))
+        rlpd=demo_rl.RLPDConfig(critic_steps=20),
+        rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=256), warmup=demo_rl.WarmupConfig(steps=400)))
     reference_progress = train(cfg)
     reference = _evaluations(reference_progress)
     assert [row[0] for row in reference] == [0, 128, 256, 384]

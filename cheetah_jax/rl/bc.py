@@ -145,6 +145,11 @@ def action_error(model: PPO | SAC, vec_normalize: VecNormalize, demos: Demos) ->
     return float(np.mean((np.clip(actions, -1.0, 1.0) - demos.actions) ** 2))
 
 
+def value_parameters(policy) -> list[th.nn.Parameter]:
+    """A PPO policy's value-function parameters (its own layers and head; SB3's MlpPolicy shares none with the actor)."""
+    return [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+
+
 def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
     """Behaviour-clone a PPO policy (actor by likelihood, critic on returns); returns a history dict."""
     policy = model.policy
@@ -157,8 +162,8 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
     policy.log_std.requires_grad_(False)
     params = [p for p in policy.parameters() if p.requires_grad]
     if not cfg.critic:
-        value_params = {id(p) for p in [*policy.value_net.parameters(), *policy.mlp_extractor.value_net.parameters()]}
-        params = [p for p in params if id(p) not in value_params]
+        value = {id(p) for p in value_parameters(policy)}
+        params = [p for p in params if id(p) not in value]
     optimizer = th.optim.Adam(params, lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
     history = {"actor_nll": [], "critic_mse": []}

@@ -298,7 +298,7 @@ class CriticWarmupPPO(PPO):
     def train(self) -> None:
         if self.num_timesteps > self.actor_frozen_until:  # the updates after the first `steps` env steps
             return super().train()
-        value = {id(p) for p in [*self.policy.value_net.parameters(), *self.policy.mlp_extractor.value_net.parameters()]}
+        value = {id(p) for p in bc.value_parameters(self.policy)}
         actor = [p for p in self.policy.parameters() if id(p) not in value]
         for parameter in actor:
             parameter.requires_grad_(False)
