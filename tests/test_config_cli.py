@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,6 +81,23 @@ def test_missing_files_are_reported(tmp_path, capsys):
     broken.write_text("[grid\nphases = 2")
     assert cli_main(["plan", str(broken)]) == 2
     assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_a_verify_process_exits_with_its_code_and_all_of_its_output(tmp_path):
+    """``plan`` and ``verify`` end their process without the interpreter's teardown (``cli.exit_now``): the exit
+    code and every line must still come out, the JSON report whole."""
+    plan = Path(__file__).parents[1] / "results" / "plans" / "translate" / "enumerate" / "plan.json"
+    env = {**os.environ, "CHEETAH_JAX_SERVER": "off"}
+
+    def verify(*args):
+        return subprocess.run([sys.executable, "-m", "cheetah_jax.cli", "verify", *args], capture_output=True,
+                              text=True, env=env)
+
+    missing = verify(str(tmp_path / "nope.json"))
+    assert missing.returncode == 2 and "does not exist" in missing.stderr and missing.stderr.count("\n") == 1
+    report = verify(str(plan), "--json")
+    assert report.returncode == 0 and json.loads(report.stdout)
+    assert verify(str(plan), "--tol", "1e-12").returncode == 1
 
 
 def test_overrides_parse_values_as_toml():

@@ -66,12 +66,28 @@ def main(argv: list[str] | None = None) -> int:
     when one listens and the verb is one it serves (:mod:`cheetah_jax.cli.server`), else run here."""
     if argv is None:  # a command of its own: its start so far was Python's and our imports
         argv = sys.argv[1:]
-        if next((a for a in argv if not a.startswith("-")), None) in server.SERVED_VERBS:
+        short = next((a for a in argv if not a.startswith("-")), None) in server.SERVED_VERBS
+        if short:
             code = server.forward(argv)
             if code is not None:
                 return code
-        return run_command(argv, imports_s=phases.process_age())
+        code = run_command(argv, imports_s=phases.process_age())
+        if short:
+            exit_now(code)
+        return code
     return run_command(argv)
+
+
+def exit_now(code: int) -> None:
+    """End a ``plan`` or ``verify`` process without the interpreter's teardown: its files are written and closed
+    (atomically) by then, and tearing down JAX's runtime and compiled programs took a few tenths of a second more
+    than the command itself needed. Streams and logging are flushed first."""
+    import logging
+
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def run_command(argv: list[str], imports_s: float | None = None, served: bool = False) -> int:
