@@ -261,6 +261,28 @@ def test_tiny_warm_run_trains_saves_resumes_and_evaluates_deterministically(tmp_
         assert "<html" in (tmp_path / "rollout.html").read_text()
 
 
+def test_frozen_observation_statistics_stay_those_the_clone_was_fit_with(tmp_path, demo_paths):
+    """``warmstart.freeze_obs_stats``: the published normaliser still holds the clone's statistics after training
+    (and the statistics of a run without it have moved); a condition without a clone refuses it."""
+    stats_after = {}
+    for freeze in (True, False):
+        cfg = tiny_config(tmp_path / str(freeze), demo_paths, 128, "ppo", "clone")
+        cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, freeze_obs_stats=freeze))
+        progress = train(cfg)
+        _, stats_after[freeze] = load_policy(cfg.run_dir / POLICY_FILE)
+    demos = bc.split_holdout(bc.load_demos(demo_paths), cfg.warmstart.bc.holdout)[0]
+    fitted = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
+    bc.init_normalization(fitted, demos, cfg.warmstart.bc.var_floor)
+    frozen, moving = stats_after[True].obs_rms, stats_after[False].obs_rms
+    assert isinstance(frozen, bc.FrozenRunningMeanStd) and frozen.count == fitted.obs_rms.count
+    np.testing.assert_array_equal(frozen.mean, fitted.obs_rms.mean)
+    np.testing.assert_array_equal(frozen.var, fitted.obs_rms.var)
+    assert moving.count > fitted.obs_rms.count and not np.array_equal(moving.mean, fitted.obs_rms.mean)
+    assert progress["timesteps"] >= 128
+    with pytest.raises(ConfigError, match="freeze_obs_stats"):
+        WarmStartConfig(condition="scratch", freeze_obs_stats=True).validate()
+
+
 def _evaluations(progress: dict) -> list[tuple]:
     return [(e["timesteps"], e["mean_return"], e["std_return"], e["mean_forward_speed"])
             for e in progress["evaluations"]]
@@ -272,12 +294,14 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
                                                                                      condition):
     """The checkpoint holds dapg's term (update count, sampler) and rlpd's demonstration buffer (with rlpd_paper's
     decaying share), and imitate's weight follows the step count: resuming reproduces the uninterrupted run's
-    evaluations exactly (PPO's value warm-up, to step 400, resumes as CriticWarmupPPO)."""
+    evaluations exactly (PPO's value warm-up, to step 400, resumes as CriticWarmupPPO, its observation statistics
+    frozen)."""
     cfg = tiny_config(tmp_path / "reference", demo_paths, 384, algo, condition)
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(
         cfg.warmstart, dapg=demo_rl.DAPGConfig(lambda0=1.0, lambda1=0.9, batch_size=32),
         rlpd=demo_rl.RLPDConfig(critic_steps=20),
-        rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=256), warmup=demo_rl.WarmupConfig(steps=400)))
+        rlpd_paper=demo_rl.RLPDPaperConfig(gradient_steps=2, demo_decay_steps=256),
+        warmup=demo_rl.WarmupConfig(steps=400), freeze_obs_stats=condition == "warmup"))
     reference_progress = train(cfg)
     reference = _evaluations(reference_progress)
     assert [row[0] for row in reference] == [0, 128, 256, 384]

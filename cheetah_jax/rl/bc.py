@@ -37,6 +37,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
 
@@ -133,6 +134,23 @@ def init_normalization(vec_normalize: VecNormalize, demos: Demos, var_floor: flo
     vec_normalize.ret_rms.count = float(len(running))
 
 
+class FrozenRunningMeanStd(RunningMeanStd):
+    """Observation statistics that no longer move: a clone's inputs stay normalised as they were when it was fit.
+    (``VecNormalize`` updates its running statistics with every training step; the states a warm start's
+    exploring rollouts visit shift them, and with them what the cloned network sees.)"""
+
+    def update(self, arr: np.ndarray) -> None:
+        pass
+
+
+def freeze_obs_stats(vec_normalize: VecNormalize) -> None:
+    """Keep ``vec_normalize``'s observation statistics as they are for the rest of the run (rewards still scale)."""
+    frozen = FrozenRunningMeanStd(shape=vec_normalize.obs_rms.mean.shape)
+    frozen.mean, frozen.var = vec_normalize.obs_rms.mean.copy(), vec_normalize.obs_rms.var.copy()
+    frozen.count = vec_normalize.obs_rms.count
+    vec_normalize.obs_rms = frozen
+
+
 def _batches(n: int, batch_size: int, rng: np.random.Generator):
     order = rng.permutation(n)
     for start in range(0, n, batch_size):
@@ -146,7 +164,8 @@ def action_error(model: PPO | SAC, vec_normalize: VecNormalize, demos: Demos) ->
 
 
 def value_parameters(policy) -> list[th.nn.Parameter]:
-    """A PPO policy's value-function parameters (its own layers and head; SB3's MlpPolicy shares none with the actor)."""
+    """A PPO policy's value-function parameters: its own layers and head (SB3's MlpPolicy shares none with the
+    actor)."""
     return [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
 
 

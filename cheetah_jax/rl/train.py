@@ -162,6 +162,9 @@ class WarmStartConfig:
     # net as DAgger left it, untrained, since DAgger fits the actor alone) and DAPG's
     # term clones on its labelled states (dagger.npz); SAC's actor is cloned on them. The replay prefill and RLPD
     # keep the demonstrations (a labelled state's next state followed the executed action, not the label)
+    freeze_obs_stats: bool = False  # keep the observation statistics the clone was fit with for the whole run
+    # (VecNormalize stops updating them; rewards still scale): the exploring rollouts' states otherwise shift what
+    # the cloned network sees (results/warmstart_dev_dagger_warmup/README.md)
 
     @property
     def uses_demos(self) -> bool:
@@ -177,6 +180,10 @@ class WarmStartConfig:
         if self.dagger and not self.clones:
             raise ConfigError(f"warmstart.dagger is set, but condition '{self.condition}' starts from no clone: use "
                               "clone, warmup, dapg (PPO) or rlpd (SAC), or leave warmstart.dagger empty")
+        if self.freeze_obs_stats and not self.clones:
+            raise ConfigError(f"warmstart.freeze_obs_stats keeps a clone's observation statistics, but condition "
+                              f"'{self.condition}' starts from no clone: set it false, or use clone, warmup, dapg "
+                              "or rlpd")
         if self.condition == "imitate" and not self.imitate.plan:
             raise ConfigError("warmstart.condition = 'imitate' needs warmstart.imitate.plan: the periodic plan to "
                               "follow, e.g. 'results/demos/v5/plans/v2.50.json'")
@@ -310,6 +317,8 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
     elif cfg.condition == "rlpd":
         info["demo_buffer"] = model.replay_buffer.set_demonstrations(demos)
         info["critic_pretraining"] = demo_rl.pretrain_critic(model, cfg.warmstart.rlpd)
+    if cfg.warmstart.freeze_obs_stats:
+        bc.freeze_obs_stats(env)
     return info
 
 
