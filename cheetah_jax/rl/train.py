@@ -164,7 +164,7 @@ class WarmStartConfig:
     # keep the demonstrations (a labelled state's next state followed the executed action, not the label)
     freeze_obs_stats: bool = False  # keep the observation statistics the clone was fit with for the whole run
     # (VecNormalize stops updating them; rewards still scale): the exploring rollouts' states otherwise shift what
-    # the cloned network sees (results/warmstart_dev_dagger_warmup/README.md)
+    # the cloned network sees (results/warmstart_dev_dagger_warmup/20261224T053059Z/README.md)
 
     @property
     def uses_demos(self) -> bool:
