@@ -265,22 +265,27 @@ def test_frozen_observation_statistics_stay_those_the_clone_was_fit_with(tmp_pat
     """``warmstart.freeze_obs_stats``: the published normaliser still holds the clone's statistics after training
     (and the statistics of a run without it have moved); a condition without a clone refuses it."""
     stats_after = {}
-    for freeze in (True, False):
-        cfg = tiny_config(tmp_path / str(freeze), demo_paths, 128, "ppo", "clone")
-        cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, freeze_obs_stats=freeze))
+    for freeze, until in ((True, 0), (False, 0), (True, 64)):
+        cfg = tiny_config(tmp_path / f"{freeze}{until}", demo_paths, 256, "ppo", "clone")
+        cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, freeze_obs_stats=freeze,
+                                                                     freeze_obs_stats_until=until))
         progress = train(cfg)
-        _, stats_after[freeze] = load_policy(cfg.run_dir / POLICY_FILE)
+        _, stats_after[freeze, until] = load_policy(cfg.run_dir / POLICY_FILE)
     demos = bc.split_holdout(bc.load_demos(demo_paths), cfg.warmstart.bc.holdout)[0]
     fitted = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
     bc.init_normalization(fitted, demos, cfg.warmstart.bc.var_floor)
-    frozen, moving = stats_after[True].obs_rms, stats_after[False].obs_rms
+    frozen, moving, thawed = (stats_after[key].obs_rms for key in ((True, 0), (False, 0), (True, 64)))
     assert isinstance(frozen, bc.FrozenRunningMeanStd) and frozen.count == fitted.obs_rms.count
     np.testing.assert_array_equal(frozen.mean, fitted.obs_rms.mean)
     np.testing.assert_array_equal(frozen.var, fitted.obs_rms.var)
     assert moving.count > fitted.obs_rms.count and not np.array_equal(moving.mean, fitted.obs_rms.mean)
-    assert progress["timesteps"] >= 128
+    # frozen to step 64: they move again from the rollout at step 128, so they took in the second rollout only
+    assert not isinstance(thawed, bc.FrozenRunningMeanStd) and fitted.obs_rms.count < thawed.count < moving.count
+    assert progress["timesteps"] >= 256
     with pytest.raises(ConfigError, match="freeze_obs_stats"):
         WarmStartConfig(condition="scratch", freeze_obs_stats=True).validate()
+    with pytest.raises(ConfigError, match="freeze_obs_stats_until"):
+        WarmStartConfig(condition="clone", freeze_obs_stats_until=1000).validate()
 
 
 def _evaluations(progress: dict) -> list[tuple]:

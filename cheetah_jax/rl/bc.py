@@ -151,6 +151,15 @@ def freeze_obs_stats(vec_normalize: VecNormalize) -> None:
     vec_normalize.obs_rms = frozen
 
 
+def unfreeze_obs_stats(vec_normalize: VecNormalize) -> None:
+    """Let frozen observation statistics (:func:`freeze_obs_stats`) move again from where they are."""
+    if isinstance(vec_normalize.obs_rms, FrozenRunningMeanStd):
+        moving = RunningMeanStd(shape=vec_normalize.obs_rms.mean.shape)
+        moving.mean, moving.var = vec_normalize.obs_rms.mean.copy(), vec_normalize.obs_rms.var.copy()
+        moving.count = vec_normalize.obs_rms.count
+        vec_normalize.obs_rms = moving
+
+
 def _batches(n: int, batch_size: int, rng: np.random.Generator):
     order = rng.permutation(n)
     for start in range(0, n, batch_size):

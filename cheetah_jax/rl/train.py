@@ -165,6 +165,8 @@ class WarmStartConfig:
     freeze_obs_stats: bool = False  # keep the observation statistics the clone was fit with for the whole run
     # (VecNormalize stops updating them; rewards still scale): the exploring rollouts' states otherwise shift what
     # the cloned network sees (results/warmstart_dev_dagger_warmup/20261224T053059Z/README.md)
+    freeze_obs_stats_until: int = 0  # with freeze_obs_stats: the env step from which the statistics move again (at
+    # the first rollout after it); 0: frozen for the whole run
 
     @property
     def uses_demos(self) -> bool:
@@ -180,6 +182,9 @@ class WarmStartConfig:
         if self.dagger and not self.clones:
             raise ConfigError(f"warmstart.dagger is set, but condition '{self.condition}' starts from no clone: use "
                               "clone, warmup, dapg (PPO) or rlpd (SAC), or leave warmstart.dagger empty")
+        if self.freeze_obs_stats_until < 0 or (self.freeze_obs_stats_until and not self.freeze_obs_stats):
+            raise ConfigError(f"warmstart.freeze_obs_stats_until = {self.freeze_obs_stats_until}: it must be >= 0, "
+                              "and > 0 only with warmstart.freeze_obs_stats = true")
         if self.freeze_obs_stats and not self.clones:
             raise ConfigError(f"warmstart.freeze_obs_stats keeps a clone's observation statistics, but condition "
                               f"'{self.condition}' starts from no clone: set it false, or use clone, warmup, dapg "
@@ -439,6 +444,9 @@ class EvalAndCheckpoint(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         steps, every = self.model.num_timesteps, self.cfg.run.checkpoint_every
+        until = self.cfg.warmstart.freeze_obs_stats_until
+        if until and steps >= until:
+            bc.unfreeze_obs_stats(self.env)
         if steps // every != self.checkpointed // every:
             self.checkpoint()
             self.checkpointed = steps
