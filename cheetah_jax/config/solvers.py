@@ -60,7 +60,8 @@ class EnumerateOptions:
 
     backend: Literal["ipopt", "jax"] = "ipopt"  # Ipopt per sequence in worker processes, or our JAX interior point
     workers: int = 0  # Ipopt worker processes, or JAX batches solved at once on threads; 0 = one per core
-    batch: int = 64  # JAX: sequences per compiled batch (the time limit is checked between batches)
+    batch: int = 64  # JAX: at most this many sequences per compiled batch, fewer so that every thread gets one (the
+    # time limit is checked between batches)
     max_sequences: int = 4096  # refuse (with a clear message) above this many sequences, i.e. 4^6
     max_iter: int = 3000  # Ipopt (or interior-point) iterations per sequence
     max_seconds: float = 20.0  # Ipopt wall time per sequence (infeasible sequences can take long to be declared so)
