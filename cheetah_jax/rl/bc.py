@@ -143,21 +143,23 @@ class FrozenRunningMeanStd(RunningMeanStd):
         pass
 
 
+def _obs_stats_as(vec_normalize: VecNormalize, kind: type[RunningMeanStd]) -> None:
+    """Give ``vec_normalize`` observation statistics of class ``kind`` holding the values it has now."""
+    old = vec_normalize.obs_rms
+    new = kind(shape=old.mean.shape)
+    new.mean, new.var, new.count = old.mean.copy(), old.var.copy(), old.count
+    vec_normalize.obs_rms = new
+
+
 def freeze_obs_stats(vec_normalize: VecNormalize) -> None:
     """Keep ``vec_normalize``'s observation statistics as they are for the rest of the run (rewards still scale)."""
-    frozen = FrozenRunningMeanStd(shape=vec_normalize.obs_rms.mean.shape)
-    frozen.mean, frozen.var = vec_normalize.obs_rms.mean.copy(), vec_normalize.obs_rms.var.copy()
-    frozen.count = vec_normalize.obs_rms.count
-    vec_normalize.obs_rms = frozen
+    _obs_stats_as(vec_normalize, FrozenRunningMeanStd)
 
 
 def unfreeze_obs_stats(vec_normalize: VecNormalize) -> None:
     """Let frozen observation statistics (:func:`freeze_obs_stats`) move again from where they are."""
     if isinstance(vec_normalize.obs_rms, FrozenRunningMeanStd):
-        moving = RunningMeanStd(shape=vec_normalize.obs_rms.mean.shape)
-        moving.mean, moving.var = vec_normalize.obs_rms.mean.copy(), vec_normalize.obs_rms.var.copy()
-        moving.count = vec_normalize.obs_rms.count
-        vec_normalize.obs_rms = moving
+        _obs_stats_as(vec_normalize, RunningMeanStd)
 
 
 def _batches(n: int, batch_size: int, rng: np.random.Generator):
