@@ -148,6 +148,10 @@ def test_a_run_logged_before_an_option_existed_resumes_under_its_default_but_not
     assert recipe(logged) == recipe(now)
     assert recipe(logged) != recipe(dataclasses.asdict(DaggerOptions(demo="d", warm=True)))
     assert recipe(logged) != recipe(dataclasses.asdict(DaggerOptions(demo="d", label_draws=4)))
+    logged_bc = {**now, "bc": {k: v for k, v in now["bc"].items() if k != "obs_noise"}}
+    assert recipe(logged_bc) == recipe(now)
+    noisy = DaggerOptions(demo="d", bc=dataclasses.replace(DaggerOptions().bc, obs_noise=0.1))
+    assert recipe(logged_bc) != recipe(dataclasses.asdict(noisy))
     assert recipe(now) == recipe({**now, "iterations": 99, "target": 0.5})  # when to stop may change
 
 
@@ -221,6 +225,24 @@ def test_bad_dagger_input_is_named(tmp_path):
         demo_folder(str(tmp_path), "gait", "halfcheetah_v5")
     with pytest.raises(ConfigError, match="dagger.beta"):
         DaggerOptions(demo="gait", beta=2.0).validate()
+    with pytest.raises(ConfigError, match="dagger.data_from = 'a/b'"):
+        DaggerOptions(demo="gait", data_from="a/b").validate()
+    with pytest.raises(ConfigError, match="the run's own subfolder"):
+        DaggerOptions(demo="gait", data_from="run", subfolder="run").validate()
+    with pytest.raises(ConfigError, match="bc.obs_noise = -0.1"):
+        BCConfig(obs_noise=-0.1).validate()
+
+
+def test_a_run_may_start_from_another_runs_aggregated_data(tmp_path):
+    from cheetah_jax.rl.dagger import initial_data
+
+    assert initial_data(tmp_path, DaggerOptions(demo="gait")) == tmp_path / "demo.npz"
+    options = DaggerOptions(demo="gait", subfolder="new", data_from="old")
+    with pytest.raises(ConfigError, match="dagger.data_from = 'old': .*old/dagger.npz does not exist"):
+        initial_data(tmp_path, options)
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "dagger.npz").write_bytes(b"")
+    assert initial_data(tmp_path, options) == tmp_path / "old" / "dagger.npz"
 
 
 def test_critic_warmup_sac_keeps_the_actor_and_entropy_weight_until_its_step_then_learns_jointly():

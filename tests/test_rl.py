@@ -70,6 +70,27 @@ def test_behaviour_cloning_lowers_held_out_action_error(venv, demo_paths, algori
         assert model.policy.log_std.requires_grad
 
 
+def test_input_noise_makes_the_clone_flatter_around_its_data_and_is_seeded(venv, demo_paths):
+    """Noise on the inputs penalises the actor's slope in them (Bishop 1995): the clone's action moves less when its
+    normalised input does."""
+    demos = bc.load_demos(demo_paths)
+
+    def fit(noise: float):
+        env = VecNormalize(venv)
+        model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs=dict(net_arch=[64, 64]))
+        cfg = bc.BCConfig(epochs=20, batch_size=64, critic=False, obs_noise=noise)
+        bc.init_normalization(env, demos, cfg.var_floor)
+        bc.clone_ppo(model, env, demos, cfg)
+        z = th.as_tensor(env.normalize_obs(demos.obs), dtype=th.float32).requires_grad_(True)
+        actions = model.policy.get_distribution(z).distribution.mean
+        (slope,) = th.autograd.grad(actions.pow(2).sum(), z)  # d|a|^2/dz summed over the data: a scale of the slope
+        return actions.detach().numpy(), float(slope.norm())
+
+    plain, noisy, again = fit(0.0), fit(1.0), fit(1.0)
+    np.testing.assert_array_equal(noisy[0], again[0])
+    assert noisy[1] < 0.7 * plain[1], (plain[1], noisy[1])
+
+
 def test_sac_replay_buffer_is_prefilled_with_demo_transitions(venv, demo_paths):
     model = SAC("MlpPolicy", VecNormalize(venv), seed=0, device="cpu", buffer_size=1000,
                 policy_kwargs=dict(net_arch=[32]))

@@ -17,6 +17,13 @@ Critic (PPO). Regress ``V(z_t)`` on the demonstrations' discounted normalised re
 ``G_t = r~_t + gamma G_{t+1}``, with the tail after a segment's last step bootstrapped by
 ``G_T = mean(r~) / (1 - gamma)`` (the demonstrations are periodic gaits that would continue).
 
+Input noise (``obs_noise`` = sigma > 0). Every batch's normalised inputs are perturbed, ``z + sigma eps`` with
+``eps ~ N(0, I)`` drawn afresh, and the actor fitted to the unperturbed labels: the clone learns to act as the
+expert near its labelled states, not only on them, which is where a clone driving on its own goes. Refitting
+DAgger's 11,000 labelled steps of ``results/demos/v5_running_box/gait_v9.0_pitch100/dagger_fresh3`` (fresh clones,
+30 epochs, 10 episodes each): 1,396 mean over 3 seeds without noise, 2,080 (2 seeds) with sigma 0.05 and 2,075
+(3 seeds) with 0.1 (``results/demos/v5_running_box/README.md``).
+
 Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
 tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``: cloned
@@ -40,6 +47,8 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
+from cheetah_jax.config import ConfigError
+
 
 class Demos(NamedTuple):
     obs: np.ndarray  # (T, obs_dim)
@@ -58,7 +67,15 @@ class BCConfig:
     critic: bool = True  # PPO: regress the value function on demonstration returns
     var_floor: float = 1e-2  # lower bound on the normalisation variance per observation dimension
     holdout: float = 0.2  # fraction of steps (the last of each file) kept out of training for validation
-    seed: int = 0  # shuffling seed
+    seed: int = 0  # shuffling and input-noise seed
+    obs_noise: float = 0.0  # std of the noise added to the actor's normalised inputs in every batch (0: none)
+
+    def validate(self) -> None:
+        for name in ("epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"bc.{name} = {getattr(self, name)} is impossible: it must be >= 1")
+        if not self.obs_noise >= 0.0:
+            raise ConfigError(f"bc.obs_noise = {self.obs_noise}: a standard deviation in normalised units, >= 0")
 
 
 def load_demos(paths: list[str | Path]) -> Demos:
@@ -168,6 +185,13 @@ def _batches(n: int, batch_size: int, rng: np.random.Generator):
         yield order[start : start + batch_size]
 
 
+def _actor_inputs(obs: th.Tensor, noise: float, generator: th.Generator) -> th.Tensor:
+    """A batch's normalised inputs as the actor is fitted on them: perturbed by ``noise`` (module docstring)."""
+    if noise == 0.0:
+        return obs
+    return obs + noise * th.randn(obs.shape, generator=generator, dtype=obs.dtype)
+
+
 def action_error(model: PPO | SAC, vec_normalize: VecNormalize, demos: Demos) -> float:
     """Mean squared error between the deterministic policy action and the demonstration action."""
     actions, _ = model.predict(vec_normalize.normalize_obs(demos.obs), deterministic=True)
@@ -196,13 +220,15 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
         params = [p for p in params if id(p) not in value]
     optimizer = th.optim.Adam(params, lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
+    generator = th.Generator().manual_seed(cfg.seed)
     history = {"actor_nll": [], "critic_mse": []}
     policy.set_training_mode(True)
     for _ in range(cfg.epochs):
         nll_sum, mse_sum = 0.0, 0.0
         for idx in _batches(len(obs), cfg.batch_size, rng):
-            values, log_prob, _ = policy.evaluate_actions(obs[idx], actions[idx])
+            _, log_prob, _ = policy.evaluate_actions(_actor_inputs(obs[idx], cfg.obs_noise, generator), actions[idx])
             actor_loss = -log_prob.mean()
+            values = policy.predict_values(obs[idx])  # the critic on the unperturbed inputs
             critic_loss = th.mean((values.flatten() - returns[idx]) ** 2)
             loss = actor_loss + (critic_loss if cfg.critic else 0.0)
             optimizer.zero_grad()
@@ -240,12 +266,13 @@ def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
     actions = th.as_tensor(demos.actions)
     optimizer = th.optim.Adam(actor.parameters(), lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
+    generator = th.Generator().manual_seed(cfg.seed)
     history = {"actor_mse": []}
     actor.set_training_mode(True)
     for _ in range(cfg.epochs):
         mse_sum = 0.0
         for idx in _batches(len(obs), cfg.batch_size, rng):
-            mean, log_std, _ = actor.get_action_dist_params(obs[idx])
+            mean, log_std, _ = actor.get_action_dist_params(_actor_inputs(obs[idx], cfg.obs_noise, generator))
             actor_loss = th.mean((th.tanh(mean) - actions[idx]) ** 2)
             loss = actor_loss + th.mean((log_std - cfg.log_std) ** 2)
             optimizer.zero_grad()

@@ -3,7 +3,8 @@
 A clone fitted to the expert's demonstrations only sees the expert's states; its small errors take it elsewhere,
 where it has no data, and the errors compound (Ross et al. 2011). DAgger aggregates:
 
-    D_0 = the demonstrations (s, a*(s)) of the MPC tracker (``demo.npz``)
+    D_0 = the demonstrations (s, a*(s)) of the MPC tracker (``demo.npz``), or with ``data_from`` another run's
+          aggregated data (its ``dagger.npz``: a new fitting recipe continued on labels already paid for)
     for i = 0, 1, ...:
         pi_i  = behaviour clone on D_i: a fresh PPO policy (``bc.clone_ppo``), or with ``warm`` pi_{i-1} cloned
                 on for ``bc.epochs`` more epochs, its normaliser kept from round 0
@@ -74,14 +75,20 @@ class DaggerOptions:
     eval_seed: int = 12345  # the evaluation envs' seed (the same for every round)
     target: float = 0.9  # stop once a clone returns this share of the demonstrations' mean return
     seed: int = 0  # labelling episodes' reset and MPC seeds
+    data_from: str = ""  # another run's subfolder of the demonstration's folder: its dagger.npz is D_0 ("": demo.npz)
     bc: BCConfig = BCConfig(epochs=30, holdout=0.0, critic=False)  # cloning of each round
 
     def validate(self) -> None:
         if not self.demo:
             raise ConfigError("dagger.demo is empty: name the [[plan]] whose demonstration to copy")
-        if "/" in self.subfolder or self.subfolder in (".", ".."):
-            raise ConfigError(f"dagger.subfolder = '{self.subfolder}': one folder name inside the demonstration's "
-                              "folder (or '' for the folder itself)")
+        for name in ("subfolder", "data_from"):
+            folder = getattr(self, name)
+            if "/" in folder or folder in (".", ".."):
+                raise ConfigError(f"dagger.{name} = '{folder}': one folder name inside the demonstration's folder "
+                                  "(or '' for the folder itself)")
+        if self.data_from and self.data_from == self.subfolder:
+            raise ConfigError(f"dagger.data_from = '{self.data_from}' is the run's own subfolder: name another run's, "
+                              "or leave it empty to start from the demonstrations")
         for name in ("iterations", "episodes", "steps", "label_draws", "eval_episodes", "eval_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"dagger.{name} = {getattr(self, name)} is impossible: it must be >= 1")
@@ -344,7 +351,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
 
     log = {"config_file": config_path, "options": dataclasses.asdict(options), "demo_return": float(meta["return"]),
            "goal": goal, "mpc": dataclasses.asdict(expert.mpc), "provenance": provenance()}
-    rounds, data, last = [], load_data(demo / "demo.npz"), None
+    rounds, data, last = [], load_data(initial_data(demo, options)), None
     if (folder / LOG_FILE).is_file():
         previous = json.loads((folder / LOG_FILE).read_text())
         if recipe(previous["options"]) != recipe(log["options"]) or previous["mpc"] != log["mpc"]:
@@ -381,8 +388,20 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last)
 
 
+def initial_data(demo: Path, options: DaggerOptions) -> Path:
+    """D_0's file: the demonstration's ``demo.npz``, or the ``dagger.npz`` of the run ``data_from`` names."""
+    if not options.data_from:
+        return demo / "demo.npz"
+    path = demo / options.data_from / DATA_FILE
+    if not path.is_file():
+        raise ConfigError(f"dagger.data_from = '{options.data_from}': {path} does not exist; name a subfolder of "
+                          f"{demo} that holds a DAgger run's {DATA_FILE}")
+    return path
+
+
 def recipe(options: dict) -> dict:
     """The options that make the data and clones (a resumed run must share them): all but when to stop. A run logged
-    before an option existed ran with its default."""
+    before an option existed (also one of ``bc``) ran with its default."""
     defaults = dataclasses.asdict(DaggerOptions())
-    return {k: v for k, v in {**defaults, **options}.items() if k not in ("iterations", "target")}
+    merged = {**defaults, **options, "bc": {**defaults["bc"], **options.get("bc", {})}}
+    return {k: v for k, v in merged.items() if k not in ("iterations", "target")}
