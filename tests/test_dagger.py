@@ -89,7 +89,7 @@ def test_the_dagger_loop_aggregates_learner_states_with_expert_labels_and_resume
     assert len(early) == 1 and early[0].labels == 0
 
 
-def test_a_warm_dagger_loop_hands_each_round_the_last_clone_and_a_resumed_one_its_saved_clone():
+def test_a_warm_dagger_loop_hands_each_round_the_last_clone_and_a_resumed_one_its_saved_clone_a_cold_none():
     fits = []
 
     def fit(data, previous):
@@ -108,6 +108,10 @@ def test_a_warm_dagger_loop_hands_each_round_the_last_clone_and_a_resumed_one_it
     dagger_loop(_demos(np.ones(2), np.ones(2)), options, goal=1e9, fit=fit, evaluate=lambda p: ([0.0], 1),
                 label=label, error=lambda p, d: 0.0, rounds=[Round(0, 2, [0.0], labels=3)], policy="saved")
     assert fits == ["saved", 1]
+    fits.clear()
+    dagger_loop(_demos(np.ones(2), np.ones(2)), dataclasses.replace(options, warm=False), goal=1e9, fit=fit,
+                evaluate=lambda p: ([0.0], 1), label=label, error=lambda p, d: 0.0)
+    assert fits == [None, None, None]  # without warm every round's clone is fresh (it once continued the last)
 
 
 def test_the_expert_share_of_the_labelled_steps_decays_by_round_and_bad_options_are_named():

@@ -148,7 +148,7 @@ def dagger_loop(data: Demos, options: DaggerOptions, goal: float, fit: Callable,
     while True:
         iteration = len(rounds)
         started = time.perf_counter()
-        policy = fit(data, policy)
+        policy = fit(data, policy if options.warm else None)
         returns, eval_steps = evaluate(policy)
         done = float(np.mean(returns)) >= goal or iteration >= options.iterations
         report = Round(iteration, len(data.rewards), [float(r) for r in returns], eval_sim_steps=int(eval_steps),
