@@ -18,11 +18,12 @@ Critic (PPO). Regress ``V(z_t)`` on the demonstrations' discounted normalised re
 ``G_T = mean(r~) / (1 - gamma)`` (the demonstrations are periodic gaits that would continue).
 
 Input noise (``obs_noise`` = sigma > 0). Every batch's normalised inputs are perturbed, ``z + sigma eps`` with
-``eps ~ N(0, I)`` drawn afresh, and the actor fitted to the unperturbed labels: the clone learns to act as the
-expert near its labelled states, not only on them, which is where a clone driving on its own goes. Refitting
-DAgger's 11,000 labelled steps of ``results/demos/v5_running_box/gait_v9.0_pitch100/dagger_fresh3`` (fresh clones,
-30 epochs, 10 episodes each): 1,396 mean over 3 seeds without noise, 2,080 (2 seeds) with sigma 0.05 and 2,075
-(3 seeds) with 0.1 (``results/demos/v5_running_box/README.md``).
+``eps ~ N(0, I)`` drawn afresh, and the actor fitted to the unperturbed labels: the clone is asked to act as the
+expert near its labelled states too (a penalty on its slope, Bishop 1995). On DAgger's 11,000 labelled steps of
+the 9 m/s gait it did not help (``results/clone_fits_dagger_fresh3``: fresh clones, 3 seeds each, 10 episodes
+per clone): 1,396 without noise against 1,568, 1,432 and 1,116 with sigma 0.05, 0.1 and 0.2 at 30 epochs, and
+2,325 against 1,855 with 0.1 at 300 epochs. The longer fit is what helped (30, 100, 300 epochs: 1,396, 2,104,
+2,325).
 
 Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
