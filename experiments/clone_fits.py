@@ -4,7 +4,8 @@ DAgger (:mod:`cheetah_jax.rl.dagger`) pays for its labels with simulation; how a
 to vary. For one data file (a DAgger run's aggregated ``dagger.npz``, or a demonstration's ``demo.npz``), every
 ``[[clone_fits.variant]]`` (its ``bc`` keys over the base recipe ``[clone_fits.bc]``) is fitted as a fresh PPO clone
 (:func:`cheetah_jax.rl.dagger.make_fit`: the learner of ``train_config``, its normaliser set from the data) once per
-seed of ``seeds`` (the fit's shuffling and noise seed), and each clone drives ``eval_episodes`` deterministic
+seed of ``seeds`` (the order of its batches and its input noise; every clone starts from the learner's
+``run.seed`` weights), and each clone drives ``eval_episodes`` deterministic
 episodes of ``eval_steps`` steps from the env's random starts (PRNG seed ``eval_seed``, as DAgger evaluates its
 rounds). A variant's score is the mean over its seeds of each clone's mean return; the seeds' spread says how much
 of a difference between variants one fit's luck can make.

@@ -114,6 +114,29 @@ def test_a_warm_dagger_loop_hands_each_round_the_last_clone_and_a_resumed_one_it
     assert fits == [None, None, None]  # without warm every round's clone is fresh (it once continued the last)
 
 
+def test_with_several_fit_seeds_each_round_keeps_the_clone_best_on_the_selection_episodes():
+    fitted, evaluated = [], []
+
+    def fit(data, previous, seed=None):
+        fitted.append((previous, seed))
+        return seed  # the policy: which seed made it
+
+    def label(policy, iteration):
+        states = np.ones(3)
+        return _demos(states, states), 0
+
+    options = DaggerOptions(demo="d", iterations=1, fit_seeds=3, bc=BCConfig(seed=10))
+    rounds = dagger_loop(_demos(np.ones(2), np.ones(2)), options, goal=1e9, fit=fit,
+                         evaluate=lambda p: (evaluated.append(p) or [0.0], 1), label=label, error=lambda p, d: 0.0,
+                         select=lambda p: {10: 1.0, 11: 3.0, 12: 2.0}[p])
+    assert fitted == [(None, 10), (None, 11), (None, 12)] * 2  # fresh candidates, every round
+    assert evaluated == [11, 11] and rounds[0].fit_selection == [1.0, 3.0, 2.0]
+    with pytest.raises(ConfigError, match="dagger.fit_seeds = 2 picks among fresh clones"):
+        DaggerOptions(demo="d", fit_seeds=2, warm=True).validate()
+    with pytest.raises(ConfigError, match="picked on the episodes they are reported on"):
+        DaggerOptions(demo="d", fit_seeds=2, select_seed=7, eval_seed=7).validate()
+
+
 def test_the_expert_share_of_the_labelled_steps_decays_by_round_and_bad_options_are_named():
     assert [DaggerOptions(demo="d", beta=1.0, beta_decay=0.5).beta_of(i) for i in range(3)] == [1.0, 0.5, 0.25]
     assert DaggerOptions(demo="d", beta=0.3).beta_of(5) == 0.3  # no decay by default
@@ -214,6 +237,10 @@ def test_a_warm_clone_read_back_from_its_files_is_fitted_and_saved_again(tmp_pat
     again = fit(data, load_policy(tmp_path / "last_clone.zip"))
     dagger_run.save_policy(tmp_path / "last_clone.zip", again, write)
     assert load_policy(tmp_path / "last_clone.zip")[1].obs_rms.mean.shape == (17,)
+    weights = lambda policy: jax_policy(*policy)["w"][0]  # noqa: E731
+    more = Demos(*(np.concatenate([a] * 15) for a in data))  # 600 steps: the seed orders 3 batches
+    np.testing.assert_array_equal(weights(fit(more, None, 5)), weights(fit(more, None, 5)))  # a seed is a fit
+    assert not np.allclose(weights(fit(more, None, 5)), weights(fit(more)))
 
 
 def test_bad_dagger_input_is_named(tmp_path):

@@ -7,7 +7,9 @@ where it has no data, and the errors compound (Ross et al. 2011). DAgger aggrega
           aggregated data (its ``dagger.npz``: a new fitting recipe continued on labels already paid for)
     for i = 0, 1, ...:
         pi_i  = behaviour clone on D_i: a fresh PPO policy (``bc.clone_ppo``), or with ``warm`` pi_{i-1} cloned
-                on for ``bc.epochs`` more epochs, its normaliser kept from round 0
+                on for ``bc.epochs`` more epochs, its normaliser kept from round 0; with ``fit_seeds`` = K > 1,
+                the best of K fresh clones (fit seeds ``bc.seed`` + 0..K-1) by their mean return over
+                ``select_episodes`` episodes from other random starts than the evaluation's (seed ``select_seed``)
         R_i   = mean return of pi_i over ``eval_episodes`` episodes from the env's random starts
         stop when R_i >= target x R_demo (the demonstrations' mean return) or after ``iterations`` rounds
         D_i+1 = D_i + {(s, a*(s)) : s visited by pi_i, mixed with the expert}           (``mpc.make_mpc_labeller``)
@@ -76,6 +78,10 @@ class DaggerOptions:
     target: float = 0.9  # stop once a clone returns this share of the demonstrations' mean return
     seed: int = 0  # labelling episodes' reset and MPC seeds
     data_from: str = ""  # another run's subfolder of the demonstration's folder: its dagger.npz is D_0 ("": demo.npz)
+    fit_seeds: int = 1  # fresh clones fitted each round, the best by select_episodes kept (> 1 needs warm = false):
+    # clones of the same data differ by 100-700 in return between fit seeds (results/clone_fits_dagger_long_fits)
+    select_episodes: int = 10  # episodes the fit_seeds candidates are ranked on ...
+    select_seed: int = 54321  # ... from these random starts, not the evaluation's (eval_seed)
     bc: BCConfig = BCConfig(epochs=30, holdout=0.0, critic=False)  # cloning of each round
 
     def validate(self) -> None:
@@ -89,9 +95,16 @@ class DaggerOptions:
         if self.data_from and self.data_from == self.subfolder:
             raise ConfigError(f"dagger.data_from = '{self.data_from}' is the run's own subfolder: name another run's, "
                               "or leave it empty to start from the demonstrations")
-        for name in ("iterations", "episodes", "steps", "label_draws", "eval_episodes", "eval_steps"):
+        for name in ("iterations", "episodes", "steps", "label_draws", "eval_episodes", "eval_steps", "fit_seeds",
+                     "select_episodes"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"dagger.{name} = {getattr(self, name)} is impossible: it must be >= 1")
+        if self.fit_seeds > 1 and self.warm:
+            raise ConfigError(f"dagger.fit_seeds = {self.fit_seeds} picks among fresh clones, but dagger.warm = true "
+                              "continues one: set warm = false, or fit_seeds = 1")
+        if self.eval_seed == self.select_seed and self.fit_seeds > 1:
+            raise ConfigError("dagger.select_seed = dagger.eval_seed: the clones would be picked on the episodes "
+                              "they are reported on; choose another select_seed")
         if not 0.0 <= self.beta <= 1.0:
             raise ConfigError(f"dagger.beta = {self.beta}: a probability in [0, 1]")
         if not 0.0 < self.beta_decay <= 1.0:
@@ -119,6 +132,8 @@ class Round:
     train_mse: float | None = None  # the clone's action error on its training data
     own_mse: float | None = None  # ... on the labels of its own states, before refitting (None in the last round)
     label_returns: list[float] = dataclasses.field(default_factory=list)  # the labelled episodes' returns, executed
+    fit_selection: list[float] = dataclasses.field(default_factory=list)  # with fit_seeds > 1: each candidate's
+    # mean return on the selection episodes (the kept clone is the best)
 
     @property
     def mean_return(self) -> float:
@@ -137,22 +152,30 @@ def segment_returns(data: Demos) -> list[float]:
 
 def dagger_loop(data: Demos, options: DaggerOptions, goal: float, fit: Callable, evaluate: Callable, label: Callable,
                 error: Callable, rounds: list[Round] | None = None, save: Callable | None = None,
-                policy=None) -> list[Round]:
-    """The loop of the module docstring around four functions: ``fit(data, previous) -> policy`` (``previous``: the
-    last round's policy, None at first), ``evaluate(policy) -> (returns, simulator steps)``, ``label(policy,
-    iteration) -> (Demos of learner states with expert labels, simulator steps)``, ``error(policy, data) -> action
-    MSE``; ``rounds`` already finished (a resumed run) are kept, ``data`` must include their labels and ``policy`` is
-    their last clone (or None); ``save(data, rounds, policy)`` is called after every round. Stops at ``goal`` or
-    after ``options.iterations`` labelling rounds (so at most iterations + 1 clones)."""
+                policy=None, select: Callable | None = None) -> list[Round]:
+    """The loop of the module docstring around four functions: ``fit(data, previous, seed=None) -> policy``
+    (``previous``: the last round's policy, None at first; ``seed``: the fit's, with ``fit_seeds`` > 1),
+    ``evaluate(policy) -> (returns, simulator steps)``, ``label(policy, iteration) -> (Demos of learner states with
+    expert labels, simulator steps)``, ``error(policy, data) -> action MSE``, and with ``fit_seeds`` > 1
+    ``select(policy) -> mean return`` on the selection episodes; ``rounds`` already finished (a resumed run) are
+    kept, ``data`` must include their labels and ``policy`` is their last clone (or None); ``save(data, rounds,
+    policy)`` is called after every round. Stops at ``goal`` or after ``options.iterations`` labelling rounds (so
+    at most iterations + 1 clones)."""
     rounds = list(rounds or [])
     while True:
         iteration = len(rounds)
         started = time.perf_counter()
-        policy = fit(data, policy if options.warm else None)
+        selection = []
+        if options.fit_seeds > 1:
+            candidates = [fit(data, None, options.bc.seed + k) for k in range(options.fit_seeds)]
+            selection = [float(select(candidate)) for candidate in candidates]
+            policy = candidates[int(np.argmax(selection))]
+        else:
+            policy = fit(data, policy if options.warm else None)
         returns, eval_steps = evaluate(policy)
         done = float(np.mean(returns)) >= goal or iteration >= options.iterations
         report = Round(iteration, len(data.rewards), [float(r) for r in returns], eval_sim_steps=int(eval_steps),
-                       train_mse=float(error(policy, data)))
+                       train_mse=float(error(policy, data)), fit_selection=selection)
         if not done:
             new, label_steps = label(policy, iteration)
             report.own_mse, report.label_returns = float(error(policy, new)), segment_returns(new)
@@ -261,8 +284,10 @@ def make_evaluator(env, steps: int, episodes: int, seed: int) -> Callable:
 
 
 def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: Path) -> Callable:
-    """``fit(data, previous=None) -> (model, stats)``: a PPO policy of ``learner_cfg`` behaviour-cloned on
-    ``data``, fresh with its VecNormalize set from ``data``, or ``previous`` cloned on with its statistics kept."""
+    """``fit(data, previous=None, seed=None) -> (model, stats)``: a PPO policy of ``learner_cfg`` behaviour-cloned
+    on ``data``, fresh with its VecNormalize set from ``data``, or ``previous`` cloned on with its statistics kept;
+    ``seed`` replaces ``bc_options.seed`` (the order of the batches and the input noise; the network's initial
+    weights follow the learner's ``run.seed``)."""
     import torch as th
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
@@ -273,19 +298,20 @@ def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: 
     th.set_num_threads(learner_cfg.run.torch_threads)
     probe_env = BraxVecEnv(learner_cfg.run.num_envs, env_name=env_name)  # its spaces; it never steps
 
-    def fit(data: Demos, previous=None):
-        set_random_seed(bc_options.seed)
+    def fit(data: Demos, previous=None, seed: int | None = None):
+        options = bc_options if seed is None else dataclasses.replace(bc_options, seed=seed)
+        set_random_seed(options.seed)
         if previous is None:
             norm = learner_cfg.normalize
             stats = VecNormalize(probe_env, norm_obs=norm.obs, norm_reward=norm.reward, clip_obs=norm.clip_obs,
                                  gamma=learner_cfg.ppo.gamma)
             model = train.make_model(learner_cfg, stats, tensorboard_dir)
-            bc.init_normalization(stats, data, bc_options.var_floor)
+            bc.init_normalization(stats, data, options.var_floor)
         else:
             model, stats = previous
             if stats.venv is None:  # read back from its .pkl (a resumed warm run): SB3 can pickle it again only
                 stats.set_venv(probe_env)  # once it has an env, so it gets the probe (which never steps)
-        bc.clone_ppo(model, stats, data, bc_options)
+        bc.clone_ppo(model, stats, data, options)
         stats.training = False
         return model, stats
 
@@ -337,10 +363,15 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     fit = make_fit(learner_cfg, options.bc, cfg.demos.env, folder / "dagger_tb")
     labeller = make_labeller(expert, options.steps)
     rewards_of = make_evaluator(expert.env, options.eval_steps, options.eval_episodes, options.eval_seed)
+    select_rewards = (make_evaluator(expert.env, options.eval_steps, options.select_episodes, options.select_seed)
+                      if options.fit_seeds > 1 else None)
 
     def evaluate(policy):
         rewards = rewards_of(jax_policy(*policy))
         return rewards.sum(axis=1), rewards.size
+
+    def select(policy) -> float:
+        return float(select_rewards(jax_policy(*policy)).sum(axis=1).mean())
 
     def label(policy, iteration: int):
         seeds = [options.seed + 1000 * iteration + e for e in range(options.episodes)]
@@ -385,7 +416,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
                                                           for r in done],
                                        "best_return": best["return"], "policy": str(folder / POLICY_FILE)})
 
-    return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last)
+    return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last, select)
 
 
 def initial_data(demo: Path, options: DaggerOptions) -> Path:
