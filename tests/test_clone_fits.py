@@ -29,7 +29,8 @@ def data_file(tmp_path):
 def _raw(data_file, **section) -> dict:
     return {"experiment": {"kind": "clone_fits", "name": "fits"},
             "clone_fits": {"data": str(data_file), "env": "halfcheetah", "seeds": [0, 1], "eval_episodes": 3,
-                           "bc": {"epochs": 2}, "variant": [{"name": "plain"}, {"name": "noisy", "bc": {"obs_noise": 0.1}}],
+                           "bc": {"epochs": 2},
+                           "variant": [{"name": "plain"}, {"name": "noisy", "bc": {"obs_noise": 0.1}}],
                            **section}}
 
 
