@@ -354,6 +354,8 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     options: DaggerOptions = cfg.dagger
     demo = demo_folder(cfg.demos.output, options.demo, cfg.demos.env)
     folder = run_folder(cfg)
+    # D_0's file, checked before anything is made (a resumed run reads its own data: data_from's may be gone by then)
+    start_data = None if (folder / LOG_FILE).is_file() else initial_data(demo, options)
     folder.mkdir(exist_ok=True)
     meta = json.loads((demo / "demo.json").read_text())
     goal = options.target * float(meta["return"])
@@ -382,7 +384,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
 
     log = {"config_file": config_path, "options": dataclasses.asdict(options), "demo_return": float(meta["return"]),
            "goal": goal, "mpc": dataclasses.asdict(expert.mpc), "provenance": provenance()}
-    rounds, data, last = [], load_data(initial_data(demo, options)), None
+    rounds, data, last = [], None, None
     if (folder / LOG_FILE).is_file():
         previous = json.loads((folder / LOG_FILE).read_text())
         if recipe(previous["options"]) != recipe(log["options"]) or previous["mpc"] != log["mpc"]:
@@ -398,6 +400,8 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
         data = load_data(folder / DATA_FILE)
         if options.warm and rounds:
             last = load_policy(folder / LAST_CLONE_FILE)
+    if data is None:
+        data = load_data(start_data)
     best = {"return": max((r.mean_return for r in rounds), default=-np.inf)}  # the committed policy's
 
     def save(data: Demos, done: list[Round], policy) -> None:
