@@ -187,11 +187,12 @@ def plot(cfg: CloneFitsConfig, results: dict[str, dict], path: Path) -> Path:
 def readme(cfg: CloneFitsConfig, rows: list[dict]) -> str:
     section = cfg.clone_fits
     fmt = lambda x: "-" if x is None else f"{x:,.0f}"  # noqa: E731
+    base = "DAgger's defaults"
     lines = [f"# Clone fits{' (quick)' if cfg.quick_run else ''}", "",
              f"Fresh PPO clones (`{section.train_config}`) fitted on `{section.data}`"
              f"{f' (first {section.steps} steps)' if section.steps else ''}, one per variant and seed "
              f"{list(section.seeds)}; each drives {section.eval_episodes} episodes of {section.eval_steps} steps from "
-             f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or 'DAgger’s'}.",
+             f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or base}.",
              "", "| variant | bc over the base | mean of the clones' means | the clones' means | sd between seeds | "
              "worst episode | training action MSE |", "|---|---|---:|---|---:|---:|---|"]
     for r in rows:
