@@ -132,8 +132,11 @@ def fit_and_drive(run_dir: Path, cell: Cell) -> dict:
         data = dagger_check.prefix(data, p["steps"])
     learner = train.load_train_config(p["train_config"], p["train_sets"])
     started = time.perf_counter()
-    policy = dagger.make_fit(learner, bc.BCConfig(**p["bc"]), p["env"], run_dir / "tb")(data)
+    fit = dagger.make_fit(learner, bc.BCConfig(**p["bc"]), p["env"], run_dir / "tb")
+    policy = fit(data)
     fit_s = time.perf_counter() - started
+    held_out = fit.history.get("held_out_mse", [])
+    kept = fit.history.get("best_epoch", len(fit.history["actor_nll"]))  # the epoch whose weights the clone has
     key = (p["env"], *p["eval"])
     if key not in _EVALUATORS:
         _EVALUATORS[key] = dagger.make_evaluator(tracking.make_env(p["env"]), p["eval"][1], p["eval"][0],
@@ -141,7 +144,9 @@ def fit_and_drive(run_dir: Path, cell: Cell) -> dict:
     returns = _EVALUATORS[key](jax_policy(*policy)).sum(axis=1)
     return {"variant": p["variant"], "seed": p["seed"], "bc": p["bc"], "data_steps": int(len(data.rewards)),
             "returns": [float(r) for r in returns], "mean_return": float(np.mean(returns)),
-            "train_mse": dagger.action_error(policy, data), "fit_s": fit_s}
+            "train_mse": dagger.action_error(policy, data), "fit_s": fit_s,
+            "epochs_run": len(fit.history["actor_nll"]), "epoch_kept": kept,
+            "held_out_mse": held_out[kept - 1] if held_out else None, "held_out_curve": held_out}
 
 
 def summary_rows(cfg: CloneFitsConfig, results: dict[str, dict]) -> list[dict]:
@@ -155,7 +160,9 @@ def summary_rows(cfg: CloneFitsConfig, results: dict[str, dict]) -> list[dict]:
                      "seed_means": means, "mean": float(np.mean(means)) if means else None,
                      "seed_std": float(np.std(means, ddof=1)) if len(means) > 1 else None,
                      "worst_episode": min(episodes) if episodes else None,
-                     "train_mse": [c.get("train_mse") for c in cells]})
+                     "train_mse": [c.get("train_mse") for c in cells],
+                     "held_out_mse": [c.get("held_out_mse") for c in cells],
+                     "epoch_kept": [c.get("epoch_kept") for c in cells]})
     return rows
 
 
@@ -165,7 +172,10 @@ def plot(cfg: CloneFitsConfig, results: dict[str, dict], path: Path) -> Path:
     from cheetah_jax.plots import save_figure
 
     section = cfg.clone_fits
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(section.variant) + 2), 3.8))
+    curves = any(cell.get("held_out_curve") for cell in results.values())
+    fig, axes = plt.subplots(1, 2 if curves else 1, figsize=(max(5.0, 1.3 * len(section.variant) + 2)
+                                                              + (5.0 if curves else 0.0), 3.8), squeeze=False)
+    ax = axes[0, 0]
     width = 0.6 / max(1, len(section.seeds))
     for i, v in enumerate(section.variant):
         for j, seed in enumerate(section.seeds):
@@ -180,6 +190,19 @@ def plot(cfg: CloneFitsConfig, results: dict[str, dict], path: Path) -> Path:
     ax.set_ylabel(f"return over {section.eval_steps} steps")
     ax.set_title("every episode of every clone (dots), each clone's mean (bar)")
     ax.legend(fontsize=8)
+    if curves:
+        ax = axes[0, 1]
+        for i, v in enumerate(section.variant):
+            for j, seed in enumerate(section.seeds):
+                curve = results[f"{v.name}_s{seed}"].get("held_out_curve")
+                if curve:
+                    ax.plot(range(1, len(curve) + 1), curve, color=f"C{i}", ls=("-", "--", ":", "-.")[j % 4],
+                            label=f"{v.name}, seed {seed}")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("action MSE on the held-out steps")
+        ax.set_yscale("log")
+        ax.set_title("held-out error while fitting")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -194,12 +217,14 @@ def readme(cfg: CloneFitsConfig, rows: list[dict]) -> str:
              f"{list(section.seeds)}; each drives {section.eval_episodes} episodes of {section.eval_steps} steps from "
              f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or base}.",
              "", "| variant | bc over the base | mean of the clones' means | the clones' means | sd between seeds | "
-             "worst episode | training action MSE |", "|---|---|---:|---|---:|---:|---|"]
+             "worst episode | action MSE on the data (its held-out part) | epoch kept |", "|---|---|---:|---|---:|---:|---|---|"]
     for r in rows:
-        mse = " ".join("-" if m is None else f"{m:.3f}" for m in r["train_mse"])
+        mse = " ".join("-" if m is None else f"{m:.3f}" + ("" if h is None else f" ({h:.3f})")
+                       for m, h in zip(r["train_mse"], r["held_out_mse"]))
         means = ", ".join(fmt(m) for m in r["seed_means"]) + (f" ({r['failed']} failed)" if r["failed"] else "")
+        kept = " ".join("-" if e is None else str(e) for e in r["epoch_kept"])
         lines.append(f"| {r['variant']} | {r['bc'] or '-'} | {fmt(r['mean'])} | {means} | {fmt(r['seed_std'])} | "
-                     f"{fmt(r['worst_episode'])} | {mse} |")
+                     f"{fmt(r['worst_episode'])} | {mse} | {kept} |")
     lines += ["", "![every episode](clone_fits.png)", ""]
     return "\n".join(lines)
 

@@ -243,6 +243,27 @@ def test_a_warm_clone_read_back_from_its_files_is_fitted_and_saved_again(tmp_pat
     assert not np.allclose(weights(fit(more, None, 5)), weights(fit(more)))
 
 
+def test_a_fit_with_a_holdout_fits_the_rest_and_stops_on_it(tmp_path):
+    """``bc.holdout`` keeps the last share of every segment out of the fit (the normaliser too) and measures it after
+    every epoch; with ``bc.patience`` the fit stops on it. The history is the fit's ``history``."""
+    from cheetah_jax.rl import dagger
+
+    learner = dagger.load_learner(dagger.DaggerOptions(demo="x"), "halfcheetah")
+    learner = dataclasses.replace(learner, run=dataclasses.replace(learner.run, num_envs=2, net_arch=(16, 16)))
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((80, 17)).astype(np.float32)
+    obs[np.arange(80) % 40 >= 30] += 100.0  # the held-out quarter of each segment lies far away
+    data = Demos(obs, rng.uniform(-1, 1, (80, 6)).astype(np.float32), np.zeros(80, np.float32), obs,
+                 np.arange(80) % 40 == 39)
+    fit = dagger.make_fit(learner, BCConfig(epochs=60, holdout=0.25, patience=2, learning_rate=1e-2, critic=False),
+                          "halfcheetah", tmp_path / "tb")
+    assert fit.history == {}
+    _, stats = fit(data)
+    assert np.all(np.abs(stats.obs_rms.mean) < 1.0)  # the normaliser saw only the 60 fitted steps
+    curve = fit.history["held_out_mse"]
+    assert len(curve) == len(fit.history["actor_nll"]) == fit.history["best_epoch"] + 2 < 60
+
+
 def test_bad_dagger_input_is_named(tmp_path):
     with pytest.raises(ConfigError, match="dagger.demo = 'gait': no .*demo.npz"):
         demo_folder(str(tmp_path), "gait", "halfcheetah_v5")

@@ -91,6 +91,56 @@ def test_input_noise_makes_the_clone_flatter_around_its_data_and_is_seeded(venv,
     assert noisy[1] < 0.7 * plain[1], (plain[1], noisy[1])
 
 
+@pytest.mark.parametrize("algorithm", [PPO, SAC])
+def test_early_stopping_keeps_the_best_held_out_epoch(venv, demo_paths, algorithm):
+    """Held-out labels unrelated to the training labels: the held-out error is best early, so the fit stops
+    ``patience`` epochs after its best epoch and hands back that epoch's weights."""
+    demos = bc.load_demos(demo_paths)
+    rng = np.random.default_rng(1)
+    noise = lambda d: d._replace(actions=rng.uniform(-1, 1, d.actions.shape).astype(np.float32))  # noqa: E731
+    train_part, held_out = (noise(d) for d in bc.split_holdout(demos, 0.3))
+    env = VecNormalize(venv)
+    model = algorithm("MlpPolicy", env, seed=0, device="cpu", policy_kwargs=dict(net_arch=[64, 64]))
+    cfg = bc.BCConfig(epochs=200, batch_size=32, learning_rate=3e-3, holdout=0.3, patience=3, critic=False)
+    bc.init_normalization(env, train_part, cfg.var_floor)
+    clone = bc.clone_ppo if algorithm is PPO else bc.clone_sac
+    history = clone(model, env, train_part, cfg, held_out)
+    curve = history["held_out_mse"]
+    assert len(curve) < cfg.epochs and len(curve) == history["best_epoch"] + cfg.patience
+    assert history["best_epoch"] == int(np.argmin(curve)) + 1
+    np.testing.assert_allclose(bc.action_error(model, env, held_out), min(curve), rtol=1e-5)
+
+
+@pytest.mark.parametrize("schedule", bc.LR_SCHEDULES)
+def test_the_step_size_follows_the_schedule(schedule):
+    layer = th.nn.Linear(2, 1)
+    optimizer = th.optim.Adam(layer.parameters(), lr=0.1)
+    steps = []
+
+    def epoch() -> dict[str, float]:
+        steps.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        return {"loss": 0.0}
+
+    history = bc._fit_epochs(bc.BCConfig(epochs=10, lr_schedule=schedule), optimizer, epoch, layer, None)
+    assert len(steps) == 10 and history == {"loss": [0.0] * 10}
+    if schedule == "constant":
+        assert steps == [0.1] * 10
+    else:
+        assert steps[0] == 0.1 and all(np.diff(steps) < 0) and steps[-1] < 0.003
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"patience": 5, "holdout": 0.0}, "bc.patience = 5 stops on held-out steps, but bc.holdout = 0"),
+    ({"patience": -1}, "bc.patience = -1"),
+    ({"holdout": 1.0}, "bc.holdout = 1.0"),
+    ({"lr_schedule": "linear"}, "bc.lr_schedule = 'linear': one of constant, cosine"),
+])
+def test_bad_cloning_options_are_named(change, message):
+    with pytest.raises(ConfigError, match=message):
+        bc.BCConfig(**change).validate()
+
+
 def test_sac_replay_buffer_is_prefilled_with_demo_transitions(venv, demo_paths):
     model = SAC("MlpPolicy", VecNormalize(venv), seed=0, device="cpu", buffer_size=1000,
                 policy_kwargs=dict(net_arch=[32]))

@@ -25,6 +25,13 @@ per clone): 1,396 without noise against 1,568, 1,432 and 1,116 with sigma 0.05, 
 2,325 against 1,855 with 0.1 at 300 epochs. The longer fit is what helped (30, 100, 300 epochs: 1,396, 2,104,
 2,325).
 
+Fitting. Adam over up to ``epochs`` passes of shuffled batches, the step size constant or decayed to zero on a
+cosine (``lr_schedule``). With ``holdout`` > 0 the last share of every segment is kept out of the fit and the
+deterministic action's squared error on it measured after every epoch; with ``patience`` > 0 the fit stops once
+that error has not improved for ``patience`` epochs and keeps the best epoch's weights (early stopping: on the
+one-draw MPC labels, 1,000 epochs fitted their noise and drove to ~600 where 300 epochs drove to 2,400-3,100,
+``results/clone_fits_dagger_long_fits``, so the right length depends on the data).
+
 Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
 tanh-squashed Gaussian is dominated by the saturated demonstration actions, ``atanh(+-1) -> inf``: cloned
@@ -39,7 +46,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import torch as th
@@ -49,6 +56,9 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
 from cheetah_jax.config import ConfigError
+
+
+LR_SCHEDULES = ("constant", "cosine")
 
 
 class Demos(NamedTuple):
@@ -70,6 +80,9 @@ class BCConfig:
     holdout: float = 0.2  # fraction of steps (the last of each file) kept out of training for validation
     seed: int = 0  # shuffling and input-noise seed
     obs_noise: float = 0.0  # std of the noise added to the actor's normalised inputs in every batch (0: none)
+    patience: int = 0  # > 0: stop once the held-out action error has not improved for this many epochs, and keep
+    # the best epoch's weights (needs holdout > 0; epochs is then the most); 0: all epochs
+    lr_schedule: str = "constant"  # "constant", or "cosine": the step size decays to 0 over the epochs
 
     def validate(self) -> None:
         for name in ("epochs", "batch_size"):
@@ -77,6 +90,15 @@ class BCConfig:
                 raise ConfigError(f"bc.{name} = {getattr(self, name)} is impossible: it must be >= 1")
         if not self.obs_noise >= 0.0:
             raise ConfigError(f"bc.obs_noise = {self.obs_noise}: a standard deviation in normalised units, >= 0")
+        if not 0.0 <= self.holdout < 1.0:
+            raise ConfigError(f"bc.holdout = {self.holdout}: the share of each segment held out, in [0, 1)")
+        if self.patience < 0:
+            raise ConfigError(f"bc.patience = {self.patience}: a number of epochs, >= 0 (0: no early stopping)")
+        if self.patience and not self.holdout:
+            raise ConfigError(f"bc.patience = {self.patience} stops on held-out steps, but bc.holdout = 0 holds none "
+                              "out: set bc.holdout (e.g. 0.2), or patience = 0")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"bc.lr_schedule = '{self.lr_schedule}': one of {', '.join(LR_SCHEDULES)}")
 
 
 def load_demos(paths: list[str | Path]) -> Demos:
@@ -205,8 +227,55 @@ def value_parameters(policy) -> list[th.nn.Parameter]:
     return [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
 
 
-def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
-    """Behaviour-clone a PPO policy (actor by likelihood, critic on returns); returns a history dict."""
+def _fit_epochs(cfg: BCConfig, optimizer: th.optim.Optimizer, epoch: Callable[[], dict[str, float]],
+                network: th.nn.Module, held_out_error: Callable[[], float] | None) -> dict:
+    """Up to ``cfg.epochs`` calls of ``epoch`` (one pass over the batches; its mean losses go to the history), the
+    step size following ``cfg.lr_schedule``. With ``held_out_error``, the error on the held-out steps after every
+    epoch (``held_out_mse``), and with ``cfg.patience`` the fit stops once that error has not improved for
+    ``patience`` epochs and ``network`` gets back the best epoch's weights (``best_epoch``, counted from 1)."""
+    schedule = (th.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=cfg.epochs)
+                if cfg.lr_schedule == "cosine" else None)
+    history: dict = {}
+    best_error, best_epoch, best_weights = np.inf, 0, None
+    for n in range(1, cfg.epochs + 1):
+        for name, value in epoch().items():
+            history.setdefault(name, []).append(value)
+        if schedule is not None:
+            schedule.step()
+        if held_out_error is None:
+            continue
+        error = held_out_error()
+        history.setdefault("held_out_mse", []).append(error)
+        if error < best_error:
+            best_error, best_epoch = error, n
+            if cfg.patience:
+                best_weights = copy.deepcopy(network.state_dict())
+        elif cfg.patience and n - best_epoch >= cfg.patience:
+            break
+    if best_weights is not None:
+        network.load_state_dict(best_weights)
+        history["best_epoch"] = best_epoch
+    return history
+
+
+def _held_out_error(held_out: Demos | None, vec_normalize: VecNormalize, mean_action: Callable) -> Callable | None:
+    """The action error on ``held_out`` of ``mean_action(normalised obs) -> deterministic action`` (None: none)."""
+    if held_out is None or not len(held_out.rewards):
+        return None
+    obs = th.as_tensor(vec_normalize.normalize_obs(held_out.obs), dtype=th.float32)
+    actions = th.as_tensor(held_out.actions)
+
+    def error() -> float:
+        with th.no_grad():
+            return float(th.mean((th.clamp(mean_action(obs), -1.0, 1.0) - actions) ** 2))
+
+    return error
+
+
+def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig,
+              held_out: Demos | None = None) -> dict:
+    """Behaviour-clone a PPO policy (actor by likelihood, critic on returns) on ``demos``, ``held_out`` measured
+    (and stopped on, with ``cfg.patience``) after every epoch; returns a history dict."""
     policy = model.policy
     obs = th.as_tensor(vec_normalize.normalize_obs(demos.obs), dtype=th.float32)
     actions = th.as_tensor(demos.actions)
@@ -222,9 +291,9 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
     optimizer = th.optim.Adam(params, lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
     generator = th.Generator().manual_seed(cfg.seed)
-    history = {"actor_nll": [], "critic_mse": []}
-    policy.set_training_mode(True)
-    for _ in range(cfg.epochs):
+
+    def epoch() -> dict[str, float]:
+        policy.set_training_mode(True)
         nll_sum, mse_sum = 0.0, 0.0
         for idx in _batches(len(obs), cfg.batch_size, rng):
             _, log_prob, _ = policy.evaluate_actions(_actor_inputs(obs[idx], cfg.obs_noise, generator), actions[idx])
@@ -237,10 +306,12 @@ def clone_ppo(model: PPO, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
             optimizer.step()
             nll_sum += actor_loss.item() * len(idx)
             mse_sum += critic_loss.item() * len(idx)
-        history["actor_nll"].append(nll_sum / len(obs))
-        history["critic_mse"].append(mse_sum / len(obs))
+        policy.set_training_mode(False)
+        return {"actor_nll": nll_sum / len(obs), "critic_mse": mse_sum / len(obs)}
+
+    mean_action = lambda z: policy.get_distribution(z).distribution.mean  # noqa: E731
+    history = _fit_epochs(cfg, optimizer, epoch, policy, _held_out_error(held_out, vec_normalize, mean_action))
     policy.log_std.requires_grad_(True)
-    policy.set_training_mode(False)
     return history
 
 
@@ -260,17 +331,19 @@ def adopt_ppo(model: PPO, vec_normalize: VecNormalize, clone: PPO, clone_stats: 
     vec_normalize.ret_rms = copy.deepcopy(clone_stats.ret_rms)
 
 
-def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig) -> dict:
-    """Behaviour-clone SAC's actor (squashed mean regressed on the actions, log sigma head pulled to a value)."""
+def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConfig,
+              held_out: Demos | None = None) -> dict:
+    """Behaviour-clone SAC's actor (squashed mean regressed on the actions, log sigma head pulled to a value),
+    ``held_out`` measured (and stopped on, with ``cfg.patience``) after every epoch."""
     actor = model.actor
     obs = th.as_tensor(vec_normalize.normalize_obs(demos.obs), dtype=th.float32)
     actions = th.as_tensor(demos.actions)
     optimizer = th.optim.Adam(actor.parameters(), lr=cfg.learning_rate)
     rng = np.random.default_rng(cfg.seed)
     generator = th.Generator().manual_seed(cfg.seed)
-    history = {"actor_mse": []}
-    actor.set_training_mode(True)
-    for _ in range(cfg.epochs):
+
+    def epoch() -> dict[str, float]:
+        actor.set_training_mode(True)
         mse_sum = 0.0
         for idx in _batches(len(obs), cfg.batch_size, rng):
             mean, log_std, _ = actor.get_action_dist_params(_actor_inputs(obs[idx], cfg.obs_noise, generator))
@@ -280,9 +353,11 @@ def clone_sac(model: SAC, vec_normalize: VecNormalize, demos: Demos, cfg: BCConf
             loss.backward()
             optimizer.step()
             mse_sum += actor_loss.item() * len(idx)
-        history["actor_mse"].append(mse_sum / len(obs))
-    actor.set_training_mode(False)
-    return history
+        actor.set_training_mode(False)
+        return {"actor_mse": mse_sum / len(obs)}
+
+    mean_action = lambda z: th.tanh(actor.get_action_dist_params(z)[0])  # noqa: E731
+    return _fit_epochs(cfg, optimizer, epoch, actor, _held_out_error(held_out, vec_normalize, mean_action))
 
 
 def add_transitions(buffer: ReplayBuffer, demos: Demos) -> int:

@@ -287,7 +287,9 @@ def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: 
     """``fit(data, previous=None, seed=None) -> (model, stats)``: a PPO policy of ``learner_cfg`` behaviour-cloned
     on ``data``, fresh with its VecNormalize set from ``data``, or ``previous`` cloned on with its statistics kept;
     ``seed`` replaces ``bc_options.seed`` (the order of the batches and the input noise; the network's initial
-    weights follow the learner's ``run.seed``)."""
+    weights follow the learner's ``run.seed``). With ``bc.holdout`` > 0 the last share of every segment is held
+    out of the fit and measured after every epoch (and stopped on, with ``bc.patience``); the last fit's history
+    (:func:`cheetah_jax.rl.bc.clone_ppo`) is kept as ``fit.history``."""
     import torch as th
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
@@ -301,20 +303,22 @@ def make_fit(learner_cfg, bc_options: BCConfig, env_name: str, tensorboard_dir: 
     def fit(data: Demos, previous=None, seed: int | None = None):
         options = bc_options if seed is None else dataclasses.replace(bc_options, seed=seed)
         set_random_seed(options.seed)
+        train_part, held_out = bc.split_holdout(data, options.holdout) if options.holdout else (data, None)
         if previous is None:
             norm = learner_cfg.normalize
             stats = VecNormalize(probe_env, norm_obs=norm.obs, norm_reward=norm.reward, clip_obs=norm.clip_obs,
                                  gamma=learner_cfg.ppo.gamma)
             model = train.make_model(learner_cfg, stats, tensorboard_dir)
-            bc.init_normalization(stats, data, options.var_floor)
+            bc.init_normalization(stats, train_part, options.var_floor)
         else:
             model, stats = previous
             if stats.venv is None:  # read back from its .pkl (a resumed warm run): SB3 can pickle it again only
                 stats.set_venv(probe_env)  # once it has an env, so it gets the probe (which never steps)
-        bc.clone_ppo(model, stats, data, options)
+        fit.history = bc.clone_ppo(model, stats, train_part, options, held_out)
         stats.training = False
         return model, stats
 
+    fit.history = {}
     return fit
 
 

@@ -305,7 +305,7 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
         history = {"adopted": str(policy_file)}
     else:
         clone = bc.clone_ppo if cfg.run.algo == "ppo" else bc.clone_sac
-        history = clone(model, env, train_part, cfg.warmstart.bc)
+        history = clone(model, env, train_part, cfg.warmstart.bc, held_out)
     info = {
         **info,
         "demos": paths,
