@@ -213,12 +213,15 @@ def _push_inside(b: _Bounds, x, options: IpOptions):
 
 def _merit(nlp: StagedNlp, b: _Bounds, params, x, s, mu, relax):
     """(theta, phi): l1 violation of h = 0, g + s = 0 and the barrier objective."""
-    c = nlp.constraints(x, params)
-    me = nlp.n_equalities
+    return _merit_of(b, x, s, mu, relax, nlp.objective(x, params), nlp.constraints(x, params), nlp.n_equalities)
+
+
+def _merit_of(b: _Bounds, x, s, mu, relax, f, c, me: int):
+    """:func:`_merit` from the objective ``f`` and constraints ``c`` already evaluated at ``x``."""
     theta = jnp.sum(jnp.abs(c[:me])) + jnp.sum(jnp.abs(c[me:] - relax + s))
     gl, gu = _gaps(x, b)
     barrier = (jnp.sum(b.has_lower * jnp.log(gl)) + jnp.sum(b.has_upper * jnp.log(gu)) + jnp.sum(jnp.log(s)))
-    return theta, nlp.objective(x, params) - mu * barrier
+    return theta, f - mu * barrier
 
 
 def _fraction_to_boundary(tau, values, steps, mask):
@@ -266,21 +269,33 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             return nlp.objective(x, params) + jnp.dot(c[:me], y) + jnp.dot(c[me:], lam)
         return jax.grad(lagrangian)(x)
 
-    def errors(x, s, c, grad_f, jt_mult, state: IpState, mu):
-        """(E_mu, dual infeasibility, constraint violation of the slack form)."""
+    class ErrorTerms(NamedTuple):
+        """What the optimality error E_mu is made of, but mu."""
+        scaled_dual: Any  # dual infeasibility / s_d
+        dual_inf: Any
+        violation: Any  # of the slack form
+        products: Any  # (gap x bound multiplier, slack x lam), masked to the bounds present
+        mask: Any
+        s_c: Any
+
+    def error_terms(x, s, c, grad_f, jt_mult, state: IpState) -> ErrorTerms:
         gl, gu = _gaps(x, b)
         dual = b.free * (grad_f + jt_mult - state.z_lower + state.z_upper)
         dual_inf = jnp.max(jnp.abs(dual), initial=0.0)
         viol = jnp.maximum(jnp.max(jnp.abs(c[:me]), initial=0.0), jnp.max(jnp.abs(c[me:] - relax + s), initial=0.0))
-        compl = jnp.maximum(jnp.max(jnp.abs(b.has_lower * (gl * state.z_lower - mu)), initial=0.0),
-                            jnp.max(jnp.abs(b.has_upper * (gu * state.z_upper - mu)), initial=0.0))
-        compl = jnp.maximum(compl, jnp.max(jnp.abs(s * state.lam - mu), initial=0.0))
         z_sum = jnp.sum(jnp.abs(state.z_lower)) + jnp.sum(jnp.abs(state.z_upper)) + jnp.sum(state.lam)
         n_z = jnp.sum(b.has_lower) + jnp.sum(b.has_upper) + mi
         s_max = 100.0
         s_d = jnp.maximum(s_max, (z_sum + jnp.sum(jnp.abs(state.y))) / jnp.maximum(1.0, n_z + me)) / s_max
         s_c = jnp.maximum(s_max, z_sum / jnp.maximum(1.0, n_z)) / s_max
-        return jnp.maximum(jnp.maximum(dual_inf / s_d, viol), compl / s_c), dual_inf, viol
+        products = jnp.concatenate([gl * state.z_lower, gu * state.z_upper, s * state.lam])
+        mask = jnp.concatenate([b.has_lower, b.has_upper, jnp.ones_like(s)])
+        return ErrorTerms(dual_inf / s_d, dual_inf, viol, products, mask, s_c)
+
+    def error_at(terms: ErrorTerms, mu):
+        """E_mu: the scaled dual infeasibility, the violation and the scaled complementarity, at most."""
+        compl = jnp.max(jnp.abs(terms.mask * (terms.products - mu)), initial=0.0)
+        return jnp.maximum(jnp.maximum(terms.scaled_dual, terms.violation), compl / terms.s_c)
 
     def mask_matrix(m: BandedMatrix) -> BandedMatrix:
         f = b.free
@@ -337,14 +352,21 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         cons = lambda z: nlp.constraints(z, params)  # noqa: E731
         f, grad_f = jax.value_and_grad(nlp.objective)(x, params)
         c, jac = stages.jacobian_blocks(st, cons, x)
-        jt_mult = stages.jacobian_transpose_times(st, jac, jnp.concatenate([state.y, state.lam]))
         s = state.slack
+        # J^T of the multipliers (the dual infeasibility) and of the Newton step's row weights y and
+        # mu / s + Sigma_s r_g, split so that mu (updated below) scales one of them: one batched product
+        h, r_g = c[:me], c[me:] - relax + s
+        sigma_s = state.lam / s
+        jt_mult, jt_row_rest, jt_inv_s = jax.vmap(lambda u: stages.jacobian_transpose_times(st, jac, u))(jnp.stack([
+            jnp.concatenate([state.y, state.lam]), jnp.concatenate([state.y, sigma_s * r_g]),
+            jnp.concatenate([jnp.zeros(me, dtype), 1.0 / s])]))
 
         # ---- barrier update (monotone), possibly several times, then convergence of the original problem
+        terms = error_terms(x, s, c, grad_f, jt_mult, state)
+
         def mu_cond(carry):
             mu, _ = carry
-            e_mu, _, _ = errors(x, s, c, grad_f, jt_mult, state, mu)
-            return (e_mu <= options.kappa_eps * mu) & (mu > mu_min)
+            return (error_at(terms, mu) <= options.kappa_eps * mu) & (mu > mu_min)
 
         def mu_body(carry):
             mu, _ = carry
@@ -352,7 +374,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
 
         mu, mu_changed = jax.lax.while_loop(mu_cond, mu_body, (state.mu, jnp.asarray(False)))
         state = state._replace(mu=mu)
-        e0, dual_inf, viol = errors(x, s, c, grad_f, jt_mult, state, 0.0)
+        e0, dual_inf, viol = error_at(terms, 0.0), terms.dual_inf, terms.violation
         converged = (e0 <= options.tol) & (viol <= options.constr_viol_tol)
         finite_now = jnp.isfinite(f) & jnp.all(jnp.isfinite(c)) & jnp.all(jnp.isfinite(grad_f))
         filter_next = jnp.where(mu_changed, 0, loop.filter_next)
@@ -360,11 +382,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         filter_phi = jnp.where(mu_changed, jnp.inf, loop.filter_phi)
 
         # ---- Newton direction
-        h, r_g = c[:me], c[me:] - relax + s
         gl, gu = _gaps(x, b)
-        sigma_s = state.lam / s
-        row_mult = jnp.concatenate([state.y, mu / s + sigma_s * r_g])
-        jt_row = stages.jacobian_transpose_times(st, jac, row_mult)
+        jt_row = jt_row_rest + mu * jt_inv_s
         rhs = -b.free * (grad_f + jt_row - b.has_lower * mu / gl + b.has_upper * mu / gu)
         hess, m0 = newton_matrix(state, x, jac)
         fac, fac_ok, delta_w = regularised_factor(m0, loop.delta_last)
@@ -375,26 +394,22 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         j_times = lambda v: stages.jacobian_times(st, jac, v)  # noqa: E731
         jt_times = lambda u: stages.jacobian_transpose_times(st, jac, u)  # noqa: E731
 
-        def k_times(v):
-            """(W + Sigma_x + delta_w I + J_g^T Sigma_s J_g) v from the blocks (no cancellation against 1/delta_c)."""
-            j_v = j_times(v)
-            jt = jt_times(jnp.concatenate([jnp.zeros(me, dtype), sigma_s * j_v[me:]]))
-            return b.free * (flat(kkt_banded.matvec(hess, *split(v))) + (sigma_x + delta_w) * v + jt)
-
         def regularised_solve(q_x, q_y):
-            """[K J_h^T; J_h -delta_c I] (a, b) = (q_x, q_y) through the condensed factor."""
+            """[K J_h^T; J_h -delta_c I] (a, b) = (q_x, q_y) through the condensed factor; also J a."""
             jt_q = jt_times(jnp.concatenate([q_y, pad]))
             a = b.free * flat(kkt_banded.solve(fac, *split(b.free * (q_x + jt_q / options.delta_c))))
-            return a, (j_times(a)[:me] - q_y) / options.delta_c
+            j_a = j_times(a)
+            return a, (j_a[:me] - q_y) / options.delta_c, j_a
 
-        # iterative refinement towards the unregularised system [K J_h^T; J_h 0] (dx, dy) = (rhs, -h)
-        dx, dy = regularised_solve(rhs, -h)
+        # iterative refinement towards the unregularised system [K J_h^T; J_h 0] (dx, dy) = (rhs, -h), with
+        # K = W + Sigma_x + delta_w I + J_g^T Sigma_s J_g applied from the blocks (no cancellation against
+        # 1/delta_c); J dx is carried along (J is linear), so every solve costs one product with J and one with J^T
+        dx, dy, j_dx = regularised_solve(rhs, -h)
         for _ in range(options.refinement_steps):
-            res_x = rhs - k_times(dx) - b.free * jt_times(jnp.concatenate([dy, pad]))
-            res_y = -h - j_times(dx)[:me]
-            ax, ay = regularised_solve(res_x, res_y)
-            dx, dy = dx + ax, dy + ay
-        j_dx = j_times(dx)
+            k_dx_jt = b.free * (flat(kkt_banded.matvec(hess, *split(dx))) + (sigma_x + delta_w) * dx
+                                + jt_times(jnp.concatenate([dy, sigma_s * j_dx[me:]])))
+            ax, ay, j_ax = regularised_solve(rhs - k_dx_jt, -h - j_dx[:me])
+            dx, dy, j_dx = dx + ax, dy + ay, j_dx + j_ax
         ds = -r_g - j_dx[me:]
         dlam = mu / s - state.lam - sigma_s * ds
         dzl = b.has_lower * (mu / gl - state.z_lower - state.z_lower / gl * dx)
@@ -409,7 +424,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         alpha_dual = jnp.minimum(alpha_dual, _fraction_to_boundary(tau, state.lam, dlam, jnp.ones_like(s)))
 
         # ---- filter line search
-        theta, phi = _merit(nlp, b, params, x, s, mu, relax)
+        theta, phi = _merit_of(b, x, s, mu, relax, f, c, me)
         grad_phi_d = (jnp.dot(grad_f, dx) - mu * jnp.sum(b.has_lower * dx / gl) + mu * jnp.sum(b.has_upper * dx / gu)
                       - mu * jnp.sum(ds / s))
         gamma_theta, gamma_phi, gamma_alpha, eta, delta, s_theta, s_phi = 1e-5, 1e-8, 0.05, 1e-4, 1.0, 1.1, 2.3
@@ -458,8 +473,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             grad_t = jax.grad(nlp.objective)(x_t, params)
             c_t, vjp_t = jax.vjp(cons, x_t)
             (jt_t,) = vjp_t(jnp.concatenate([state_t.y, state_t.lam]))
-            e_t = errors(x_t, s_t, c_t, grad_t, jt_t, state_t, mu)[0]
-            return jnp.isfinite(e_t) & (e_t <= 0.9999 * errors(x, s, c, grad_f, jt_mult, state, mu)[0])
+            e_t = error_at(error_terms(x_t, s_t, c_t, grad_t, jt_t, state_t), mu)
+            return jnp.isfinite(e_t) & (e_t <= 0.9999 * error_at(terms, mu))
 
         soft = jax.lax.cond(accepted, lambda _: jnp.asarray(False), soft_step_reduces_error, None)
         alpha = jnp.where(soft, alpha_soft, alpha)
