@@ -269,33 +269,21 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             return nlp.objective(x, params) + jnp.dot(c[:me], y) + jnp.dot(c[me:], lam)
         return jax.grad(lagrangian)(x)
 
-    class ErrorTerms(NamedTuple):
-        """What the optimality error E_mu is made of, but mu."""
-        scaled_dual: Any  # dual infeasibility / s_d
-        dual_inf: Any
-        violation: Any  # of the slack form
-        products: Any  # (gap x bound multiplier, slack x lam), masked to the bounds present
-        mask: Any
-        s_c: Any
-
-    def error_terms(x, s, c, grad_f, jt_mult, state: IpState) -> ErrorTerms:
+    def errors(x, s, c, grad_f, jt_mult, state: IpState, mu):
+        """(E_mu, dual infeasibility, constraint violation of the slack form)."""
         gl, gu = _gaps(x, b)
         dual = b.free * (grad_f + jt_mult - state.z_lower + state.z_upper)
         dual_inf = jnp.max(jnp.abs(dual), initial=0.0)
         viol = jnp.maximum(jnp.max(jnp.abs(c[:me]), initial=0.0), jnp.max(jnp.abs(c[me:] - relax + s), initial=0.0))
+        compl = jnp.maximum(jnp.max(jnp.abs(b.has_lower * (gl * state.z_lower - mu)), initial=0.0),
+                            jnp.max(jnp.abs(b.has_upper * (gu * state.z_upper - mu)), initial=0.0))
+        compl = jnp.maximum(compl, jnp.max(jnp.abs(s * state.lam - mu), initial=0.0))
         z_sum = jnp.sum(jnp.abs(state.z_lower)) + jnp.sum(jnp.abs(state.z_upper)) + jnp.sum(state.lam)
         n_z = jnp.sum(b.has_lower) + jnp.sum(b.has_upper) + mi
         s_max = 100.0
         s_d = jnp.maximum(s_max, (z_sum + jnp.sum(jnp.abs(state.y))) / jnp.maximum(1.0, n_z + me)) / s_max
         s_c = jnp.maximum(s_max, z_sum / jnp.maximum(1.0, n_z)) / s_max
-        products = jnp.concatenate([gl * state.z_lower, gu * state.z_upper, s * state.lam])
-        mask = jnp.concatenate([b.has_lower, b.has_upper, jnp.ones_like(s)])
-        return ErrorTerms(dual_inf / s_d, dual_inf, viol, products, mask, s_c)
-
-    def error_at(terms: ErrorTerms, mu):
-        """E_mu: the scaled dual infeasibility, the violation and the scaled complementarity, at most."""
-        compl = jnp.max(jnp.abs(terms.mask * (terms.products - mu)), initial=0.0)
-        return jnp.maximum(jnp.maximum(terms.scaled_dual, terms.violation), compl / terms.s_c)
+        return jnp.maximum(jnp.maximum(dual_inf / s_d, viol), compl / s_c), dual_inf, viol
 
     def mask_matrix(m: BandedMatrix) -> BandedMatrix:
         f = b.free
@@ -352,21 +340,14 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         cons = lambda z: nlp.constraints(z, params)  # noqa: E731
         f, grad_f = jax.value_and_grad(nlp.objective)(x, params)
         c, jac = stages.jacobian_blocks(st, cons, x)
+        jt_mult = stages.jacobian_transpose_times(st, jac, jnp.concatenate([state.y, state.lam]))
         s = state.slack
-        # J^T of the multipliers (the dual infeasibility) and of the Newton step's row weights y and
-        # mu / s + Sigma_s r_g, split so that mu (updated below) scales one of them: one batched product
-        h, r_g = c[:me], c[me:] - relax + s
-        sigma_s = state.lam / s
-        jt_mult, jt_row_rest, jt_inv_s = jax.vmap(lambda u: stages.jacobian_transpose_times(st, jac, u))(jnp.stack([
-            jnp.concatenate([state.y, state.lam]), jnp.concatenate([state.y, sigma_s * r_g]),
-            jnp.concatenate([jnp.zeros(me, dtype), 1.0 / s])]))
 
         # ---- barrier update (monotone), possibly several times, then convergence of the original problem
-        terms = error_terms(x, s, c, grad_f, jt_mult, state)
-
         def mu_cond(carry):
             mu, _ = carry
-            return (error_at(terms, mu) <= options.kappa_eps * mu) & (mu > mu_min)
+            e_mu, _, _ = errors(x, s, c, grad_f, jt_mult, state, mu)
+            return (e_mu <= options.kappa_eps * mu) & (mu > mu_min)
 
         def mu_body(carry):
             mu, _ = carry
@@ -374,7 +355,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
 
         mu, mu_changed = jax.lax.while_loop(mu_cond, mu_body, (state.mu, jnp.asarray(False)))
         state = state._replace(mu=mu)
-        e0, dual_inf, viol = error_at(terms, 0.0), terms.dual_inf, terms.violation
+        e0, dual_inf, viol = errors(x, s, c, grad_f, jt_mult, state, 0.0)
         converged = (e0 <= options.tol) & (viol <= options.constr_viol_tol)
         finite_now = jnp.isfinite(f) & jnp.all(jnp.isfinite(c)) & jnp.all(jnp.isfinite(grad_f))
         filter_next = jnp.where(mu_changed, 0, loop.filter_next)
@@ -382,8 +363,11 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
         filter_phi = jnp.where(mu_changed, jnp.inf, loop.filter_phi)
 
         # ---- Newton direction
+        h, r_g = c[:me], c[me:] - relax + s
         gl, gu = _gaps(x, b)
-        jt_row = jt_row_rest + mu * jt_inv_s
+        sigma_s = state.lam / s
+        row_mult = jnp.concatenate([state.y, mu / s + sigma_s * r_g])
+        jt_row = stages.jacobian_transpose_times(st, jac, row_mult)
         rhs = -b.free * (grad_f + jt_row - b.has_lower * mu / gl + b.has_upper * mu / gu)
         hess, m0 = newton_matrix(state, x, jac)
         fac, fac_ok, delta_w = regularised_factor(m0, loop.delta_last)
@@ -473,8 +457,8 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             grad_t = jax.grad(nlp.objective)(x_t, params)
             c_t, vjp_t = jax.vjp(cons, x_t)
             (jt_t,) = vjp_t(jnp.concatenate([state_t.y, state_t.lam]))
-            e_t = error_at(error_terms(x_t, s_t, c_t, grad_t, jt_t, state_t), mu)
-            return jnp.isfinite(e_t) & (e_t <= 0.9999 * error_at(terms, mu))
+            e_t = errors(x_t, s_t, c_t, grad_t, jt_t, state_t, mu)[0]
+            return jnp.isfinite(e_t) & (e_t <= 0.9999 * errors(x, s, c, grad_f, jt_mult, state, mu)[0])
 
         soft = jax.lax.cond(accepted, lambda _: jnp.asarray(False), soft_step_reduces_error, None)
         alpha = jnp.where(soft, alpha_soft, alpha)
