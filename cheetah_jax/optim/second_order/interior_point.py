@@ -330,8 +330,7 @@ def solve(nlp: StagedNlp, x0, params=None, options: IpOptions = IpOptions(), sta
             return fac, ok, delta, tries + 1
 
         empty = kkt_banded.BandedFactor(jnp.zeros_like(m0.diag), jnp.zeros_like(m0.diag),
-                                        jnp.zeros_like(jnp.swapaxes(m0.border, 1, 2)), jnp.zeros_like(m0.corner),
-                                        jnp.zeros_like(m0.diag))
+                                        jnp.zeros_like(jnp.swapaxes(m0.border, 1, 2)), jnp.zeros_like(m0.corner))
         fac, ok, delta, _ = jax.lax.while_loop(
             cond, body, (empty, jnp.asarray(False), jnp.asarray(0.0, dtype), jnp.asarray(0)))
         return fac, ok, delta

@@ -18,11 +18,6 @@ Its Cholesky factor ``M = L L^T`` keeps the pattern (no fill outside it)::
 which costs ``O(S (b^3 + g b^2))`` instead of ``O((S b + g)^3)``. The factorisation succeeds (every block
 Cholesky finite with a positive diagonal) exactly when ``M`` is positive definite, which is the interior
 point's inertia test. :func:`to_dense` builds the full matrix, for tests only.
-
-The factor also keeps the inverses ``L_kk^{-1}``, found in one batched triangular solve after the scan, so that
-the solves' two sweeps are matrix-vector products: a triangular solve per stage is a LAPACK call, and on this
-program's 41 stages of 18 the sweeps with the inverses took half the time (0.08-0.11 against 0.18-0.21 ms a
-solve on the machine of 2026-12-25).
 """
 
 from __future__ import annotations
@@ -46,7 +41,6 @@ class BandedFactor(NamedTuple):
     sub: jnp.ndarray  # (S, b, b) P_k = L[k+1, k]; the last one is zero
     border: jnp.ndarray  # (S, g, b) R_k = L[g, k]
     corner: jnp.ndarray  # (g, g) L_gg
-    diag_inv: jnp.ndarray  # (S, b, b) L_kk^{-1}
 
 
 def factor(m: BandedMatrix) -> tuple[BandedFactor, jnp.ndarray]:
@@ -70,8 +64,7 @@ def factor(m: BandedMatrix) -> tuple[BandedFactor, jnp.ndarray]:
     lgg = jnp.linalg.cholesky(schur)
     pivots = jnp.concatenate([jnp.diagonal(lkk, axis1=1, axis2=2).ravel(), jnp.diagonal(lgg)])
     ok = jnp.all(jnp.isfinite(lkk)) & jnp.all(jnp.isfinite(lgg)) & jnp.all(pivots > 0)
-    inverses = solve_triangular(lkk, jnp.broadcast_to(jnp.eye(b, dtype=lkk.dtype), lkk.shape), lower=True)
-    return BandedFactor(lkk, sub, border, lgg, inverses), ok
+    return BandedFactor(lkk, sub, border, lgg), ok
 
 
 def solve(f: BandedFactor, rhs_stages: jnp.ndarray, rhs_globals: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -79,21 +72,21 @@ def solve(f: BandedFactor, rhs_stages: jnp.ndarray, rhs_globals: jnp.ndarray) ->
     b = rhs_stages.shape[1]
 
     def forward(y_prev, inputs):
-        inverse, sub_prev, r = inputs
-        y = inverse @ (r - sub_prev @ y_prev)
+        lkk, sub_prev, r = inputs
+        y = solve_triangular(lkk, r - sub_prev @ y_prev, lower=True)
         return y, y
 
     sub_prev = jnp.concatenate([jnp.zeros_like(f.sub[:1]), f.sub[:-1]])
-    _, y = jax.lax.scan(forward, jnp.zeros(b, rhs_stages.dtype), (f.diag_inv, sub_prev, rhs_stages))
+    _, y = jax.lax.scan(forward, jnp.zeros(b, rhs_stages.dtype), (f.diag, sub_prev, rhs_stages))
     y_g = solve_triangular(f.corner, rhs_globals - jnp.einsum("kgb,kb->g", f.border, y), lower=True)
     x_g = solve_triangular(f.corner.T, y_g, lower=False)
 
     def backward(x_next, inputs):
-        inverse, sub, border, y_k = inputs
-        x = inverse.T @ (y_k - sub.T @ x_next - border.T @ x_g)
+        lkk, sub, border, y_k = inputs
+        x = solve_triangular(lkk.T, y_k - sub.T @ x_next - border.T @ x_g, lower=False)
         return x, x
 
-    _, x = jax.lax.scan(backward, jnp.zeros(b, rhs_stages.dtype), (f.diag_inv, f.sub, f.border, y), reverse=True)
+    _, x = jax.lax.scan(backward, jnp.zeros(b, rhs_stages.dtype), (f.diag, f.sub, f.border, y), reverse=True)
     return x, x_g
 
 
