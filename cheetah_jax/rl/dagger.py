@@ -372,18 +372,39 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
     select_rewards = (make_evaluator(expert.env, options.eval_steps, options.select_episodes, options.select_seed)
                       if options.fit_seeds > 1 else None)
 
+    def progress(message: str, started: float | None = None) -> float:
+        """A line on what a round is doing (a round takes from minutes to most of an hour)."""
+        took = "" if started is None else f" ({time.perf_counter() - started:.0f} s)"
+        print(f"  {time.strftime('%H:%M:%S')} {message}{took}", flush=True)
+        return time.perf_counter()
+
+    def fit_reported(data: Demos, previous=None, seed: int | None = None):
+        held_out = f", {options.bc.holdout:.0%} held out" if options.bc.holdout else ""
+        started = progress(f"fitting a clone on {len(data.rewards)} steps{held_out} ({options.bc.epochs} epochs at "
+                           f"most, fit seed {options.bc.seed if seed is None else seed}) ...")
+        policy = fit(data, previous, seed)
+        kept = fit.history.get("best_epoch", len(fit.history["actor_nll"]))
+        progress(f"fitted (epoch {kept} kept)", started)
+        return policy
+
     def evaluate(policy):
+        started = progress(f"evaluating: {options.eval_episodes} episodes of {options.eval_steps} steps ...")
         rewards = rewards_of(jax_policy(*policy))
+        progress(f"mean return {rewards.sum(axis=1).mean():.1f}", started)
         return rewards.sum(axis=1), rewards.size
 
     def select(policy) -> float:
-        return float(select_rewards(jax_policy(*policy)).sum(axis=1).mean())
+        mean = float(select_rewards(jax_policy(*policy)).sum(axis=1).mean())
+        progress(f"selection episodes: mean return {mean:.1f}")
+        return mean
 
     def label(policy, iteration: int):
+        started = progress(f"labelling {options.episodes} episodes of {options.steps} steps with the MPC ...")
         seeds = [options.seed + 1000 * iteration + e for e in range(options.episodes)]
         out = labeller(jax_policy(*policy), resets(prng_keys(seeds)), [expert.mpc.seed + 7919 + s for s in seeds],
                        options.beta_of(iteration))
         new = labelled_demos(out)
+        progress(f"{new.rewards.size} labels", started)
         return new, new.rewards.size * expert.sim_steps_per_label
 
     log = {"config_file": config_path, "options": dataclasses.asdict(options), "demo_return": float(meta["return"]),
@@ -424,7 +445,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
                                                           for r in done],
                                        "best_return": best["return"], "policy": str(folder / POLICY_FILE)})
 
-    return dagger_loop(data, options, goal, fit, evaluate, label, action_error, rounds, save, last, select)
+    return dagger_loop(data, options, goal, fit_reported, evaluate, label, action_error, rounds, save, last, select)
 
 
 def initial_data(demo: Path, options: DaggerOptions) -> Path:
