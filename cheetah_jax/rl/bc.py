@@ -28,9 +28,11 @@ per clone): 1,396 without noise against 1,568, 1,432 and 1,116 with sigma 0.05, 
 Fitting. Adam over up to ``epochs`` passes of shuffled batches, the step size constant or decayed to zero on a
 cosine (``lr_schedule``). With ``holdout`` > 0 the last share of every segment is kept out of the fit and the
 deterministic action's squared error on it measured after every epoch; with ``patience`` > 0 the fit stops once
-that error has not improved for ``patience`` epochs and keeps the best epoch's weights (early stopping: on the
-one-draw MPC labels, 1,000 epochs fitted their noise and drove to ~600 where 300 epochs drove to 2,400-3,100,
-``results/clone_fits_dagger_long_fits``, so the right length depends on the data).
+that error has not improved for ``patience`` epochs and keeps the best epoch's weights (early stopping: on
+DAgger's one-draw MPC labels 1,000 epochs drove to ~600 where 300 drove to 2,400-3,100,
+``results/clone_fits_dagger_long_fits``). Measured on DAgger's 20,000 labels of the 9 m/s gait
+(``results/clone_fits_stopping``, 2 fit seeds each): stopped at epochs 44-52, 2,554 and no fall; 300 epochs at a
+constant step 2,659; 300 on the cosine 2,912. Held-out action error is no proxy for closed-loop return here.
 
 Actor (SAC). The squashed mean ``tanh(mu_theta(z_t))`` regressed on ``a_t`` by squared error, plus a
 squared error pulling the state-dependent ``log sigma`` head to the chosen value. (The likelihood of the
