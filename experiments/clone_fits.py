@@ -2,7 +2,8 @@
 
 DAgger (:mod:`cheetah_jax.rl.dagger`) pays for its labels with simulation; how a clone is fitted to them is free
 to vary. For one data file (a DAgger run's aggregated ``dagger.npz``, or a demonstration's ``demo.npz``), every
-``[[clone_fits.variant]]`` (its ``bc`` keys over the base recipe ``[clone_fits.bc]``) is fitted as a fresh PPO clone
+``[[clone_fits.variant]]`` (its ``bc`` keys over the base recipe ``[clone_fits.bc]``, and its ``learner``: ``--set``
+overrides of the learner's training config, such as its network) is fitted as a fresh PPO clone
 (:func:`cheetah_jax.rl.dagger.make_fit`: the learner of ``train_config``, its normaliser set from the data) once per
 seed of ``seeds`` (the order of its batches and its input noise; every clone starts from the learner's
 ``run.seed`` weights), and each clone drives ``eval_episodes`` deterministic
@@ -40,6 +41,10 @@ class ExperimentSection(experiments.ExperimentSection):
 class Variant:
     name: str = ""
     bc: dict = dataclasses.field(default_factory=dict)  # keys of cheetah_jax.rl.bc.BCConfig over [clone_fits.bc]
+    learner: tuple[str, ...] = ()  # --set overrides of train_config for this variant, e.g. "run.net_arch=[512, 512]"
+
+    def describe(self) -> str:
+        return ", ".join([*(f"{k} = {v!r}" for k, v in self.bc.items()), *self.learner]) or "-"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +100,13 @@ def load(raw: dict, quick: bool) -> CloneFitsConfig:
     if not Path(section.data).is_file():
         raise ConfigError(f"clone_fits.data = '{section.data}' does not exist: make it first (cheetah-jax demos "
                           "CONFIG --dagger writes dagger.npz, cheetah-jax demos CONFIG demo.npz)")
+    from cheetah_jax.rl import train
+
+    for variant in section.variant:
+        try:
+            train.load_train_config(section.train_config, list(variant.learner))
+        except ConfigError as error:
+            raise ConfigError(f"clone_fits.variant.{variant.name}.learner: {error}") from None
     if quick:
         section = dataclasses.replace(section, seeds=section.seeds[:1], steps=QUICK["steps"],
                                       eval_episodes=QUICK["eval_episodes"], eval_steps=QUICK["eval_steps"])
@@ -104,11 +116,11 @@ def load(raw: dict, quick: bool) -> CloneFitsConfig:
 
 def build_cells(cfg: CloneFitsConfig) -> list[Cell]:
     section = cfg.clone_fits
-    train_sets = [f"run.env='{section.env}'"] + ([f"run.net_arch={QUICK['net_arch']}"] if cfg.quick_run else [])
+    quick_net = [f"run.net_arch={QUICK['net_arch']}"] if cfg.quick_run else []
     quick = {"epochs": QUICK["epochs"]} if cfg.quick_run else {}
     return [Cell(f"{v.name}_s{seed}", {"variant": v.name, "seed": seed, "data": section.data, "steps": section.steps,
                                        "env": section.env, "train_config": section.train_config,
-                                       "train_sets": train_sets,
+                                       "train_sets": [f"run.env='{section.env}'", *v.learner, *quick_net],
                                        "bc": {**dataclasses.asdict(recipe(section, v)), "seed": seed, **quick},
                                        "eval": [section.eval_episodes, section.eval_steps, section.eval_seed]})
             for v in section.variant for seed in section.seeds]
@@ -156,7 +168,8 @@ def summary_rows(cfg: CloneFitsConfig, results: dict[str, dict]) -> list[dict]:
         failed = [c for c in cells if "mean_return" not in c]
         means = [c["mean_return"] for c in cells if "mean_return" in c]
         episodes = [r for c in cells if "returns" in c for r in c["returns"]]
-        rows.append({"variant": v.name, "bc": v.bc, "seeds": list(cfg.clone_fits.seeds), "failed": len(failed),
+        rows.append({"variant": v.name, "bc": v.bc, "learner": list(v.learner), "recipe": v.describe(),
+                     "seeds": list(cfg.clone_fits.seeds), "failed": len(failed),
                      "seed_means": means, "mean": float(np.mean(means)) if means else None,
                      "seed_std": float(np.std(means, ddof=1)) if len(means) > 1 else None,
                      "worst_episode": min(episodes) if episodes else None,
@@ -216,14 +229,14 @@ def readme(cfg: CloneFitsConfig, rows: list[dict]) -> str:
              f"{f' (first {section.steps} steps)' if section.steps else ''}, one per variant and seed "
              f"{list(section.seeds)}; each drives {section.eval_episodes} episodes of {section.eval_steps} steps from "
              f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or base}.",
-             "", "| variant | bc over the base | mean of the clones' means | the clones' means | sd between seeds | "
+             "", "| variant | over the base | mean of the clones' means | the clones' means | sd between seeds | "
              "worst episode | action MSE on the data (its held-out part) | epoch kept |", "|---|---|---:|---|---:|---:|---|---|"]
     for r in rows:
         mse = " ".join("-" if m is None else f"{m:.3f}" + ("" if h is None else f" ({h:.3f})")
                        for m, h in zip(r["train_mse"], r["held_out_mse"]))
         means = ", ".join(fmt(m) for m in r["seed_means"]) + (f" ({r['failed']} failed)" if r["failed"] else "")
         kept = " ".join("-" if e is None else str(e) for e in r["epoch_kept"])
-        lines.append(f"| {r['variant']} | {r['bc'] or '-'} | {fmt(r['mean'])} | {means} | {fmt(r['seed_std'])} | "
+        lines.append(f"| {r['variant']} | {r['recipe']} | {fmt(r['mean'])} | {means} | {fmt(r['seed_std'])} | "
                      f"{fmt(r['worst_episode'])} | {mse} | {kept} |")
     lines += ["", "![every episode](clone_fits.png)", ""]
     return "\n".join(lines)

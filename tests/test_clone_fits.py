@@ -31,18 +31,21 @@ def _raw(data_file, **section) -> dict:
             "clone_fits": {"data": str(data_file), "env": "halfcheetah", "seeds": [0, 1], "eval_episodes": 3,
                            "bc": {"epochs": 2},
                            "variant": [{"name": "plain"}, {"name": "noisy", "bc": {"obs_noise": 0.1}},
-                                       {"name": "stopped", "bc": {"holdout": 0.2, "patience": 3}}],
+                                       {"name": "stopped", "bc": {"holdout": 0.2, "patience": 3}},
+                                       {"name": "wide", "learner": ["run.net_arch=[24, 24]"]}],
                            **section}}
 
 
 def test_every_variant_and_seed_is_a_cell_with_its_recipe_over_the_base(data_file):
     cfg = clone_fits.load(_raw(data_file), quick=False)
     cells = clone_fits.build_cells(cfg)
-    assert [c.key for c in cells] == ["plain_s0", "plain_s1", "noisy_s0", "noisy_s1", "stopped_s0", "stopped_s1"]
+    assert [c.key for c in cells] == ["plain_s0", "plain_s1", "noisy_s0", "noisy_s1", "stopped_s0", "stopped_s1",
+                                      "wide_s0", "wide_s1"]
+    assert cells[6].payload["train_sets"] == ["run.env='halfcheetah'", "run.net_arch=[24, 24]"]
     noisy = cells[3].payload["bc"]
     assert noisy["obs_noise"] == 0.1 and noisy["epochs"] == 2 and noisy["seed"] == 1 and noisy["critic"] is False
     quick = clone_fits.build_cells(clone_fits.load(_raw(data_file), quick=True))
-    assert [c.key for c in quick] == ["plain_s0", "noisy_s0", "stopped_s0"] and quick[0].payload["bc"]["epochs"] == 1
+    assert [c.key for c in quick] == ["plain_s0", "noisy_s0", "stopped_s0", "wide_s0"] and quick[0].payload["bc"]["epochs"] == 1
 
 
 @pytest.mark.parametrize("change, message", [
@@ -52,6 +55,7 @@ def test_every_variant_and_seed_is_a_cell_with_its_recipe_over_the_base(data_fil
     ({"variant": [{"name": "a", "bc": {"obs_nois": 0.1}}]}, "unknown key 'clone_fits.variant.a.bc.obs_nois'"),
     ({"variant": [{"name": "a", "bc": {"obs_noise": -1.0}}]}, "bc.obs_noise = -1.0"),
     ({"variant": [{"name": "a", "bc": {"patience": 3}}]}, "bc.patience = 3 stops on held-out steps"),
+    ({"variant": [{"name": "a", "learner": ["run.net_arc=[8]"]}]}, "clone_fits.variant.a.learner: .*run.net_arc"),
     ({"seeds": []}, "clone_fits.seeds"),
     ({"eval_steps": 0}, "clone_fits.eval_steps = 0"),
 ])
@@ -79,8 +83,8 @@ def test_a_cell_fits_a_fresh_clone_and_the_report_shows_every_clone(data_file, t
     stopped = results["stopped_s0"]
     assert len(stopped["held_out_curve"]) == 1 and stopped["held_out_mse"] == stopped["held_out_curve"][0]
     rows = clone_fits.summary_rows(cfg, results)
-    assert [r["mean"] for r in rows] == [4.0, 8.0, 12.0] and rows[1]["worst_episode"] == 8.0
+    assert [r["mean"] for r in rows] == [4.0, 8.0, 12.0, 16.0] and rows[1]["worst_episode"] == 8.0
     text = clone_fits.readme(cfg, rows)
-    assert "| noisy | {'obs_noise': 0.1} | 8 |" in text
+    assert "| noisy | obs_noise = 0.1 | 8 |" in text and "| wide | run.net_arch=[24, 24] | 16 |" in text
     assert f"({stopped['held_out_mse']:.3f}) | 1 |" in text
     assert clone_fits.plot(cfg, results, tmp_path / "fits.png").is_file()
