@@ -129,6 +129,34 @@ def test_jax_enumeration_certifies_what_ipopt_certifies_at_its_cost(enumerations
     assert jax_plan.objective <= ipopt.objective * (1 + 1e-4)
 
 
+def test_the_enumeration_takes_the_verifiers_word_not_the_solvers_status(enumerations, monkeypatch):
+    """Every point a solve ends at is verified: a certified plan counts even when the interior point calls its end
+    infeasible (its line search once stalled at a violation of 1.7e-8, over its own 1e-8), and an uncertified one
+    never does."""
+    import dataclasses as dc
+
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.solvers.run import run_solver
+
+    real = fc.solve_schedules
+
+    def stale_status(*args, **kwargs):
+        result = real(*args, **kwargs)
+        return dc.replace(result, status=np.full_like(result.status, int(OptimStatus.INFEASIBLE)))
+
+    monkeypatch.setattr(fc, "solve_schedules", stale_status)
+    plan = run_solver(load_plan_config(CONFIGS / "tiny.toml", [
+        "solver.name='enumerate'", "solver.enumerate.batch=16", "solver.enumerate.workers=2",
+        "solver.enumerate.backend='jax'"]))
+    before = {row["sequence"]: row for row in enumerations["jax"].solver.details["table"]}
+    table = plan.solver.details["table"]
+    assert all(row["status"] == "infeasible" and not row["converged"] for row in table)
+    assert {r["sequence"] for r in table if r["verified"]} == {s for s, r in before.items() if r["verified"]}
+    assert all(row["cost"] is None for row in table if not row["verified"])
+    assert plan.status == "feasible" and plan.solver.verification.ok
+    assert plan.objective == pytest.approx(enumerations["jax"].objective)
+
+
 def test_the_jax_fixed_schedule_backend_plans_what_ipopt_plans():
     from cheetah_jax.solvers.run import run_solver
 

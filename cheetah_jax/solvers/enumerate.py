@@ -10,8 +10,11 @@ continuous program
 
     min_z f(z)   s.t.   g(z) in [lbg, ubg],  l(s) <= z <= u(s)
 
-is solved from the deterministic guess ``initial_guess(problem, s)``; every plan the NLP solver calls converged is
-re-checked by the verifier. The best verified plan is exact over the discrete choices but only locally optimal
+is solved from the deterministic guess ``initial_guess(problem, s)``, and every point the NLP solver ends at is
+checked by the verifier: a certified point is a plan whatever the solver's status says (on the stairs task the
+JAX interior point ended ``infeasible`` on the best schedule, its line search stalled at a violation of 1.7e-8
+against its own tolerance of 1e-8, at Ipopt's optimal cost), and the ``converged`` column says which plans the
+solver also called converged. The best verified plan is exact over the discrete choices but only locally optimal
 over the continuous ones (Ipopt is a local method on a nonconvex program), which the ``guarantee`` says.
 No sequence is skipped silently: every one has a row in ``details["table"]``, including those the time limit cut.
 ``solver.time_limit`` bounds the whole solve: no sequence starts after the deadline, and each Ipopt call's
@@ -134,9 +137,9 @@ def _solve_with_jax(problem, options, schedules, tol, deadline):
         check = verify_variables(problem, result.variables[i], tol)
         rows[index] = _row(problem, schedules[index], OptimStatus(int(result.status[i])).name.lower(),
                            converged=converged,
-                           cost=float(result.cost[i]) if converged else None,
+                           cost=float(result.cost[i]) if converged or check.ok else None,
                            time_s=round(run.solve_time_s / max(solved, 1), 4), iterations=int(result.iterations[i]),
-                           verified=converged and check.ok, max_violation=check.max_violation)
+                           verified=check.ok, max_violation=check.max_violation)
         if rows[index]["verified"]:
             solutions[index] = np.asarray(layout.flatten(result.variables[i], np), float)
     phases.record("verification", time.perf_counter() - started, f"{solved} sequences' plans")
@@ -180,7 +183,7 @@ def _start_worker(parent_pid: int, problem: program.Problem, options, tol: float
 
 
 def _solve_sequence(index: int, schedule: np.ndarray) -> tuple[dict[str, Any], np.ndarray | None]:
-    """Solve one fixed-contact NLP and verify its result; returns the table row and the solution if verified."""
+    """Solve one fixed-contact NLP and verify where it ended; returns the table row and the solution if verified."""
     from cheetah_jax.verify import verify_variables
 
     ipopt, problem = _WORKER["ipopt"], _WORKER["problem"]
@@ -192,7 +195,6 @@ def _solve_sequence(index: int, schedule: np.ndarray) -> tuple[dict[str, Any], n
     check = verify_variables(problem, result.variables, _WORKER["tol"])
     cut = capped and result.return_status == "Maximum_WallTime_Exceeded"
     row = _row(problem, schedule, CUT if cut else result.return_status, converged=result.success,
-               cost=result.objective if result.success else None, time_s=round(result.solve_time_s, 4),
-               iterations=result.iterations, verified=bool(result.success and check.ok),
-               max_violation=check.max_violation)
+               cost=result.objective if result.success or check.ok else None, time_s=round(result.solve_time_s, 4),
+               iterations=result.iterations, verified=bool(check.ok), max_violation=check.max_violation)
     return row, (result.z if row["verified"] else None)
