@@ -1,5 +1,6 @@
 """Fixed-contact NLPs by the JAX interior point agree with Ipopt on the tiny grid, and certify (x64)."""
 
+import dataclasses
 import time
 
 import jax
@@ -155,6 +156,21 @@ def test_the_enumeration_takes_the_verifiers_word_not_the_solvers_status(enumera
     assert all(row["cost"] is None for row in table if not row["verified"])
     assert plan.status == "feasible" and plan.solver.verification.ok
     assert plan.objective == pytest.approx(enumerations["jax"].objective)
+
+
+def test_a_fixed_schedule_keeps_a_certified_point_its_solver_did_not_call_converged(monkeypatch):
+    from cheetah_jax.optim.solution import OptimStatus
+    from cheetah_jax.solvers.run import run_solver
+
+    real = fc.solve_schedules
+    monkeypatch.setattr(fc, "solve_schedules", lambda *a, **k: dataclasses.replace(
+        real(*a, **k), status=np.full(1, int(OptimStatus.INFEASIBLE))))
+    overrides = ["solver.name='fixed_schedule'", "solver.fixed_schedule.backend='jax'"]
+    kept = run_solver(load_plan_config(CONFIGS / "tiny.toml", [*overrides, "solver.fixed_schedule.schedule='DD'"]))
+    assert kept.status == "feasible" and kept.solver.verification.ok
+    assert kept.solver.details["optim_status"] == "infeasible" and "is certified" in kept.solver.message
+    stuck = run_solver(load_plan_config(CONFIGS / "tiny.toml", [*overrides, "solver.fixed_schedule.schedule='..'"]))
+    assert stuck.status == "no_solution" and "may not fit the task" in stuck.solver.message
 
 
 def test_the_jax_fixed_schedule_backend_plans_what_ipopt_plans():

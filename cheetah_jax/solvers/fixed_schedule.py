@@ -12,7 +12,8 @@ costs, and makes gaits that the planners' cost does not choose (a bound, ``"H.F.
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
 of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
 (:mod:`cheetah_jax.relaxed.second_order.fixed_contact`) is bounded by its iteration limit once started, and reports its
-compile time apart.
+compile time apart. As in the enumeration, the point a solve ends at is a plan when the verifier certifies it,
+whatever the solver's status (which the message and ``details`` keep).
 """
 
 from __future__ import annotations
@@ -29,12 +30,12 @@ GUARANTEE = {"ipopt": "local (Ipopt) for the fixed contact schedule; no claim ab
 
 
 def solve(problem: program.Problem, options, start: program.Variables | None, tol: float) -> SolverOutput:
-    """One NLP solve; it has no candidates to choose from, so ``tol`` is left to run_solver's final check."""
+    """One NLP solve; a point the solver did not call converged is kept if the verifier certifies it at ``tol``."""
     label = options.fixed_schedule.schedule
     schedule = program.nearest_stones.with_nearest_regions(problem, program.parse_sequence(label))
     start_use = ignored_start(start is not None, "the solve starts from the schedule's deterministic initial guess")
     if options.fixed_schedule.backend == "jax":
-        return _solve_with_jax(problem, options, label, schedule, start_use)
+        return _solve_with_jax(problem, options, label, schedule, start_use, tol)
     started = time.perf_counter()
     nlp = casadi_nlp.build_nlp(problem)
     wall = max(options.time_limit - (time.perf_counter() - started), 1e-3)  # the NLP's build counts too
@@ -42,19 +43,31 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     result = casadi_nlp.solve_fixed_contacts(solver, nlp, problem, program.variable_bounds(problem), schedule)
     common = dict(start=start_use, guarantee=GUARANTEE["ipopt"],
                   details={"schedule": label, "return_status": result.return_status, "iterations": result.iterations})
+    if result.success:
+        return SolverOutput(result.variables, PlanStatus.FEASIBLE, result.objective, **common)
     if result.return_status == "Maximum_WallTime_Exceeded":
-        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
-                            message=f"time limit of {options.time_limit:g} s hit before Ipopt converged for schedule "
-                                    f"'{label}': raise solver.time_limit")
-    if not result.success:
-        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
-                            message=f"Ipopt: {result.return_status} for schedule '{label}': the schedule may not fit "
-                                    "the task (try another schedule, or solver enumerate to see which schedules are "
-                                    "feasible)")
-    return SolverOutput(result.variables, PlanStatus.FEASIBLE, result.objective, **common)
+        return _unconverged(problem, result.variables, result.objective, tol, PlanStatus.TIME_LIMIT, common,
+                            f"time limit of {options.time_limit:g} s hit before Ipopt converged for schedule "
+                            f"'{label}': raise solver.time_limit")
+    return _unconverged(problem, result.variables, result.objective, tol, PlanStatus.FEASIBLE, common,
+                        f"Ipopt: {result.return_status} for schedule '{label}'")
 
 
-def _solve_with_jax(problem: program.Problem, options, label: str, schedule, start_use) -> SolverOutput:
+def _unconverged(problem, variables, cost: float, tol: float, status: PlanStatus, common: dict,
+                 why: str) -> SolverOutput:
+    """The plan of a solve that did not converge: its point if the verifier certifies it, else no plan."""
+    from cheetah_jax.verify import verify_variables
+
+    if verify_variables(problem, variables, tol).ok:
+        return SolverOutput(variables, status, cost, **common,
+                            message=f"{why}; the point it stopped at is certified, so it is the plan (not shown to be "
+                                    "locally optimal)")
+    return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
+                        message=f"{why}: the schedule may not fit the task (try another schedule, or solver "
+                                "enumerate to see which schedules are feasible)")
+
+
+def _solve_with_jax(problem: program.Problem, options, label: str, schedule, start_use, tol: float) -> SolverOutput:
     import jax
 
     from cheetah_jax.optim.solution import OptimStatus
@@ -73,7 +86,8 @@ def _solve_with_jax(problem: program.Problem, options, label: str, schedule, sta
     status = OptimStatus(int(result.status[0]))
     details = {"schedule": label, "backend": "jax", "optim_status": status.name.lower(),
                "iterations": int(result.iterations[0]), "solve_only_time_s": run.solve_time_s}
+    common["details"] = details
     if status is not OptimStatus.CONVERGED:
-        return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common, details=details,
-                            message=f"JAX interior point for schedule '{label}': {status.message}")
-    return SolverOutput(result.variables[0], PlanStatus.FEASIBLE, float(result.cost[0]), **common, details=details)
+        return _unconverged(problem, result.variables[0], float(result.cost[0]), tol, PlanStatus.FEASIBLE, common,
+                            f"JAX interior point for schedule '{label}': {status.message}")
+    return SolverOutput(result.variables[0], PlanStatus.FEASIBLE, float(result.cost[0]), **common)
