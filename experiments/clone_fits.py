@@ -51,6 +51,9 @@ class Variant:
 class CloneFitsSection:
     data: str = ""  # a DAgger run's dagger.npz or a demonstration's demo.npz
     steps: int = 0  # fit on the first this many transitions (0: all)
+    extra_data: tuple[str, ...] = ()  # more labelled files appended to data (after its first `steps`), every
+    # recorded segment once: a segment equal to one already in (the same demo.npz that starts every DAgger run's
+    # data) is left out
     env: str = "halfcheetah_v5"  # the Brax env the data was recorded in, and the clones drive in
     train_config: str = "configs/train_ppo.toml"  # the learner (PPO): network and normaliser
     seeds: tuple[int, ...] = (0, 1, 2)  # one clone per variant and seed
@@ -97,9 +100,10 @@ def recipe(section: CloneFitsSection, variant: Variant):
 def load(raw: dict, quick: bool) -> CloneFitsConfig:
     cfg = load_section(CloneFitsConfig, raw, "config")
     section = cfg.clone_fits
-    if not Path(section.data).is_file():
-        raise ConfigError(f"clone_fits.data = '{section.data}' does not exist: make it first (cheetah-jax demos "
-                          "CONFIG --dagger writes dagger.npz, cheetah-jax demos CONFIG demo.npz)")
+    for path in (section.data, *section.extra_data):
+        if not Path(path).is_file():
+            raise ConfigError(f"clone_fits data '{path}' does not exist: make it first (cheetah-jax demos "
+                              "CONFIG --dagger writes dagger.npz, cheetah-jax demos CONFIG demo.npz)")
     from cheetah_jax.rl import train
 
     for variant in section.variant:
@@ -119,11 +123,27 @@ def build_cells(cfg: CloneFitsConfig) -> list[Cell]:
     quick_net = [f"run.net_arch={QUICK['net_arch']}"] if cfg.quick_run else []
     quick = {"epochs": QUICK["epochs"]} if cfg.quick_run else {}
     return [Cell(f"{v.name}_s{seed}", {"variant": v.name, "seed": seed, "data": section.data, "steps": section.steps,
+                                       "extra_data": list(section.extra_data),
                                        "env": section.env, "train_config": section.train_config,
                                        "train_sets": [f"run.env='{section.env}'", *v.learner, *quick_net],
                                        "bc": {**dataclasses.asdict(recipe(section, v)), "seed": seed, **quick},
                                        "eval": [section.eval_episodes, section.eval_steps, section.eval_seed]})
             for v in section.variant for seed in section.seeds]
+
+
+def with_new_segments(data, more):
+    """``data`` and the recorded segments of ``more`` that are not in it already (equal states and labels), both
+    :class:`~cheetah_jax.rl.bc.Demos`."""
+    from cheetah_jax.rl.bc import Demos, segments
+
+    def key(part, start: int, stop: int) -> bytes:
+        return part.obs[start:stop].tobytes() + part.actions[start:stop].tobytes()
+
+    seen = {key(data, *span) for span in segments(data.ends)}
+    keep = np.zeros(len(more.rewards), dtype=bool)
+    for start, stop in segments(more.ends):
+        keep[start:stop] = key(more, start, stop) not in seen
+    return Demos(*(np.concatenate([a, b[keep]]) for a, b in zip(data, more)))
 
 
 _EVALUATORS: dict = {}  # one compiled evaluation per worker process and evaluation setting
@@ -142,6 +162,8 @@ def fit_and_drive(run_dir: Path, cell: Cell) -> dict:
     data = load_data(Path(p["data"]))
     if p["steps"]:
         data = dagger_check.prefix(data, p["steps"])
+    for path in p.get("extra_data", []):
+        data = with_new_segments(data, load_data(Path(path)))
     learner = train.load_train_config(p["train_config"], p["train_sets"])
     started = time.perf_counter()
     fit = dagger.make_fit(learner, bc.BCConfig(**p["bc"]), p["env"], run_dir / "tb")

@@ -49,7 +49,7 @@ def test_every_variant_and_seed_is_a_cell_with_its_recipe_over_the_base(data_fil
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"data": "missing.npz"}, "clone_fits.data = 'missing.npz' does not exist"),
+    ({"data": "missing.npz"}, "clone_fits data 'missing.npz' does not exist"),
     ({"variant": []}, "clone_fits.variant is empty"),
     ({"variant": [{"name": "a"}, {"name": "a"}]}, "must be distinct"),
     ({"variant": [{"name": "a", "bc": {"obs_nois": 0.1}}]}, "unknown key 'clone_fits.variant.a.bc.obs_nois'"),
@@ -64,6 +64,23 @@ def test_bad_clone_fits_configs_are_named(data_file, change, message):
     raw["clone_fits"].update(change)
     with pytest.raises(ConfigError, match=message):
         clone_fits.load(raw, quick=False)
+
+
+def test_extra_data_adds_only_the_segments_not_in_already(data_file, tmp_path):
+    from cheetah_jax.rl.dagger_run import load_data
+
+    data = load_data(data_file)  # two segments of 30
+    rng = np.random.default_rng(1)
+    obs = rng.standard_normal((20, 17)).astype(np.float32)
+    new = Demos(obs, rng.uniform(-1, 1, (20, 6)).astype(np.float32), np.zeros(20, np.float32), obs,
+                np.arange(20) == 19)
+    more = Demos(*(np.concatenate([a[:30], b]) for a, b in zip(data, new)))  # the first segment again, then a new one
+    merged = clone_fits.with_new_segments(data, more)
+    assert len(merged.rewards) == 80
+    np.testing.assert_array_equal(merged.obs[60:], obs)
+    assert np.flatnonzero(merged.ends).tolist() == [29, 59, 79]
+    with pytest.raises(ConfigError, match="clone_fits data 'nope.npz' does not exist"):
+        clone_fits.load(_raw(data_file, extra_data=["nope.npz"]), quick=False)
 
 
 def test_a_cell_fits_a_fresh_clone_and_the_report_shows_every_clone(data_file, tmp_path, monkeypatch):
