@@ -248,7 +248,8 @@ def readme(cfg: CloneFitsConfig, rows: list[dict]) -> str:
     base = "DAgger's defaults"
     lines = [f"# Clone fits{' (quick)' if cfg.quick_run else ''}", "",
              f"Fresh PPO clones (`{section.train_config}`) fitted on `{section.data}`"
-             f"{f' (first {section.steps} steps)' if section.steps else ''}, one per variant and seed "
+             f"{f' (first {section.steps} steps)' if section.steps else ''}"
+             f"{''.join(f' + `{path}`' for path in section.extra_data)}, one per variant and seed "
              f"{list(section.seeds)}; each drives {section.eval_episodes} episodes of {section.eval_steps} steps from "
              f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or base}.",
              "", "| variant | over the base | mean of the clones' means | the clones' means | sd between seeds | "
