@@ -105,5 +105,5 @@ def test_a_cell_fits_a_fresh_clone_and_the_report_shows_every_clone(data_file, t
     assert "| noisy | obs_noise = 0.1 | 8 |" in text and "| wide | run.net_arch=[24, 24] | 16 |" in text
     assert f"({stopped['held_out_mse']:.3f}) | 1 |" in text
     pooled = clone_fits.load(_raw(data_file, extra_data=[str(data_file)]), quick=True)
-    assert f"fitted on `{data_file}` + `{data_file}`" in clone_fits.readme(pooled, rows)
+    assert f"(first 200 steps) + `{data_file}`, one per variant" in clone_fits.readme(pooled, rows)
     assert clone_fits.plot(cfg, results, tmp_path / "fits.png").is_file()
