@@ -253,7 +253,8 @@ def readme(cfg: CloneFitsConfig, rows: list[dict]) -> str:
              f"{list(section.seeds)}; each drives {section.eval_episodes} episodes of {section.eval_steps} steps from "
              f"`{section.env}`'s random starts (seed {section.eval_seed}). Base recipe: {section.bc or base}.",
              "", "| variant | over the base | mean of the clones' means | the clones' means | sd between seeds | "
-             "worst episode | action MSE on the data (its held-out part) | epoch kept |", "|---|---|---:|---|---:|---:|---|---|"]
+             "worst episode | action MSE on the data (its held-out part) | epoch kept |",
+             "|---|---|---:|---|---:|---:|---|---|"]
     for r in rows:
         mse = " ".join("-" if m is None else f"{m:.3f}" + ("" if h is None else f" ({h:.3f})")
                        for m, h in zip(r["train_mse"], r["held_out_mse"]))
