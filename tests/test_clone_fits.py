@@ -55,7 +55,8 @@ def test_every_variant_and_seed_is_a_cell_with_its_recipe_over_the_base(data_fil
     ({"variant": [{"name": "a", "bc": {"obs_nois": 0.1}}]}, "unknown key 'clone_fits.variant.a.bc.obs_nois'"),
     ({"variant": [{"name": "a", "bc": {"obs_noise": -1.0}}]}, "bc.obs_noise = -1.0"),
     ({"variant": [{"name": "a", "bc": {"patience": 3}}]}, "bc.patience = 3 stops on held-out steps"),
-    ({"variant": [{"name": "a", "learner": ["run.net_arc=[8]"]}]}, "clone_fits.variant.a.learner: .*run.net_arc"),
+    ({"variant": [{"name": "a", "learner": ["run.net_arc=[8]"]}]},
+     "clone_fits.variant.a.learner: .*run.net_arc"),
     ({"seeds": []}, "clone_fits.seeds"),
     ({"eval_steps": 0}, "clone_fits.eval_steps = 0"),
 ])
