@@ -45,7 +45,8 @@ def test_every_variant_and_seed_is_a_cell_with_its_recipe_over_the_base(data_fil
     noisy = cells[3].payload["bc"]
     assert noisy["obs_noise"] == 0.1 and noisy["epochs"] == 2 and noisy["seed"] == 1 and noisy["critic"] is False
     quick = clone_fits.build_cells(clone_fits.load(_raw(data_file), quick=True))
-    assert [c.key for c in quick] == ["plain_s0", "noisy_s0", "stopped_s0", "wide_s0"] and quick[0].payload["bc"]["epochs"] == 1
+    assert [c.key for c in quick] == ["plain_s0", "noisy_s0", "stopped_s0", "wide_s0"]
+    assert quick[0].payload["bc"]["epochs"] == 1
 
 
 @pytest.mark.parametrize("change, message", [
