@@ -10,7 +10,8 @@ from ``initial_guess(problem, s)``: one row of the enumeration's table (on footh
 region nearest to it, :func:`~cheetah_jax.program.nearest_stones.with_nearest_regions`). It answers what a given gait
 costs, and makes gaits that the planners' cost does not choose (a bound, ``"H.F."``) for the Brax demonstrations. Local:
 the plan is optimal only among nearby plans with the same schedule. Ipopt's ``max_wall_time`` is the time left
-of ``solver.time_limit``; a solve it cut says ``no_solution`` with a message naming the limit. The JAX backend
+of ``solver.time_limit``; a solve it cut says ``time_limit`` with its point if certified, else ``no_solution``,
+with a message naming the limit. The JAX backend
 (:mod:`cheetah_jax.relaxed.second_order.fixed_contact`) is bounded by its iteration limit once started, and reports its
 compile time apart. As in the enumeration, the point a solve ends at is a plan when the verifier certifies it,
 whatever the solver's status (which the message and ``details`` keep).
@@ -48,23 +49,25 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     if result.return_status == "Maximum_WallTime_Exceeded":
         return _unconverged(problem, result.variables, result.objective, tol, PlanStatus.TIME_LIMIT, common,
                             f"time limit of {options.time_limit:g} s hit before Ipopt converged for schedule "
-                            f"'{label}': raise solver.time_limit")
+                            f"'{label}'", "raise solver.time_limit")
     return _unconverged(problem, result.variables, result.objective, tol, PlanStatus.FEASIBLE, common,
-                        f"Ipopt: {result.return_status} for schedule '{label}'")
+                        f"Ipopt: {result.return_status} for schedule '{label}'", NOT_FITTING)
 
 
-def _unconverged(problem, variables, cost: float, tol: float, status: PlanStatus, common: dict,
-                 why: str) -> SolverOutput:
-    """The plan of a solve that did not converge: its point if the verifier certifies it, else no plan."""
+NOT_FITTING = ("the schedule may not fit the task (try another schedule, or solver enumerate to see which schedules "
+               "are feasible)")
+
+
+def _unconverged(problem, variables, cost: float, tol: float, status: PlanStatus, common: dict, why: str,
+                 fix: str) -> SolverOutput:
+    """The plan of a solve that did not converge: its point if the verifier certifies it, else no plan and ``fix``."""
     from cheetah_jax.verify import verify_variables
 
     if verify_variables(problem, variables, tol).ok:
         return SolverOutput(variables, status, cost, **common,
                             message=f"{why}; the point it stopped at is certified, so it is the plan (not shown to be "
                                     "locally optimal)")
-    return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common,
-                        message=f"{why}: the schedule may not fit the task (try another schedule, or solver "
-                                "enumerate to see which schedules are feasible)")
+    return SolverOutput(None, PlanStatus.NO_SOLUTION, None, **common, message=f"{why}: {fix}")
 
 
 def _solve_with_jax(problem: program.Problem, options, label: str, schedule, start_use, tol: float) -> SolverOutput:
@@ -89,5 +92,5 @@ def _solve_with_jax(problem: program.Problem, options, label: str, schedule, sta
     common["details"] = details
     if status is not OptimStatus.CONVERGED:
         return _unconverged(problem, result.variables[0], float(result.cost[0]), tol, PlanStatus.FEASIBLE, common,
-                            f"JAX interior point for schedule '{label}': {status.message}")
+                            f"JAX interior point for schedule '{label}': {status.message}", NOT_FITTING)
     return SolverOutput(result.variables[0], PlanStatus.FEASIBLE, float(result.cost[0]), **common)
