@@ -170,7 +170,7 @@ def fit_and_drive(run_dir: Path, cell: Cell) -> dict:
     policy = fit(data)
     fit_s = time.perf_counter() - started
     held_out = fit.history.get("held_out_mse", [])
-    kept = fit.history.get("best_epoch", len(fit.history["actor_nll"]))  # the epoch whose weights the clone has
+    kept = bc.epoch_kept(fit.history)
     key = (p["env"], *p["eval"])
     if key not in _EVALUATORS:
         _EVALUATORS[key] = dagger.make_evaluator(tracking.make_env(p["env"]), p["eval"][1], p["eval"][0],

@@ -260,6 +260,11 @@ def _fit_epochs(cfg: BCConfig, optimizer: th.optim.Optimizer, epoch: Callable[[]
     return history
 
 
+def epoch_kept(history: dict) -> int:
+    """The epoch (from 1) whose weights a fit of this history ended with: the best held-out one, or the last."""
+    return history.get("best_epoch", len(history["actor_nll" if "actor_nll" in history else "actor_mse"]))
+
+
 def _held_out_error(held_out: Demos | None, vec_normalize: VecNormalize, mean_action: Callable) -> Callable | None:
     """The action error on ``held_out`` of ``mean_action(normalised obs) -> deterministic action`` (None: none)."""
     if held_out is None or not len(held_out.rewards):

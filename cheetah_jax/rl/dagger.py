@@ -52,7 +52,7 @@ from typing import Callable
 import numpy as np
 
 from cheetah_jax.config import ConfigError
-from cheetah_jax.rl.bc import BCConfig, Demos, segments
+from cheetah_jax.rl.bc import BCConfig, Demos, epoch_kept, segments
 from cheetah_jax.rl.dagger_run import (DATA_FILE, LAST_CLONE_FILE, LOG_FILE, POLICY_FILE, load_data, save_data,
                                        save_policy)
 from cheetah_jax.rl.jax_policy import jax_policy, policy_action
@@ -383,8 +383,7 @@ def run(cfg, config_path: str, expert_targets: Callable) -> list[Round]:
         started = progress(f"fitting a clone on {len(data.rewards)} steps{held_out} ({options.bc.epochs} epochs at "
                            f"most, fit seed {options.bc.seed if seed is None else seed}) ...")
         policy = fit(data, previous, seed)
-        kept = fit.history.get("best_epoch", len(fit.history["actor_nll"]))
-        progress(f"fitted (epoch {kept} kept)", started)
+        progress(f"fitted (epoch {epoch_kept(fit.history)} kept)", started)
         return policy
 
     def evaluate(policy):
