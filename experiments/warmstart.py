@@ -86,9 +86,15 @@ class ReportSpec:
     scratch_from: str = ""  # a finished study whose scratch runs this report reads (development runs train none)
 
 
+#: What ``--quick`` sets in every run unless a config's ``[quick] set`` says otherwise: a few thousand steps (minutes).
+TINY_BUDGETS = ("run.total_timesteps=2000", "run.eval_every=1000", "run.checkpoint_every=1000", "run.num_envs=4",
+                "run.eval_episodes=1", "run.max_episode_steps=100", "sac.learning_starts=100", "warmstart.bc.epochs=1",
+                "warmstart.rlpd.critic_steps=100", "warmstart.warmup.steps=1000")
+
+
 @dataclasses.dataclass(frozen=True)
 class QuickSpec:
-    set: tuple[str, ...] = ()  # overrides applied to every run by --quick (tiny budgets)
+    set: tuple[str, ...] = TINY_BUDGETS  # overrides applied to every run by --quick, after each study's own
     seeds: tuple[int, ...] = (0,)  # the seeds --quick keeps
     episodes: int = 1  # final evaluation episodes with --quick
 

@@ -150,6 +150,10 @@ def test_the_warmstart_study_is_an_experiment_kind_with_a_quick_variant():
     assert {c.run.env for c in runs} == {"halfcheetah_v5"}
     quick = study.train_configs(study.load(raw, quick=True), run_dir)
     assert len(quick) == 6 and all(c.run.total_timesteps == 2000 and c.run.seed == 0 for c in quick)
+    development = tomllib.loads((CONFIGS / "warmstart_dev_sac_dagger.toml").read_text())  # no [quick] of its own
+    assert "quick" not in development
+    (tiny,) = study.train_configs(study.load(development, quick=True), run_dir)
+    assert (tiny.run.total_timesteps, tiny.warmstart.warmup.steps, tiny.warmstart.bc.epochs) == (2000, 1000, 1)
     raw["studies"][0]["set"] = ["run.num_envz=2"]
     with pytest.raises(ConfigError, match="studies 'configs/train_ppo.toml' .*unknown key 'run.num_envz'"):
         study.load(raw, quick=False)
