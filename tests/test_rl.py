@@ -396,6 +396,15 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
         assert shares == pytest.approx([0.5, 0.5 * (1 - 126 / 256), 0.5 * (1 - 254 / 256), 0.0])
 
 
+def test_layer_norm_critics_serve_any_sac_condition(tmp_path, demo_paths):
+    cfg = tiny_config(tmp_path, demo_paths, 128, "sac", "warmup")
+    cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, critic_layer_norm=True))
+    train(cfg)
+    model, _ = load_policy(cfg.run_dir / POLICY_FILE)
+    assert len([m for m in model.critic.qf0 if isinstance(m, th.nn.LayerNorm)]) == 2
+    assert not any(isinstance(m, th.nn.LayerNorm) for m in model.actor.modules())
+
+
 def test_a_config_saved_before_the_conditions_reads_as_clone_or_scratch(tmp_path, demo_paths):
     from cheetah_jax.config import config_to_dict
     from cheetah_jax.rl.train import _without_budget
@@ -411,6 +420,8 @@ def test_conditions_must_fit_the_algorithm(tmp_path):
     from cheetah_jax.config import apply_overrides, load_section
     with pytest.raises(ConfigError, match="'dapg' does not apply to run.algo = 'sac'.*'rlpd'"):
         load_section(TrainConfig, apply_overrides({}, ["run.algo='sac'", "warmstart.condition='dapg'"]), "config")
+    with pytest.raises(ConfigError, match="critic_layer_norm applies to SAC's critics, not to run.algo = 'ppo'"):
+        load_section(TrainConfig, apply_overrides({}, ["run.algo='ppo'", "warmstart.critic_layer_norm=true"]), "config")
     with pytest.raises(ConfigError, match="unknown key 'warmstart.enabled'"):
         load_section(TrainConfig, {"warmstart": {"enabled": True}}, "config")
 

@@ -50,7 +50,8 @@ SAC, critic warm-up (condition ``warmup``). Critics that have never seen the clo
 the demonstration in the first updates (the study's early dip). So for the first ``steps`` env steps the cloned
 actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
 Adam step sizes to 0 while ``num_timesteps <= actor_frozen_until`` (Adam moves a parameter by ``lr x m / (sqrt(v) +
-eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow.
+eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow. ``warmstart.critic_layer_norm``
+gives this condition (or any SAC one) ``rlpd_paper``'s LayerNorm critics.
 
 PPO, value warm-up (condition ``warmup``). A clone adopted from a DAgger run comes with an untrained value net, and
 PPO's first advantages from it are noise that moves the cloned actor as much as any signal. So for the first

@@ -167,6 +167,9 @@ class WarmStartConfig:
     # the cloned network sees (results/warmstart_dev_dagger_warmup/20261224T053059Z/README.md)
     freeze_obs_stats_until: int = 0  # with freeze_obs_stats: the env step from which the statistics move again (at
     # the first rollout after it); 0: frozen for the whole run
+    critic_layer_norm: bool = False  # SAC: LayerNorm critics (demo_rl.LayerNormSACPolicy, rlpd_paper's always) for
+    # any condition: critics fitted on a clone's narrow actions otherwise extrapolate to the actions the actor's
+    # gradient moves to (results/warmstart_dev_sac_dagger_alpha/)
 
     @property
     def uses_demos(self) -> bool:
@@ -207,6 +210,9 @@ class TrainConfig:
             raise ConfigError(f"warmstart.condition = '{self.warmstart.condition}' does not apply to run.algo = "
                               f"'{self.run.algo}': choose one of "
                               f"{[c for c, algos in CONDITIONS.items() if self.run.algo in algos]}")
+        if self.warmstart.critic_layer_norm and self.run.algo != "sac":
+            raise ConfigError(f"warmstart.critic_layer_norm applies to SAC's critics, not to run.algo = "
+                              f"'{self.run.algo}': set it false")
 
     @property
     def condition(self) -> str:
@@ -273,10 +279,10 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
         share = getattr(cfg.warmstart, cfg.condition)
         hyper.update(replay_buffer_class=demo_rl.DemoMixReplayBuffer,
                      replay_buffer_kwargs=dict(demo_ratio=share.demo_ratio, demo_decay_steps=share.demo_decay_steps))
-    policy = "MlpPolicy"
     if cfg.condition == "rlpd_paper":
         hyper["gradient_steps"] = cfg.warmstart.rlpd_paper.gradient_steps
-        policy = demo_rl.LayerNormSACPolicy
+    policy = demo_rl.LayerNormSACPolicy if cfg.condition == "rlpd_paper" or cfg.warmstart.critic_layer_norm \
+        else "MlpPolicy"
     model = algorithm(cfg)(policy, env, policy_kwargs=policy_kwargs, **hyper, **common)
     if cfg.condition == "warmup":
         model.actor_frozen_until = cfg.warmstart.warmup.steps
