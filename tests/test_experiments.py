@@ -187,6 +187,7 @@ def test_a_resumed_study_may_change_its_report_and_lacks_keys_added_since_but_no
     text = (CONFIGS / "warmstart.toml").read_text()
     saved = config_to_dict(study.load(tomllib.loads(text), quick=False))
     del saved["report"]["scratch_from"]  # a run directory made before the key existed
+    saved["quick"]["set"] = []  # and before --quick had budgets of its own: a full run reads no [quick]
     (tmp_path / "config.json").write_text(json.dumps({"source": "configs/warmstart.toml", "quick": False,
                                                       "config": saved}))
     other_report = tmp_path / "report.toml"

@@ -31,11 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--results", type=Path, default=Path("results"), help="results root (default results/)")
 
 
-def _run_part(module, config: dict) -> dict:
-    """What a resumed run must share with the one it continues: the config with today's defaults filled in (a key
-    added since keeps its default), less the sections only the report reads (a kind's ``REPORT_SECTIONS``)."""
-    completed = json.loads(json.dumps(config_to_dict(module.load(config, quick=False))))
-    return {k: v for k, v in completed.items() if k not in getattr(module, "REPORT_SECTIONS", ())}
+def _run_part(module, resolved: dict) -> dict:
+    """What a resumed run must share with the one it continues: whether it is a ``--quick`` one, and the config with
+    today's defaults filled in (a key added since keeps its default), less the sections only the report reads (a
+    kind's ``REPORT_SECTIONS``) and, for a full run, ``[quick]`` (which only a quick run reads)."""
+    quick = bool(resolved.get("quick", False))
+    completed = json.loads(json.dumps(config_to_dict(module.load(resolved["config"], quick=False))))
+    ignored = {*getattr(module, "REPORT_SECTIONS", ()), *(() if quick else ("quick",))}
+    return {"quick": quick, **{k: v for k, v in completed.items() if k not in ignored}}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -54,7 +57,7 @@ def main(args: argparse.Namespace) -> int:
         previous = run_dir / "config.json"
         if not previous.is_file():
             raise ConfigError(f"--resume {run_dir}: not a run directory (no config.json)")
-        if _run_part(module, json.loads(previous.read_text())["config"]) != _run_part(module, resolved["config"]):
+        if _run_part(module, json.loads(previous.read_text())) != _run_part(module, resolved):
             raise ConfigError(f"--resume {run_dir}: the config changed since that run; start a new run instead")
     else:
         run_dir = new_run_dir(args.results, cfg.experiment.name + ("-quick" if args.quick else ""))
