@@ -396,6 +396,27 @@ def test_a_stopped_and_resumed_run_of_the_new_conditions_equals_the_uninterrupte
         assert shares == pytest.approx([0.5, 0.5 * (1 - 126 / 256), 0.5 * (1 - 254 / 256), 0.0])
 
 
+def test_the_sac_actor_cloning_term_fades_after_the_warm_up_and_resumes_exactly(tmp_path, demo_paths):
+    term = demo_rl.ActorCloningTerm.create(bc.load_demos(demo_paths),
+                                           demo_rl.WarmupConfig(steps=100, actor_bc=0.4, actor_bc_decay_steps=200), 0)
+    assert [term.weight(t) for t in (100, 200, 300, 400)] == pytest.approx([0.4, 0.2, 0.0, 0.0])
+    assert demo_rl.ActorCloningTerm(term.obs, term.actions, demo_rl.WarmupConfig(actor_bc=0.4), term.rng).weight(
+        10**6) == 0.4  # no decay: held
+    cfg = tiny_config(tmp_path / "reference", demo_paths, 384, "sac", "warmup")
+    cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, warmup=demo_rl.WarmupConfig(
+        steps=128, actor_bc=0.4, actor_bc_decay_steps=512)))
+    reference = _evaluations(train(cfg))
+    stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
+    train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=256)))
+    assert _evaluations(train(stopped)) == reference  # the term's sampler travels in the checkpoint
+    without = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "without")),
+                                  warmstart=dataclasses.replace(cfg.warmstart, warmup=demo_rl.WarmupConfig(steps=128)))
+    unregularised = _evaluations(train(without))
+    assert unregularised[:2] == reference[:2] and unregularised != reference  # the same until the term acts
+    with pytest.raises(ConfigError, match="actor_bc is the SAC actor's cloning term of condition warmup"):
+        dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, algo="ppo")).validate()
+
+
 def test_layer_norm_critics_serve_any_sac_condition(tmp_path, demo_paths):
     cfg = tiny_config(tmp_path, demo_paths, 128, "sac", "warmup")
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, critic_layer_norm=True))

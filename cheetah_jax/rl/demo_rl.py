@@ -51,7 +51,17 @@ the demonstration in the first updates (the study's early dip). So for the first
 actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
 Adam step sizes to 0 while ``num_timesteps <= actor_frozen_until`` (Adam moves a parameter by ``lr x m / (sqrt(v) +
 eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow. ``warmstart.critic_layer_norm``
-gives this condition (or any SAC one) ``rlpd_paper``'s LayerNorm critics.
+gives this condition (or any SAC one) ``rlpd_paper``'s LayerNorm critics. With ``warmstart.warmup.actor_bc = w_0 > 0``
+the actor then learns with a cloning term on the labelled steps (TD3+BC, Fujimoto & Gu 2021, with a weight that
+fades): every actor gradient step minimises
+
+    L_pi + w_t * mean_B |Q(z, a)| * (1/B) sum_{i in B} ||pi_det(z_i) - a_i||^2,   w_t = w_0 max(0, 1 - (t - T) / N),
+
+``pi_det`` the squashed mean action, ``a`` the label (in SAC's [-1, 1] scale), ``B`` a fresh batch of
+``actor_bc_batch`` labelled steps, ``T`` the warm-up's steps, ``N = actor_bc_decay_steps`` (0: held); the scale
+``mean |Q|`` (no gradient) makes ``w`` TD3+BC's ``1 / alpha``. As for DAPG, :class:`CriticWarmupSAC` wraps the
+actor optimizer's ``zero_grad`` during ``train`` to back-propagate the term (:class:`ActorCloningTerm`, saved in
+``checkpoint.pkl``).
 
 PPO, value warm-up (condition ``warmup``). A clone adopted from a DAgger run comes with an untrained value net, and
 PPO's first advantages from it are noise that moves the cloned actor as much as any signal. So for the first
@@ -121,10 +131,15 @@ class RLPDPaperConfig:
 class WarmupConfig:
     steps: int = 10_000  # env steps of critic-only updates after the clone (SAC: actor and entropy weight frozen;
     # PPO: the actor and log sigma frozen, the value net alone learning)
+    actor_bc: float = 0.0  # SAC: w_0, the weight of the actor's cloning term once it learns (module docstring;
+    # TD3+BC's 1 / alpha, 0.4 there); 0: none
+    actor_bc_decay_steps: int = 0  # env steps after the warm-up over which w falls linearly to 0 (0: held)
+    actor_bc_batch: int = 256  # labelled steps per gradient step of the term
 
     def validate(self) -> None:
-        if self.steps < 0:
-            raise ConfigError(f"warmstart.warmup.steps = {self.steps} is impossible: it must be >= 0")
+        if self.steps < 0 or self.actor_bc < 0 or self.actor_bc_decay_steps < 0 or self.actor_bc_batch < 1:
+            raise ConfigError(f"warmstart.warmup = {self} is impossible: it needs steps >= 0, actor_bc >= 0, "
+                              "actor_bc_decay_steps >= 0 and actor_bc_batch >= 1")
 
 
 # ------------------------------------------------------------------------------------------------ PPO
@@ -310,10 +325,71 @@ class CriticWarmupPPO(PPO):
                 parameter.requires_grad_(True)
 
 
+@dataclasses.dataclass
+class ActorCloningTerm:
+    """The SAC actor's cloning term (condition warmup): raw labelled observations and actions, weight, sampler."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    cfg: WarmupConfig
+    rng: np.random.Generator
+
+    @classmethod
+    def create(cls, demos: bc.Demos, cfg: WarmupConfig, seed: int) -> ActorCloningTerm:
+        return cls(demos.obs, demos.actions, cfg, np.random.default_rng(seed))
+
+    def weight(self, env_steps: int) -> float:
+        """``w_t = w_0 max(0, 1 - (t - steps) / decay_steps)`` after the warm-up's ``steps`` (held if 0)."""
+        if self.cfg.actor_bc_decay_steps == 0:
+            return self.cfg.actor_bc
+        return self.cfg.actor_bc * max(0.0, 1.0 - (env_steps - self.cfg.steps) / self.cfg.actor_bc_decay_steps)
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray]:
+        index = self.rng.integers(len(self.obs), size=self.cfg.actor_bc_batch)
+        return self.obs[index], self.actions[index]
+
+
 class CriticWarmupSAC(SAC):
-    """SAC whose actor and entropy weight stay frozen until ``actor_frozen_until`` env steps (module docstring)."""
+    """SAC whose actor and entropy weight stay frozen until ``actor_frozen_until`` env steps, and whose actor then
+    learns with the cloning term ``actor_term`` if one is set (module docstring)."""
 
     actor_frozen_until: int = 0
+    actor_term: ActorCloningTerm | None = None
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor_term"]
+
+    def actor_cloning_loss(self) -> tuple[th.Tensor, float]:
+        """``mean|Q(z, a)| * mean ||pi_det(z) - a||^2`` on a fresh labelled batch (the scale takes no gradient), and
+        the squared error alone."""
+        obs, actions = self.actor_term.sample()
+        z = th.as_tensor(self.get_vec_normalize_env().normalize_obs(obs), dtype=th.float32)
+        labels = th.as_tensor(self.policy.scale_action(actions), dtype=th.float32)
+        with th.no_grad():
+            scale = th.cat(self.critic(z, labels), dim=1).abs().mean()
+        error = ((self.actor(z, deterministic=True) - labels) ** 2).sum(dim=-1).mean()
+        return scale * error, error.item()
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        term = self.actor_term
+        if term is None or self.num_timesteps <= self.actor_frozen_until or term.weight(self.num_timesteps) == 0:
+            return super().train(gradient_steps, batch_size)
+        optimizer, weight, errors = self.actor.optimizer, term.weight(self.num_timesteps), []
+        zero_grad = optimizer.zero_grad
+
+        def zero_grad_then_cloning_gradient(set_to_none: bool = True) -> None:
+            zero_grad(set_to_none)
+            loss, error = self.actor_cloning_loss()
+            (weight * loss).backward()
+            errors.append(error)
+
+        optimizer.zero_grad = zero_grad_then_cloning_gradient
+        try:
+            super().train(gradient_steps, batch_size)
+        finally:
+            del optimizer.zero_grad
+        self.logger.record("train/actor_bc_weight", weight)
+        self.logger.record("train/actor_bc_error", float(np.mean(errors)))
 
     def _update_learning_rate(self, optimizers) -> None:
         super()._update_learning_rate(optimizers)

@@ -210,6 +210,9 @@ class TrainConfig:
             raise ConfigError(f"warmstart.condition = '{self.warmstart.condition}' does not apply to run.algo = "
                               f"'{self.run.algo}': choose one of "
                               f"{[c for c, algos in CONDITIONS.items() if self.run.algo in algos]}")
+        if self.warmstart.warmup.actor_bc > 0 and (self.run.algo, self.condition) != ("sac", "warmup"):
+            raise ConfigError(f"warmstart.warmup.actor_bc is the SAC actor's cloning term of condition warmup, not "
+                              f"of run.algo = '{self.run.algo}' with condition '{self.condition}': set it to 0")
         if self.warmstart.critic_layer_norm and self.run.algo != "sac":
             raise ConfigError(f"warmstart.critic_layer_norm applies to SAC's critics, not to run.algo = "
                               f"'{self.run.algo}': set it false")
@@ -323,6 +326,8 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
     }
     if cfg.condition in ("clone", "warmup") and cfg.run.algo == "sac":
         info["replay_prefill"] = bc.add_transitions(model.replay_buffer, demos)
+    if cfg.condition == "warmup" and cfg.run.algo == "sac" and cfg.warmstart.warmup.actor_bc > 0:
+        model.actor_term = demo_rl.ActorCloningTerm.create(labelled, cfg.warmstart.warmup, cfg.run.seed)
     elif cfg.condition == "dapg":
         model.demo_term = demo_rl.DemoTerm.create(labelled, cfg.warmstart.dapg, cfg.run.seed)
     elif cfg.condition == "rlpd":
@@ -342,7 +347,8 @@ def _loop_state(model: PPO | SAC, env: VecNormalize) -> dict:
             "last_obs": model._last_obs, "last_episode_starts": model._last_episode_starts,
             "last_original_obs": model._last_original_obs, "returns": env.returns,
             "monitor": (monitor.episode_returns, monitor.episode_lengths, monitor.episode_count),
-            "brax": brax.snapshot(), "demo_term": model.demo_term if isinstance(model, demo_rl.DAPG) else None}
+            "brax": brax.snapshot(), "demo_term": getattr(model, "demo_term", None),
+            "actor_term": getattr(model, "actor_term", None)}
 
 
 def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> None:
@@ -357,6 +363,8 @@ def _restore_loop_state(model: PPO | SAC, env: VecNormalize, state: dict) -> Non
     brax.restore(state["brax"])
     if isinstance(model, demo_rl.DAPG):
         model.demo_term = state["demo_term"]
+    if isinstance(model, demo_rl.CriticWarmupSAC):
+        model.actor_term = state.get("actor_term")  # a checkpoint from before the term existed has none
 
 
 def _model_bytes(model: PPO | SAC) -> bytes:
