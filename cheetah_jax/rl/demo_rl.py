@@ -371,10 +371,11 @@ class CriticWarmupSAC(SAC):
         return scale * error, error.item()
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        term = self.actor_term
-        if term is None or self.num_timesteps <= self.actor_frozen_until or term.weight(self.num_timesteps) == 0:
+        term, frozen = self.actor_term, self.num_timesteps <= self.actor_frozen_until
+        weight = 0.0 if term is None or frozen else term.weight(self.num_timesteps)
+        if weight == 0:
             return super().train(gradient_steps, batch_size)
-        optimizer, weight, errors = self.actor.optimizer, term.weight(self.num_timesteps), []
+        optimizer, errors = self.actor.optimizer, []
         zero_grad = optimizer.zero_grad
 
         def zero_grad_then_cloning_gradient(set_to_none: bool = True) -> None:

@@ -168,8 +168,8 @@ class WarmStartConfig:
     freeze_obs_stats_until: int = 0  # with freeze_obs_stats: the env step from which the statistics move again (at
     # the first rollout after it); 0: frozen for the whole run
     critic_layer_norm: bool = False  # SAC: LayerNorm critics (demo_rl.LayerNormSACPolicy, rlpd_paper's always) for
-    # any condition: critics fitted on a clone's narrow actions otherwise extrapolate to the actions the actor's
-    # gradient moves to (results/warmstart_dev_sac_dagger_alpha/)
+    # any condition, against critics that extrapolate from a clone's narrow actions; it did not keep the DAgger
+    # clone from falling (results/warmstart_dev_sac_dagger_layernorm/)
 
     @property
     def uses_demos(self) -> bool:
