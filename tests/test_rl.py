@@ -413,8 +413,25 @@ def test_the_sac_actor_cloning_term_fades_after_the_warm_up_and_resumes_exactly(
                                   warmstart=dataclasses.replace(cfg.warmstart, warmup=demo_rl.WarmupConfig(steps=128)))
     unregularised = _evaluations(train(without))
     assert unregularised[:2] == reference[:2] and unregularised != reference  # the same until the term acts
-    with pytest.raises(ConfigError, match="actor_bc is the SAC actor's cloning term of condition warmup"):
+    with pytest.raises(ConfigError, match="actor_bc belongs to SAC's condition warmup, not to run.algo = 'ppo'"):
         dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, algo="ppo")).validate()
+
+
+def test_behaviour_noise_widens_the_frozen_clones_actions_and_resumes_exactly(tmp_path, demo_paths):
+    cfg = tiny_config(tmp_path / "reference", demo_paths, 384, "sac", "warmup")
+    cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, freeze_obs_stats=True,
+                                                                 warmup=demo_rl.WarmupConfig(steps=256,
+                                                                                             behaviour_noise=0.5)))
+    reference = _evaluations(train(cfg))
+    stopped = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "stopped")))
+    train(dataclasses.replace(stopped, run=dataclasses.replace(stopped.run, total_timesteps=128)))
+    assert _evaluations(train(stopped)) == reference  # the noise draws come from the checkpointed generator
+    quiet = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(tmp_path / "quiet")),
+                                warmstart=dataclasses.replace(cfg.warmstart, warmup=demo_rl.WarmupConfig(steps=256)))
+    unperturbed = _evaluations(train(quiet))
+    assert unperturbed[:3] == reference[:3] and unperturbed[3] != reference[3]  # frozen alike; other data after
+    with pytest.raises(ConfigError, match="behaviour_noise belongs to SAC's condition warmup"):
+        dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, condition="clone")).validate()
 
 
 def test_layer_norm_critics_serve_any_sac_condition(tmp_path, demo_paths):

@@ -50,7 +50,9 @@ SAC, critic warm-up (condition ``warmup``). Critics that have never seen the clo
 the demonstration in the first updates (the study's early dip). So for the first ``steps`` env steps the cloned
 actor collects data and only the critics learn: :class:`CriticWarmupSAC` sets the actor's and the entropy weight's
 Adam step sizes to 0 while ``num_timesteps <= actor_frozen_until`` (Adam moves a parameter by ``lr x m / (sqrt(v) +
-eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow. ``warmstart.critic_layer_norm``
+eps)``, so nothing moves; the moments still accumulate), then joint SAC updates follow. ``behaviour_noise = s``
+adds ``N(0, s^2)`` to every (scaled, clipped) action the frozen clone takes, so the critics' data holds actions off
+its distribution. ``warmstart.critic_layer_norm``
 gives this condition (or any SAC one) ``rlpd_paper``'s LayerNorm critics. With ``warmstart.warmup.actor_bc = w_0 > 0``
 the actor then learns with a cloning term on the labelled steps (TD3+BC, Fujimoto & Gu 2021, with a weight that
 fades): every actor gradient step minimises
@@ -79,6 +81,7 @@ import torch as th
 import torch.nn.functional as F
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.sac.policies import SACPolicy
@@ -135,11 +138,14 @@ class WarmupConfig:
     # TD3+BC's 1 / alpha, 0.4 there); 0: none
     actor_bc_decay_steps: int = 0  # env steps after the warm-up over which w falls linearly to 0 (0: held)
     actor_bc_batch: int = 256  # labelled steps per gradient step of the term
+    behaviour_noise: float = 0.0  # SAC: std of Gaussian noise on the frozen clone's actions (SAC's [-1, 1] scale)
+    # during the warm-up, so that the critics see actions off the clone's narrow distribution; 0: none
 
     def validate(self) -> None:
-        if self.steps < 0 or self.actor_bc < 0 or self.actor_bc_decay_steps < 0 or self.actor_bc_batch < 1:
+        if (self.steps < 0 or self.actor_bc < 0 or self.actor_bc_decay_steps < 0 or self.actor_bc_batch < 1
+                or self.behaviour_noise < 0):
             raise ConfigError(f"warmstart.warmup = {self} is impossible: it needs steps >= 0, actor_bc >= 0, "
-                              "actor_bc_decay_steps >= 0 and actor_bc_batch >= 1")
+                              "actor_bc_decay_steps >= 0, actor_bc_batch >= 1 and behaviour_noise >= 0")
 
 
 # ------------------------------------------------------------------------------------------------ PPO
@@ -355,9 +361,18 @@ class CriticWarmupSAC(SAC):
 
     actor_frozen_until: int = 0
     actor_term: ActorCloningTerm | None = None
+    behaviour_noise: float = 0.0  # std of the noise on the frozen clone's actions (WarmupConfig.behaviour_noise)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor_term"]
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        """SB3's exploration step, with N(0, behaviour_noise^2) added to every scaled action while the actor is
+        frozen (NumPy's global generator, which the checkpoint restores)."""
+        if self.behaviour_noise > 0 and self.num_timesteps < self.actor_frozen_until:
+            shape = (n_envs, *self.action_space.shape)
+            action_noise = NormalActionNoise(np.zeros(shape), np.full(shape, self.behaviour_noise))
+        return super()._sample_action(learning_starts, action_noise, n_envs)
 
     def actor_cloning_loss(self) -> tuple[th.Tensor, float]:
         """``mean|Q(z, a)| * mean ||pi_det(z) - a||^2`` on a fresh labelled batch (the scale takes no gradient), and

@@ -210,9 +210,10 @@ class TrainConfig:
             raise ConfigError(f"warmstart.condition = '{self.warmstart.condition}' does not apply to run.algo = "
                               f"'{self.run.algo}': choose one of "
                               f"{[c for c, algos in CONDITIONS.items() if self.run.algo in algos]}")
-        if self.warmstart.warmup.actor_bc > 0 and (self.run.algo, self.condition) != ("sac", "warmup"):
-            raise ConfigError(f"warmstart.warmup.actor_bc is the SAC actor's cloning term of condition warmup, not "
-                              f"of run.algo = '{self.run.algo}' with condition '{self.condition}': set it to 0")
+        for knob in ("actor_bc", "behaviour_noise"):
+            if getattr(self.warmstart.warmup, knob) > 0 and (self.run.algo, self.condition) != ("sac", "warmup"):
+                raise ConfigError(f"warmstart.warmup.{knob} belongs to SAC's condition warmup, not to run.algo = "
+                                  f"'{self.run.algo}' with condition '{self.condition}': set it to 0")
         if self.warmstart.critic_layer_norm and self.run.algo != "sac":
             raise ConfigError(f"warmstart.critic_layer_norm applies to SAC's critics, not to run.algo = "
                               f"'{self.run.algo}': set it false")
@@ -289,6 +290,7 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
     model = algorithm(cfg)(policy, env, policy_kwargs=policy_kwargs, **hyper, **common)
     if cfg.condition == "warmup":
         model.actor_frozen_until = cfg.warmstart.warmup.steps
+        model.behaviour_noise = cfg.warmstart.warmup.behaviour_noise
     return model
 
 
