@@ -74,7 +74,9 @@ one), then PPO's joint updates follow.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import torch as th
@@ -172,6 +174,26 @@ class DemoTerm:
         return self.obs[index], self.actions[index]
 
 
+@contextlib.contextmanager
+def added_gradient(optimizer: th.optim.Optimizer, term: Callable[[], tuple[th.Tensor, float]]):
+    """While the block runs, every ``optimizer.zero_grad()`` is followed by ``term()[0].backward()``, so the next
+    ``backward`` and ``step`` of the wrapped training code use the gradient of its loss plus the term's (the
+    module docstring's DAPG and SAC cloning terms). Yields the list of ``term()[1]`` values, one per call."""
+    zero_grad, logged = optimizer.zero_grad, []
+
+    def zero_grad_then_term_gradient(set_to_none: bool = True) -> None:
+        zero_grad(set_to_none)
+        loss, value = term()
+        loss.backward()
+        logged.append(value)
+
+    optimizer.zero_grad = zero_grad_then_term_gradient
+    try:
+        yield logged
+    finally:
+        del optimizer.zero_grad
+
+
 class DAPG(PPO):
     """PPO whose every minibatch gradient also holds ``lambda_k * grad L_BC`` (see the module docstring)."""
 
@@ -189,20 +211,15 @@ class DAPG(PPO):
         return -detached.log_prob(th.as_tensor(actions)).sum(dim=-1).mean()
 
     def train(self) -> None:
-        term, optimizer = self.demo_term, self.policy.optimizer
-        weight, zero_grad, nlls = term.weight, optimizer.zero_grad, []
+        term = self.demo_term
+        weight = term.weight
 
-        def zero_grad_then_bc_gradient(set_to_none: bool = True) -> None:
-            zero_grad(set_to_none)
+        def weighted_nll() -> tuple[th.Tensor, float]:
             nll = self.demo_nll()
-            (weight * nll).backward()
-            nlls.append(nll.item())
+            return weight * nll, nll.item()
 
-        optimizer.zero_grad = zero_grad_then_bc_gradient
-        try:
+        with added_gradient(self.policy.optimizer, weighted_nll) as nlls:
             super().train()
-        finally:
-            del optimizer.zero_grad
         term.updates += 1
         self.logger.record("train/bc_weight", weight)
         self.logger.record("train/bc_nll", float(np.mean(nlls)))
@@ -390,20 +407,13 @@ class CriticWarmupSAC(SAC):
         weight = 0.0 if term is None or frozen else term.weight(self.num_timesteps)
         if weight == 0:
             return super().train(gradient_steps, batch_size)
-        optimizer, errors = self.actor.optimizer, []
-        zero_grad = optimizer.zero_grad
 
-        def zero_grad_then_cloning_gradient(set_to_none: bool = True) -> None:
-            zero_grad(set_to_none)
+        def weighted_term() -> tuple[th.Tensor, float]:
             loss, error = self.actor_cloning_loss()
-            (weight * loss).backward()
-            errors.append(error)
+            return weight * loss, error
 
-        optimizer.zero_grad = zero_grad_then_cloning_gradient
-        try:
+        with added_gradient(self.actor.optimizer, weighted_term) as errors:
             super().train(gradient_steps, batch_size)
-        finally:
-            del optimizer.zero_grad
         self.logger.record("train/actor_bc_weight", weight)
         self.logger.record("train/actor_bc_error", float(np.mean(errors)))
 

@@ -328,8 +328,8 @@ def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: lis
     }
     if cfg.condition in ("clone", "warmup") and cfg.run.algo == "sac":
         info["replay_prefill"] = bc.add_transitions(model.replay_buffer, demos)
-    if cfg.condition == "warmup" and cfg.run.algo == "sac" and cfg.warmstart.warmup.actor_bc > 0:
-        model.actor_term = demo_rl.ActorCloningTerm.create(labelled, cfg.warmstart.warmup, cfg.run.seed)
+        if cfg.condition == "warmup" and cfg.warmstart.warmup.actor_bc > 0:
+            model.actor_term = demo_rl.ActorCloningTerm.create(labelled, cfg.warmstart.warmup, cfg.run.seed)
     elif cfg.condition == "dapg":
         model.demo_term = demo_rl.DemoTerm.create(labelled, cfg.warmstart.dapg, cfg.run.seed)
     elif cfg.condition == "rlpd":
