@@ -293,6 +293,65 @@ def test_scip_and_bonmin_certify_the_stepping_plan_on_their_own_rows(stepping):
     assert_steps_over_the_gap(bonmin)
 
 
+def test_the_foothold_hull_rows_hold_every_certified_plan_and_cut_a_foot_split_between_two_stones(
+        stepping, problem_factory):
+    """The hull rows SCIP gets (``solver.scip.foothold_hull``) are valid: the certified gap plan satisfies them.
+    They are tighter than the program's big-M rows: a front foot half on each of two stones at knot 0 (its x range
+    [0.39, 0.66] there) stands at most at (0.45 + 0.66) / 2 = 0.555 by the hull, anywhere by big-M."""
+    from test_verify import standing_variables
+
+    from cheetah_jax.config import ScipOptions
+    from cheetah_jax.program import NUMPY, constraints
+    from cheetah_jax.solvers import tightening
+
+    problem = stepping.problem()
+    rows = tightening.foothold_hull_rows(problem, stepping.variables, *tightening.solver_bounds(problem, ScipOptions()))
+    assert set(rows) == {f"foothold_hull_{axis}_{side}" for axis in "xy" for side in ("low", "high")}
+    assert max(float(np.max(r)) for r in rows.values()) <= 1e-5  # the verifier's tolerance on scaled rows
+
+    three = problem_factory(task="stand", phases=2, knots=3, terrain="regions",
+                            regions=((-1.5, -0.3, 0.0), (0.3, 0.45, 0.0), (0.5, 2.0, 0.0)))
+    v = standing_variables(three)
+    region = np.zeros(three.contact_shape + (3,))
+    region[:, HIND, 0] = 1.0
+    region[:, FRONT] = (0.0, 0.5, 0.5)
+    foot_pos = v.foot_pos.copy()
+    foot_pos[:, FRONT, 0] = 0.6
+    split = v._replace(region=region, foot_pos=foot_pos)
+    assert float(np.max(constraints.foothold(three, split, NUMPY))) <= 0.0
+    hull = tightening.foothold_hull_rows(three, split, *tightening.solver_bounds(three, ScipOptions()))
+    assert hull["foothold_hull_x_high"][0, FRONT] > 0.1
+
+
+@pytest.mark.parametrize("rounding", [True, False])
+def test_scip_from_nothing_finds_the_gap_plan_with_its_nlp_rounding_and_not_without(rounding):
+    """20 nodes of SCIP cold on the tiny gap: its own heuristics find no plan; the NLP rounding heuristic hands it
+    a certified one (the rounded schedule of a node LP, solved by Ipopt), which SCIP keeps as its incumbent."""
+    plan = run_solver(tiny(*GAP, 'solver.name="scip"', "solver.node_limit=20", "solver.time_limit=600",
+                           f"solver.scip.nlp_rounding={str(rounding).lower()}"))
+    details = plan.solver.details
+    if not rounding:
+        assert plan.status == "no_solution" and details["nlp_rounding"] is None
+        return
+    assert details["nlp_rounding"]["plans_stored"] >= 1, details["nlp_rounding"]
+    assert_steps_over_the_gap(plan)
+    assert plan.solver.dual_bound <= plan.objective * (1 + 1e-9)
+
+
+def test_scip_root_options_set_scips_parameters():
+    import pyscipopt
+
+    from cheetah_jax.config import ScipOptions
+    from cheetah_jax.solvers import scip
+
+    model = pyscipopt.Model()
+    scip.configure(model, tiny().solver, ScipOptions(obbt=False, root_cut_rounds=5), 10.0)
+    assert model.getParam("propagating/obbt/freq") == -1 and model.getParam("separating/maxroundsroot") == 5
+    for bad in ("solver.scip.rounding_stones=0", "solver.scip.rounding_iterations=0", "solver.scip.root_cut_rounds=-2"):
+        with pytest.raises(ConfigError, match="solver.scip"):
+            tiny(bad)
+
+
 # ------------------------------------------------------------------------------------------ stance forms
 @pytest.fixture(scope="module")
 def both_forms():

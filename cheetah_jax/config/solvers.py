@@ -20,6 +20,14 @@ class ScipOptions:
     history_interval: float = 1.0  # s between dual-bound samples in the incumbent history (new incumbents always)
     tighten_bounds: bool = True  # physics-tightened variable bounds (cheetah_jax.program.bounds.tighten_bounds)
     tight_big_m: bool = True  # extra big-M rows with M from the tightened bounds (cheetah_jax.solvers.tightening)
+    foothold_hull: bool = True  # foothold regions: the convex hull of a foot's positions as extra linear rows
+    nlp_rounding: bool = True  # after each node's LP, solve its rounded contact schedule with Ipopt and hand a
+    # certified plan to SCIP (cheetah_jax.solvers.scip_rounding): SCIP's own heuristics find none on footholds
+    rounding_stones: int = 2  # stone choices the rounding heuristic solves per schedule at most
+    rounding_iterations: int = 500  # Ipopt iterations per rounding solve
+    obbt: bool = True  # SCIP's LP-based bound tightening at the root (propagating/obbt): on the foothold tasks it
+    # spends 53 of 60 s there and SCIP never branches; false switches it off
+    root_cut_rounds: int = -1  # separation rounds at the root (separating/maxroundsroot), -1 = SCIP's no limit
     objective_bound: Literal["off", "report", "impose"] = "report"  # impulse bound on the cost: joins the dual
     # bound ("report"), or is also the epigraph's lower bound in SCIP's LP ("impose"; flattens the LP objective)
     final_knot_dominance: bool = True  # Euler, non-periodic: fix the final knot's unused forces and foot velocities
@@ -32,6 +40,9 @@ class ScipOptions:
     def validate(self) -> None:
         if self.history_interval <= 0 or not 0 < self.feasibility_tol < 1e-4:
             raise ConfigError("solver.scip.history_interval must be > 0 and solver.scip.feasibility_tol in (0, 1e-4)")
+        if self.rounding_stones < 1 or self.rounding_iterations < 1 or self.root_cut_rounds < -1:
+            raise ConfigError("solver.scip.rounding_stones and rounding_iterations must be >= 1 and "
+                              "solver.scip.root_cut_rounds >= -1 (-1 = no limit)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -109,6 +109,7 @@ class IpoptSchedules:
     relaxed_region: np.ndarray | None = None  # region bits of the relaxation (contact shape + (R,)), or None
     stall: StallStop | None = None  # the iteration callback of ``ipopt``'s solvers, or None (no early stop)
     stall_window: int = 0  # its window when the search asks for the early stop (``[solver.ipopt] stall_window``)
+    solved: set[bytes] | None = None  # foothold schedules solved so far, skipped when they come again; None: all
     solve_time_s: float = 0.0
     verify_time_s: float = 0.0
 
@@ -130,14 +131,19 @@ class IpoptSchedules:
         return out
 
     def solve_on_stones(self, schedule: np.ndarray, deadline: float, stall_window: int = 0) -> Solved | None:
-        """The first certified plan of ``schedule`` over its stone choices, else the last one tried; None when
-        the deadline cut its first solve. ``stall_window`` > 0 stops a solve early (:class:`StallStop`)."""
+        """The first certified plan of ``schedule`` over its stone choices (those not ``solved`` before), else the
+        last one tried; None when the deadline cut its first solve or every choice was solved before.
+        ``stall_window`` > 0 stops a solve early (:class:`StallStop`)."""
         solved = None
         stones = program.nearest_stones.stone_choices(self.problem, schedule, self.relaxed_region, bounds=self.bounds)
+        if self.solved is not None:
+            stones = [footholds for footholds in stones if footholds.tobytes() not in self.solved]
         for footholds in stones[:self.stones]:
             solver = self.ipopt.solver() if time.time() < deadline else None
             if solver is None:
                 break
+            if self.solved is not None:
+                self.solved.add(footholds.tobytes())
             if self.stall is not None:
                 self.stall.arm(stall_window)
             result = casadi_nlp.solve_fixed_contacts(solver, self.nlp, self.problem, self.bounds, footholds)

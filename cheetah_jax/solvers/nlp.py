@@ -131,14 +131,18 @@ def _build_nlp(problem: program.Problem, lower: program.Variables | None,
 
 def ipopt(nlp: CasadiNlp, *, tol: float | None = None, max_iter: int | None = None,
           linear_solver: str | None = None, max_wall_time: float | None = None,
-          iteration_callback: casadi.Function | None = None) -> casadi.Function:
+          iteration_callback: casadi.Function | None = None, exact_bounds: bool = False) -> casadi.Function:
     """An Ipopt solver of ``nlp`` (built once, reusable with other bounds, starts and penalty weights).
 
     :data:`IPOPT_DEFAULTS`, with each setting given here (not None) in place of its default;
     ``iteration_callback`` is called at every iteration and stops the solve by returning nonzero.
+    ``exact_bounds`` keeps Ipopt from relaxing the bounds (``bound_relax_factor`` 0) and asks the constraint
+    violation to ``tol``.
     """
-    given = {"ipopt.tol": tol, "ipopt.max_iter": max_iter, "ipopt.linear_solver": linear_solver,
-             "ipopt.max_wall_time": max_wall_time, "iteration_callback": iteration_callback}
+    given = {"ipopt.tol": tol, "ipopt.constr_viol_tol": tol if exact_bounds else None,
+             "ipopt.bound_relax_factor": 0.0 if exact_bounds else None, "ipopt.max_iter": max_iter,
+             "ipopt.linear_solver": linear_solver, "ipopt.max_wall_time": max_wall_time,
+             "iteration_callback": iteration_callback}
     options = IPOPT_DEFAULTS | {key: value for key, value in given.items() if value is not None}
     return casadi.nlpsol("ipopt_plan", "ipopt", nlp.problem(), options)
 

@@ -32,7 +32,7 @@ import pyscipopt
 
 from cheetah_jax import program
 from cheetah_jax.program import Kind
-from cheetah_jax.solvers import tightening
+from cheetah_jax.solvers import scip_rounding, tightening
 from cheetah_jax.solvers.diagnose import infeasibility_message
 from cheetah_jax.solvers.output import BoundSample, SolverOutput, StartUse, ignored_start
 from cheetah_jax.solvers.status import PlanStatus
@@ -168,6 +168,25 @@ class ScipProgram:
         z[self.binary] = np.round(z[self.binary])  # binaries, integral within SCIP's tolerance
         return self.layout.unflatten(z)
 
+    def try_solution(self, plan: program.Variables, heuristic: pyscipopt.Heur | None = None) -> bool:
+        """Offer ``plan`` to SCIP as a solution of the original problem (before the solve, or from ``heuristic``
+        during it); SCIP stores it if it satisfies every row at SCIP's tolerances. Whether it did."""
+        # inside the bounds already if feasible, except entries a dominance fixes (their value is immaterial)
+        z = np.clip(np.asarray(self.layout.flatten(plan, program.NUMPY), float), self.lower, self.upper)
+        model = self.model
+        sol = model.createOrigSol(heuristic) if heuristic is not None else model.createSol()
+        for var, value in zip(self.z, z):
+            model.setSolVal(sol, var, float(value))
+        model.setSolVal(sol, self.epigraph,
+                        float(program.objective(self.problem, self.layout.unflatten(z), program.NUMPY)))
+        if heuristic is not None:
+            return model.trySol(sol, printreason=False, completely=True)
+        if model.checkSol(sol, printreason=False, completely=True, original=True):
+            model.addSol(sol)
+            return True
+        model.freeSol(sol)
+        return False
+
     def offer_start(self, start: program.Variables, partial: bool) -> StartUse:
         """Hand ``start`` to SCIP as a complete solution, else (if ``partial``) its contact bits alone."""
         try:
@@ -178,21 +197,14 @@ class ScipProgram:
         if z.shape != (self.layout.size,):
             return StartUse(True, accepted=False,
                             reason=f"start plan has {z.size} values, this problem {self.layout.size}")
-        # inside the bounds already if feasible, except entries a dominance fixes (their value is immaterial)
         z = np.clip(z, self.lower, self.upper)
         v = self.layout.unflatten(z)
-        model = self.model
-        sol = model.createSol()
-        for var, value in zip(self.z, z):
-            model.setSolVal(sol, var, float(value))
-        model.setSolVal(sol, self.epigraph, float(program.objective(self.problem, v, program.NUMPY)))
-        if model.checkSol(sol, printreason=False, completely=True, original=True):
-            model.addSol(sol)
+        if self.try_solution(v):
             return StartUse(True, accepted=True, mode="complete solution",
                             objective=float(program.objective(self.problem, v, program.NUMPY)))
-        model.freeSol(sol)
         if not partial:
             return StartUse(True, accepted=False, reason="infeasible at SCIP's tolerances")
+        model = self.model
         sol = model.createPartialSol()
         for var, value in zip(self.z[self.binary], z[self.binary]):
             model.setSolVal(sol, var, float(round(value)))
@@ -213,6 +225,9 @@ def configure(model: pyscipopt.Model, solver_cfg, options, time_limit: float) ->
         model.setEmphasis(pyscipopt.SCIP_PARAMEMPHASIS.FEASIBILITY)
     elif options.emphasis == "aggressive_heuristics":
         model.setHeuristics(pyscipopt.SCIP_PARAMSETTING.AGGRESSIVE)
+    if not options.obbt:
+        model.setParam("propagating/obbt/freq", -1)
+    model.setParam("separating/maxroundsroot", options.root_cut_rounds)
     if not options.verbose:
         model.hideOutput()
 
@@ -231,7 +246,10 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                             start=ignored_start(start is not None, "the task is infeasible before any search"),
                             message=f"rows without variables are violated ({violated}); "
                                     + infeasibility_message(problem))
-    configure(model, options, scip_options, options.time_limit - (time.perf_counter() - tic))
+    time_left = options.time_limit - (time.perf_counter() - tic)
+    configure(model, options, scip_options, time_left)
+    rounding = scip_rounding.include(model, scip, options, time.time() + time_left, tol) \
+        if scip_options.nlp_rounding else None
     start_use = scip.offer_start(start, scip_options.partial_start) if start is not None else StartUse(False)
     history = IncumbentHistory(scip_options.history_interval, scip.objective_bound, options.gap_limit)
     if start_use.accepted:
@@ -255,7 +273,8 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
     primal, dual = finite_or_none(model.getPrimalbound()), history.dual(model.getDualbound())
     details |= {"scip_status": scip_status, "scip_time_s": model.getSolvingTime(), "nodes": model.getNNodes(),
                 "primal_bound": primal, "scip_dual_bound": finite_or_none(model.getDualbound()),
-                "objective_bound": scip.objective_bound, "n_solutions": model.getNSols()}
+                "objective_bound": scip.objective_bound, "n_solutions": model.getNSols(),
+                "nlp_rounding": rounding.summary() if rounding is not None else None}
     variables = scip.values(model.getBestSol()) if has_solution else None
     objective = float(program.objective(problem, variables, program.NUMPY)) if has_solution else None
     return SolverOutput(

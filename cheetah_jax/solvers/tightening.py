@@ -5,6 +5,17 @@
 * ``tight_big_m``: the foot-height big-M row ``P_y - h(P_x) <= M (1 - c)`` once more with the knot's own
   ``M_k = max P_y,k - min h`` from the (tightened) bounds, which is smaller than the program's uniform M, so the
   relaxation at fractional c is tighter. The program's rows stay as they are (the verifier checks those).
+* ``foothold_hull`` (foothold regions): the convex hull of where a foot may be, per knot and foot. A foot is in
+  swing (c = 0, every s_r = 0, anywhere in the feet's x range [x_lo, x_hi], at most y_hi high) or stands on one
+  region r (s_r = 1: inside [a_r, b_r] at height h_r); the hull of that disjunction, projected onto (P, c, s), is
+
+      sum_r a'_r s_r + x_lo (1 - c) <= P_x <= sum_r b'_r s_r + x_hi (1 - c),
+      sum_r h_r s_r + y_lo (1 - c) <= P_y <= sum_r h_r s_r + y_hi (1 - c),
+
+  with [a'_r, b'_r] region r's interval clipped to [x_lo, x_hi] (the hull of intervals in one coordinate is their
+  ends weighted by the bits), the knot's own bounds. With three or more regions the program's ``foothold`` big-M
+  rows leave a foot split between two stones free to stand beyond both; and the stance height is linear in the
+  bits where the program's rows reach it through the piecewise-linear h(x) of the gaps.
 * ``final_knot_dominance`` (Euler, non-periodic tasks): the final knot's forces and foot velocities enter no
   dynamics row (Euler uses rates at k < N) and carry zero cost weight, so fixing them to 0 (and, with per-knot
   contacts, the final contact bits to 0) keeps an optimal plan: a dominance reduction, not a relaxation.
@@ -33,8 +44,9 @@ from cheetah_jax.program import bounds
 from cheetah_jax.program.cost import quadrature_weights
 
 #: Every tightening off, and the steps that switch them on one after another (the benchmark's variants).
-UNTIGHTENED = {"tighten_bounds": False, "tight_big_m": False, "final_knot_dominance": False, "objective_bound": "off"}
-LADDER = (("tighten_bounds", True), ("tight_big_m", True), ("final_knot_dominance", True),
+UNTIGHTENED = {"tighten_bounds": False, "tight_big_m": False, "foothold_hull": False, "final_knot_dominance": False,
+               "objective_bound": "off"}
+LADDER = (("tighten_bounds", True), ("tight_big_m", True), ("foothold_hull", True), ("final_knot_dominance", True),
           ("objective_bound", "report"), ("objective_bound", "impose"))
 
 
@@ -63,8 +75,16 @@ def final_knot_is_free(problem: program.Problem) -> bool:
 def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Variables,
                upper: program.Variables, options, xp) -> dict[str, np.ndarray]:
     """Additional valid ``<= 0`` rows (scaled to O(1)), by name."""
-    if not options.tight_big_m:
-        return {}
+    rows = {}
+    if options.tight_big_m:
+        rows.update(tight_big_m_rows(problem, v, lower, upper, xp))
+    if options.foothold_hull and problem.n_regions:
+        rows.update(foothold_hull_rows(problem, v, lower, upper))
+    return rows
+
+
+def tight_big_m_rows(problem: program.Problem, v: program.Variables, lower: program.Variables,
+                     upper: program.Variables, xp) -> dict[str, np.ndarray]:
     px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
     ground, _ = problem.terrain.height_range(lower.foot_pos[..., 0], upper.foot_pos[..., 0])
     big_m = upper.foot_pos[..., 1] - ground  # (knots, feet)
@@ -74,6 +94,27 @@ def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Va
     swing = 1.0 - program.contact_per_knot(problem, v.contact)
     rows = (py - problem.terrain.height(px, xp)) / np.maximum(big_m, 1e-9) - swing
     return {"tight_big_m_height": rows[useful]}
+
+
+def foothold_hull_rows(problem: program.Problem, v: program.Variables, lower: program.Variables,
+                       upper: program.Variables) -> dict[str, np.ndarray]:
+    """The ``foothold_hull`` rows (knots, feet) of the module docstring, x rows over the x range's width and y rows
+    over the y range's height, with each knot's own bounds as [x_lo, x_hi] and [y_lo, y_hi]."""
+    terrain = problem.terrain
+    s = program.contact_per_knot(problem, v.region)  # (knots, feet, R)
+    swing = 1.0 - program.contact_per_knot(problem, v.contact)
+    px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
+    (x_lo, y_lo), (x_hi, y_hi) = np.moveaxis(lower.foot_pos, -1, 0), np.moveaxis(upper.foot_pos, -1, 0)
+    width = np.maximum(x_hi - x_lo, 1e-9)
+    height = np.maximum(y_hi - y_lo, 1e-9)
+    # each region's interval within the knot's x range: the ends a foot standing on it can reach
+    start, end = ((s * np.clip(np.asarray(ends, float), x_lo[..., None], x_hi[..., None])).sum(axis=-1)
+                  for ends in (terrain.starts, terrain.ends))
+    level = (s * np.asarray(terrain.heights, float)).sum(axis=-1)
+    return {"foothold_hull_x_low": (start + x_lo * swing - px) / width,
+            "foothold_hull_x_high": (px - end - x_hi * swing) / width,
+            "foothold_hull_y_low": (level + y_lo * swing - py) / height,
+            "foothold_hull_y_high": (py - level - y_hi * swing) / height}
 
 
 def objective_lower_bound(problem: program.Problem, options) -> float:
