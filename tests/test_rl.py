@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import json
 from pathlib import Path
 
@@ -509,6 +510,9 @@ def test_a_warm_start_from_a_dagger_run_adopts_its_clone_or_clones_on_its_labels
     model = make_model(cfg, env, tmp_path / "tb")
     info = warm_start(cfg, model, env, list(demo_paths), dagger_run.clone_of_run(run, cfg.run.env))
     assert info["dagger"] == str(run) and info["labelled_steps"] == 600
+    pinned = info["dagger_files"]  # which files of a run that may go on: their digests (no dagger.json here)
+    assert pinned["data_steps"] == 600 and "best_round" not in pinned
+    assert pinned["sha256"]["policy.zip"] == hashlib.sha256((run / "policy.zip").read_bytes()).hexdigest()
     obs = bc.load_demos(demo_paths).obs[:50]
     if algo == "ppo":  # the very policy of the run, its normaliser, PPO's own initial exploration
         clone, stats = load_policy(run / "policy.zip")
@@ -519,6 +523,22 @@ def test_a_warm_start_from_a_dagger_run_adopts_its_clone_or_clones_on_its_labels
         assert len(model.demo_term.actions) == 600  # DAPG's term clones on the run's labels
     else:  # SAC's actor cloned on the labels, the replay buffer prefilled with the demonstrations
         assert len(info["history"]["actor_mse"]) == cfg.warmstart.bc.epochs and info["replay_prefill"] == 600
+
+
+def test_a_dagger_runs_files_are_pinned_by_digest_and_best_round(tmp_path, demo_paths):
+    """A DAgger run that goes on rewrites policy.zip and dagger.npz: a warm start records which round's they were."""
+    from cheetah_jax.rl import dagger_run
+
+    run = _dagger_run(tmp_path / "demo" / "dagger", demo_paths)
+    rounds = [{"iteration": i, "mean_return": r} for i, r in enumerate((1.0, 3.0, 2.0))]
+    (run / dagger_run.LOG_FILE).write_text(json.dumps({"rounds": rounds}))
+    before = dagger_run.clone_of_run(run, "halfcheetah").pinned
+    assert (before["best_round"], before["best_return"], before["rounds_finished"]) == (1, 3.0, 3)
+    dagger_run.save_data(run / dagger_run.DATA_FILE, bc.load_demos(demo_paths[:1]),
+                         lambda path, blob: path.write_bytes(blob))  # the run labelled on
+    after = dagger_run.clone_of_run(run, "halfcheetah").pinned
+    assert after["sha256"]["dagger.npz"] != before["sha256"]["dagger.npz"] and after["data_steps"] == 300
+    assert after["sha256"]["policy.zip"] == before["sha256"]["policy.zip"]
 
 
 def test_a_warm_start_from_a_dagger_run_names_what_is_wrong(tmp_path, demo_paths):

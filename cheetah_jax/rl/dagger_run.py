@@ -8,11 +8,12 @@ continues. A warm start reads a run through :func:`clone_of_run` (``warmstart.da
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import pickle
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -47,12 +48,20 @@ def load_data(path: Path) -> Demos:
     return load_demos([path])
 
 
-def clone_of_run(folder: str | Path, env_name: str) -> tuple[Path, Demos]:
+class DaggerClone(NamedTuple):
+    """What a warm start takes from a DAgger run (:func:`clone_of_run`)."""
+
+    policy_file: Path  # the run's best clone, its VecNormalize beside it
+    data: Demos  # the aggregated data
+    pinned: dict  # which of the run's rounds these are: best round, its data size, the files' sha256
+
+
+def clone_of_run(folder: str | Path, env_name: str) -> DaggerClone:
     """A DAgger run's best clone (its ``policy.zip``, the VecNormalize ``policy.pkl`` beside it) and its aggregated
     data (``dagger.npz``: the demonstration and every labelled state, the expert's label as the action), for a warm
     start in ``env_name``; one-line errors for a folder without them or a demonstration of another env (its
     ``demo.json``, in the folder or, for a run in a subfolder, the one above; a folder without one is taken as it
-    is)."""
+    is). A run that goes on changes both files, so :func:`pinned_files` records which ones a warm start read."""
     folder = Path(folder)
     missing = [name for name in (POLICY_FILE, Path(POLICY_FILE).with_suffix(".pkl").name, DATA_FILE)
                if not (folder / name).is_file()]
@@ -66,4 +75,21 @@ def clone_of_run(folder: str | Path, env_name: str) -> tuple[Path, Demos]:
                 raise ConfigError(f"warmstart.dagger = '{folder}' copies a demonstration recorded in "
                                   f"'{recorded_in}', but run.env = '{env_name}': warm-start from a run of the same env")
             break
-    return folder / POLICY_FILE, load_data(folder / DATA_FILE)
+    data = load_data(folder / DATA_FILE)
+    return DaggerClone(folder / POLICY_FILE, data, pinned_files(folder, len(data.rewards)))
+
+
+def pinned_files(folder: Path, data_steps: int) -> dict:
+    """The sha256 of the run's policy, normaliser and data files, the data's size, and from its ``dagger.json`` (if
+    there) the round whose clone ``policy.zip`` is (the best) and the rounds finished: with the revision a warm
+    start records, enough to find the very files in git's history after the run has gone on."""
+    pinned = {"data_steps": data_steps, "sha256": {
+        name: hashlib.sha256((folder / name).read_bytes()).hexdigest()
+        for name in (POLICY_FILE, Path(POLICY_FILE).with_suffix(".pkl").name, DATA_FILE)}}
+    if (folder / LOG_FILE).is_file():
+        log = json.loads((folder / LOG_FILE).read_text())
+        rounds = log.get("rounds", [])
+        best = max(rounds, key=lambda r: r["mean_return"], default=None)
+        pinned |= {"rounds_finished": len(rounds), "best_round": None if best is None else best["iteration"],
+                   "best_return": None if best is None else best["mean_return"]}
+    return pinned

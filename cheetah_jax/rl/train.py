@@ -295,15 +295,15 @@ def make_model(cfg: TrainConfig, env: VecNormalize, tensorboard_dir: Path) -> PP
 
 
 def warm_start(cfg: TrainConfig, model: PPO | SAC, env: VecNormalize, paths: list[str],
-               from_dagger: tuple[Path, bc.Demos] | None = None) -> dict:
+               from_dagger: dagger_run.DaggerClone | None = None) -> dict:
     """Behaviour-clone ``model`` on the demonstrations in ``paths`` (or start it from ``from_dagger``, the clone and
     labelled states of ``warmstart.dagger``: :func:`cheetah_jax.rl.dagger_run.clone_of_run`), then set up what the
     condition adds; returns what to record about it."""
     demos = bc.load_demos(paths)
     labelled, info = demos, {}
     if from_dagger is not None:
-        policy_file, labelled = from_dagger
-        info = {"dagger": cfg.warmstart.dagger, "labelled_steps": len(labelled.rewards)}
+        policy_file, labelled, pinned = from_dagger
+        info = {"dagger": cfg.warmstart.dagger, "labelled_steps": len(labelled.rewards), "dagger_files": pinned}
     train_part, held_out = bc.split_holdout(labelled, cfg.warmstart.bc.holdout)
     bc.init_normalization(env, train_part, cfg.warmstart.bc.var_floor)
     error_before = bc.action_error(model, env, held_out)
