@@ -43,10 +43,11 @@ from cheetah_jax import program
 from cheetah_jax.program import bounds
 from cheetah_jax.program.cost import quadrature_weights
 
-#: Every tightening off, and the steps that switch them on one after another (the benchmark's variants).
+#: Every tightening off, and the steps that switch them on one after another (the benchmark's variants, on flat
+#: tasks: ``foothold_hull`` adds nothing there, and configs/compare_footholds_scip_rounding.toml measures it).
 UNTIGHTENED = {"tighten_bounds": False, "tight_big_m": False, "foothold_hull": False, "final_knot_dominance": False,
                "objective_bound": "off"}
-LADDER = (("tighten_bounds", True), ("tight_big_m", True), ("foothold_hull", True), ("final_knot_dominance", True),
+LADDER = (("tighten_bounds", True), ("tight_big_m", True), ("final_knot_dominance", True),
           ("objective_bound", "report"), ("objective_bound", "impose"))
 
 
