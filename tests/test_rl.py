@@ -418,6 +418,34 @@ def test_the_sac_actor_cloning_term_fades_after_the_warm_up_and_resumes_exactly(
         dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, algo="ppo")).validate()
 
 
+def test_the_q_filter_keeps_the_cloning_term_only_where_the_critics_prefer_the_label(tmp_path, demo_paths):
+    from cheetah_jax.rl.train import make_model
+
+    cfg = tiny_config(tmp_path, demo_paths, 128, "sac", "warmup")
+    env = VecNormalize(BraxVecEnv(2, seed=0, max_episode_steps=50))
+    demos = bc.load_demos(demo_paths)
+    bc.init_normalization(env, demos, 1e-2)
+    model = make_model(cfg, env, tmp_path / "tb")
+    losses = {}
+    for q_filter in (False, True):
+        warmup = demo_rl.WarmupConfig(actor_bc=0.4, actor_bc_q_filter=q_filter)
+        model.actor_term = demo_rl.ActorCloningTerm.create(demos, warmup, seed=3)  # the same batch both times
+        model.actor_bc_kept = ()
+        losses[q_filter] = model.actor_cloning_loss()[1], model.actor_bc_kept[-1]
+    obs, actions = demo_rl.ActorCloningTerm.create(demos, demo_rl.WarmupConfig(), seed=3).sample()
+    z = th.as_tensor(env.normalize_obs(obs), dtype=th.float32)
+    labels = th.as_tensor(model.policy.scale_action(actions), dtype=th.float32)
+    with th.no_grad():
+        policy_actions = model.actor(z, deterministic=True)
+        q_labels, q_policy = (th.cat(model.critic(z, a), 1).min(1).values for a in (labels, policy_actions))
+        prefer = q_labels > q_policy
+        errors = ((policy_actions - labels) ** 2).sum(-1)
+    assert losses[False] == (pytest.approx(errors.mean().item(), rel=1e-5), 1.0)
+    assert 0.0 < prefer.float().mean().item() < 1.0  # an untrained critic prefers some labels, not all
+    assert losses[True] == (pytest.approx((errors * prefer).mean().item(), rel=1e-5),
+                            pytest.approx(prefer.float().mean().item()))
+
+
 def test_behaviour_noise_widens_the_frozen_clones_actions_and_resumes_exactly(tmp_path, demo_paths):
     cfg = tiny_config(tmp_path / "reference", demo_paths, 384, "sac", "warmup")
     cfg = dataclasses.replace(cfg, warmstart=dataclasses.replace(cfg.warmstart, freeze_obs_stats=True,

@@ -61,9 +61,12 @@ fades): every actor gradient step minimises
 
 ``pi_det`` the squashed mean action, ``a`` the label (in SAC's [-1, 1] scale), ``B`` a fresh batch of
 ``actor_bc_batch`` labelled steps, ``T`` the warm-up's steps, ``N = actor_bc_decay_steps`` (0: held); the scale
-``mean |Q|`` (no gradient) makes ``w`` TD3+BC's ``1 / alpha``. As for DAPG, :class:`CriticWarmupSAC` wraps the
-actor optimizer's ``zero_grad`` during ``train`` to back-propagate the term (:class:`ActorCloningTerm`, saved in
-``checkpoint.pkl``).
+``mean |Q|`` (no gradient) makes ``w`` TD3+BC's ``1 / alpha``. With ``actor_bc_q_filter`` a labelled step counts
+only where the critics prefer its label to the actor's action, ``min_j Q_j(z, a) > min_j Q_j(z, pi_det(z))`` (the
+Q-filter of Nair et al. 2018): the term lets go of a state once the critics rate the policy above the label there,
+so it fades by itself as the policy improves (the sum still divided by B). As for DAPG, :class:`CriticWarmupSAC`
+wraps the actor optimizer's ``zero_grad`` during ``train`` to back-propagate the term (:class:`ActorCloningTerm`,
+saved in ``checkpoint.pkl``).
 
 PPO, value warm-up (condition ``warmup``). A clone adopted from a DAgger run comes with an untrained value net, and
 PPO's first advantages from it are noise that moves the cloned actor as much as any signal. So for the first
@@ -142,6 +145,8 @@ class WarmupConfig:
     actor_bc_batch: int = 256  # labelled steps per gradient step of the term
     behaviour_noise: float = 0.0  # SAC: std of Gaussian noise on the frozen clone's actions (SAC's [-1, 1] scale)
     # during the warm-up, so that the critics see actions off the clone's narrow distribution; 0: none
+    actor_bc_q_filter: bool = False  # SAC: the cloning term only on labelled steps whose label the critics rate
+    # above the actor's action (module docstring)
 
     def validate(self) -> None:
         if (self.steps < 0 or self.actor_bc < 0 or self.actor_bc_decay_steps < 0 or self.actor_bc_batch < 1
@@ -379,9 +384,10 @@ class CriticWarmupSAC(SAC):
     actor_frozen_until: int = 0
     actor_term: ActorCloningTerm | None = None
     behaviour_noise: float = 0.0  # std of the noise on the frozen clone's actions (WarmupConfig.behaviour_noise)
+    actor_bc_kept: tuple[float, ...] = ()  # per cloning-term call of the last ``train``: the fraction of labels kept
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor_term"]
+        return [*super()._excluded_save_params(), "actor_term", "actor_bc_kept"]
 
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
         """SB3's exploration step, with N(0, behaviour_noise^2) added to every scaled action while the actor is
@@ -397,9 +403,16 @@ class CriticWarmupSAC(SAC):
         obs, actions = self.actor_term.sample()
         z = th.as_tensor(self.get_vec_normalize_env().normalize_obs(obs), dtype=th.float32)
         labels = th.as_tensor(self.policy.scale_action(actions), dtype=th.float32)
+        policy_actions = self.actor(z, deterministic=True)
         with th.no_grad():
-            scale = th.cat(self.critic(z, labels), dim=1).abs().mean()
-        error = ((self.actor(z, deterministic=True) - labels) ** 2).sum(dim=-1).mean()
+            q_labels = th.cat(self.critic(z, labels), dim=1)
+            scale = q_labels.abs().mean()
+            keep = th.ones(len(labels))
+            if self.actor_term.cfg.actor_bc_q_filter:
+                q_policy = th.cat(self.critic(z, policy_actions), dim=1)
+                keep = (q_labels.min(dim=1).values > q_policy.min(dim=1).values).float()
+        self.actor_bc_kept = (*self.actor_bc_kept, keep.mean().item())
+        error = (keep * ((policy_actions - labels) ** 2).sum(dim=-1)).mean()
         return scale * error, error.item()
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
@@ -412,10 +425,12 @@ class CriticWarmupSAC(SAC):
             loss, error = self.actor_cloning_loss()
             return weight * loss, error
 
+        self.actor_bc_kept = ()
         with added_gradient(self.actor.optimizer, weighted_term) as errors:
             super().train(gradient_steps, batch_size)
         self.logger.record("train/actor_bc_weight", weight)
         self.logger.record("train/actor_bc_error", float(np.mean(errors)))
+        self.logger.record("train/actor_bc_kept", float(np.mean(self.actor_bc_kept)))
 
     def _update_learning_rate(self, optimizers) -> None:
         super()._update_learning_rate(optimizers)
