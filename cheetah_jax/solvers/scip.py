@@ -246,10 +246,9 @@ def solve(problem: program.Problem, options, start: program.Variables | None, to
                             start=ignored_start(start is not None, "the task is infeasible before any search"),
                             message=f"rows without variables are violated ({violated}); "
                                     + infeasibility_message(problem))
-    time_left = options.time_limit - (time.perf_counter() - tic)
-    configure(model, options, scip_options, time_left)
-    rounding = scip_rounding.include(model, scip, options, time.time() + time_left, tol) \
-        if scip_options.nlp_rounding else None
+    deadline = time.time() + options.time_limit - (time.perf_counter() - tic)
+    rounding = scip_rounding.include(model, scip, options, deadline, tol) if scip_options.nlp_rounding else None
+    configure(model, options, scip_options, deadline - time.time())  # what the heuristic's NLP build left
     start_use = scip.offer_start(start, scip_options.partial_start) if start is not None else StartUse(False)
     history = IncumbentHistory(scip_options.history_interval, scip.objective_bound, options.gap_limit)
     if start_use.accepted:
