@@ -334,6 +334,10 @@ def test_scip_from_nothing_finds_the_gap_plan_with_its_nlp_rounding_and_not_with
         assert plan.status == "no_solution" and details["nlp_rounding"] is None
         return
     assert details["nlp_rounding"]["plans_stored"] >= 1, details["nlp_rounding"]
+    from cheetah_jax.cli.plan import summarize
+
+    kept = details["nlp_rounding"]["plans_stored"]
+    assert "search      20 nodes; its NLP rounding solved" in summarize(plan) and f"SCIP kept {kept}" in summarize(plan)
     assert_steps_over_the_gap(plan)
     assert plan.solver.dual_bound <= plan.objective * (1 + 1e-9)
 

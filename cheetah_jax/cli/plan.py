@@ -75,6 +75,11 @@ def summarize(plan) -> str:
     if solver.details.get("first_certified_s") is not None:  # the relaxed planner's search
         lines.append(f"certified   first after {solver.details['first_certified_s']:.2f} s of solving, the plan "
                      f"returned after {solver.details['best_found_s']:.2f} s")
+    if "nodes" in solver.details:  # SCIP's branch-and-bound
+        rounding = solver.details.get("nlp_rounding")
+        heuristic = "" if rounding is None else (f"; its NLP rounding solved {rounding['stone_choices_solved']} "
+                                                 f"schedules and SCIP kept {rounding['plans_stored']} of their plans")
+        lines.append(f"search      {solver.details['nodes']} nodes{heuristic}")
     if "phases" in solver.details:
         lines.append(f"time spent  {phases.summary(solver.details['phases']['totals_s'])}")
     if solver.message:
