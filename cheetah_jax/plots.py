@@ -218,13 +218,13 @@ def plot_bounds(panels: Sequence[BoundsPanel], path: str | Path) -> Path:
     cols = min(3, max(1, len(panels)))
     rows = int(np.ceil(len(panels) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
-    styles = ["-", "--", ":", "-."]
+    styles, markers = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # a solver's line and marker, told apart
     for ax, panel in zip(axes.ravel(), panels):
         for j, (label, _) in enumerate(panel.histories):
             time_s, primal, dual = panel.series(label)
             for values, color, what in ((primal, "tab:red", "primal"), (dual, "tab:blue", "dual")):
-                ax.step(time_s, values, styles[j % len(styles)], where="post", color=color, marker="o", ms=3,
-                        label=f"{label} {what}")
+                ax.step(time_s, values, styles[j % len(styles)], where="post", color=color,
+                        marker=markers[j % len(markers)], ms=4 - j % len(markers) * 0.5, label=f"{label} {what}")
         for label, mark_time, cost in panel.marks:
             if cost is not None and mark_time is not None:
                 ax.plot(mark_time, cost, "*", ms=12, label=f"{label} ({mark_time:.2g} s)")
