@@ -182,12 +182,16 @@ def test_a_killed_comparison_resumes_to_the_uninterrupted_result(comparison, tmp
     assert 1 <= len(kept) < 4 and not (run_dir / "metrics.json").exists()
     every_json_parses(run_dir)
 
+    started = json.loads((run_dir / "provenance.json").read_text())
     resumed = start(["run", str(config), "--resume", str(run_dir)], tmp_path / "resumed.log")
     assert run_dir_of(resumed) == run_dir
     assert f"resuming: {len(kept)} finished cells kept" in finish(resumed, tmp_path / "resumed.log")
     assert {path: path.stat().st_mtime_ns for path in kept} == kept  # finished cells were not run again
     every_json_parses(run_dir)
     assert metrics(run_dir) == reference
+    provenance = json.loads((run_dir / "provenance.json").read_text())  # the start's, and the resume's beside it
+    assert provenance["time_utc"] == started["time_utc"] and len(provenance["resumes"]) == 1
+    assert provenance["resumes"][0]["git_revision"] == started["git_revision"]
 
 
 def test_ctrl_c_stops_a_comparison_with_how_to_resume_and_the_resume_finishes_it(comparison, tmp_path):

@@ -66,7 +66,7 @@ def main(args: argparse.Namespace) -> int:
         status = module.report(cfg, run_dir)
         print(f"report: {run_dir / module.REPORT_FILE}")
         return status
-    write_json(run_dir / "provenance.json", provenance())
+    write_json(run_dir / "provenance.json", run_provenance(run_dir, resumed=bool(args.resume)))
     print(f"run directory: {run_dir}", flush=True)
     try:
         status = module.run(cfg, run_dir)
@@ -75,3 +75,13 @@ def main(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt(f"resume with {again}") from None
     print(f"report: {run_dir / module.REPORT_FILE}")
     return status
+
+
+def run_provenance(run_dir: Path, resumed: bool) -> dict:
+    """This process's provenance; a resumed run keeps the one it started with (the revision its first cells ran
+    at) and adds this one to its ``resumes``."""
+    now, path = provenance(), run_dir / "provenance.json"
+    if not (resumed and path.is_file()):
+        return now
+    first = json.loads(path.read_text())
+    return first | {"resumes": [*first.get("resumes", []), now]}
