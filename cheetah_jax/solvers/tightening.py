@@ -86,6 +86,7 @@ def extra_rows(problem: program.Problem, v: program.Variables, lower: program.Va
 
 def tight_big_m_rows(problem: program.Problem, v: program.Variables, lower: program.Variables,
                      upper: program.Variables, xp) -> dict[str, np.ndarray]:
+    """The ``tight_big_m`` rows of the module docstring, at the knots where the knot's M is below the program's."""
     px, py = v.foot_pos[..., 0], v.foot_pos[..., 1]
     ground, _ = problem.terrain.height_range(lower.foot_pos[..., 0], upper.foot_pos[..., 0])
     big_m = upper.foot_pos[..., 1] - ground  # (knots, feet)
