@@ -168,24 +168,24 @@ class ScipProgram:
         z[self.binary] = np.round(z[self.binary])  # binaries, integral within SCIP's tolerance
         return self.layout.unflatten(z)
 
-    def try_solution(self, plan: program.Variables, heuristic: pyscipopt.Heur | None = None) -> bool:
+    def try_solution(self, plan: program.Variables, heuristic: pyscipopt.Heur | None = None) -> float | None:
         """Offer ``plan`` to SCIP as a solution of the original problem (before the solve, or from ``heuristic``
-        during it); SCIP stores it if it satisfies every row at SCIP's tolerances. Whether it did."""
+        during it); SCIP stores it if it satisfies every row at SCIP's tolerances. Its cost if stored, else None."""
         # inside the bounds already if feasible, except entries a dominance fixes (their value is immaterial)
         z = np.clip(np.asarray(self.layout.flatten(plan, program.NUMPY), float), self.lower, self.upper)
+        cost = float(program.objective(self.problem, self.layout.unflatten(z), program.NUMPY))
         model = self.model
         sol = model.createOrigSol(heuristic) if heuristic is not None else model.createSol()
         for var, value in zip(self.z, z):
             model.setSolVal(sol, var, float(value))
-        model.setSolVal(sol, self.epigraph,
-                        float(program.objective(self.problem, self.layout.unflatten(z), program.NUMPY)))
+        model.setSolVal(sol, self.epigraph, cost)
         if heuristic is not None:
-            return model.trySol(sol, printreason=False, completely=True)
+            return cost if model.trySol(sol, printreason=False, completely=True) else None
         if model.checkSol(sol, printreason=False, completely=True, original=True):
             model.addSol(sol)
-            return True
+            return cost
         model.freeSol(sol)
-        return False
+        return None
 
     def offer_start(self, start: program.Variables, partial: bool) -> StartUse:
         """Hand ``start`` to SCIP as a complete solution, else (if ``partial``) its contact bits alone."""
@@ -197,13 +197,12 @@ class ScipProgram:
         if z.shape != (self.layout.size,):
             return StartUse(True, accepted=False,
                             reason=f"start plan has {z.size} values, this problem {self.layout.size}")
-        z = np.clip(z, self.lower, self.upper)
-        v = self.layout.unflatten(z)
-        if self.try_solution(v):
-            return StartUse(True, accepted=True, mode="complete solution",
-                            objective=float(program.objective(self.problem, v, program.NUMPY)))
+        cost = self.try_solution(v)
+        if cost is not None:
+            return StartUse(True, accepted=True, mode="complete solution", objective=cost)
         if not partial:
             return StartUse(True, accepted=False, reason="infeasible at SCIP's tolerances")
+        z = np.clip(z, self.lower, self.upper)
         model = self.model
         sol = model.createPartialSol()
         for var, value in zip(self.z[self.binary], z[self.binary]):

@@ -69,9 +69,9 @@ class NlpRounding(pyscipopt.Heur):
         self.tried.append({key: row[key] for key in ("footholds", "status", "objective", "verified")})
         if not solved.check.ok:
             return {"result": pyscipopt.SCIP_RESULT.DIDNOTFIND}
-        if not sp.try_solution(solved.plan, heuristic=self):
+        if sp.try_solution(solved.plan, heuristic=self) is None:
             plan = self.polished(solved.plan)
-            if plan is None or not sp.try_solution(plan, heuristic=self):
+            if plan is None or sp.try_solution(plan, heuristic=self) is None:
                 return {"result": pyscipopt.SCIP_RESULT.DIDNOTFIND}
         self.found.append(row["footholds"])
         return {"result": pyscipopt.SCIP_RESULT.FOUNDSOL}
